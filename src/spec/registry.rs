@@ -8,7 +8,9 @@ use core::str::FromStr;
 
 use super::{PipelineSpec, SpecError, StageSpec};
 use crate::event::{Event, SensorSize, TimeDelta};
+use crate::filter::apm::{Apm, ApmParams};
 use crate::filter::baf::{BackgroundActivity, BafParams};
+use crate::filter::saliency::{Saliency, SaliencyParams};
 use crate::stage::{BoxedStage, Chain};
 
 /// What a stage builder knows about the run it is built for.
@@ -173,6 +175,8 @@ impl Registry {
                 Ok(Box::new(stage))
             },
         });
+        r.register(apm_info());
+        r.register(saliency_info());
         r
     }
 
@@ -233,6 +237,92 @@ impl Registry {
     /// Parses `text` and builds it.
     pub fn build_text(&self, text: &str, ctx: &BuildContext) -> Result<Chain<Event>, SpecError> {
         self.build(&super::parse(text)?, ctx)
+    }
+}
+
+/// `apm`: the Attention Priority Map (paper 002 §IV-C).
+fn apm_info() -> StageInfo {
+    StageInfo {
+        name: "apm",
+        summary: "attention priority map (paper 002 §IV-C): keep an event if the map of the last \
+                  n_a events' distance-weighted windows, normalised by its maximum, is >= omega \
+                  at its pixel",
+        params: || {
+            let d = ApmParams::default();
+            alloc::vec![
+                ParamDoc::new("l", d.l, "window size, pixels (5..=40)"),
+                ParamDoc::new("n_a", d.n_a, "events in the map's buffer (50..=500)"),
+                ParamDoc::new("omega", d.omega, "threshold on the normalised map (0..=1)"),
+            ]
+        },
+        build: |p, ctx| {
+            let d = ApmParams::default();
+            let params = ApmParams {
+                l: p.get("l", d.l)?,
+                n_a: p.get("n_a", d.n_a)?,
+                omega: p.get("omega", d.omega)?,
+            };
+            let stage = Apm::new(ctx.sensor, params)
+                .map_err(|e| SpecError::new(p.spec().position, e.to_string()))?;
+            Ok(Box::new(stage))
+        },
+    }
+}
+
+/// `saliency`: saliency temporal sampling (paper 000 §3.5).
+fn saliency_info() -> StageInfo {
+    StageInfo {
+        name: "saliency",
+        summary: "saliency temporal sampling (paper 000 §3.5): keep an event if \
+                  S = dt/sigma_t * (|dx|+|dy|)/sigma_xy to its predecessor (the latest event in \
+                  its neighbourhood) is > tau; tau adapts to keep a fraction `keep` of the events, \
+                  or is fixed when only `tau` is given",
+        params: || {
+            let d = SaliencyParams::default();
+            alloc::vec![
+                ParamDoc::new(
+                    "sigma_t_us",
+                    d.sigma_t.as_micros(),
+                    "time scale, microseconds (> 0)"
+                ),
+                ParamDoc::new("sigma_xy", d.sigma_xy, "spatial scale, pixels (> 0)"),
+                ParamDoc::new("radius", d.radius, "neighbourhood radius, pixels (1..=7)"),
+                ParamDoc::new("tau", d.tau, "threshold; the initial one when adaptive"),
+                ParamDoc::new(
+                    "keep",
+                    d.keep.unwrap_or(1.0),
+                    "target fraction kept (0 < keep <= 1); omit and give tau for a fixed tau"
+                ),
+                ParamDoc::new("rate", d.rate, "adaptation rate per event (0 < rate <= 1)"),
+            ]
+        },
+        build: |p, ctx| {
+            let d = SaliencyParams::default();
+            let keep = p.raw("keep").is_some();
+            let tau = p.raw("tau").is_some();
+            let rate = p.raw("rate").is_some();
+            if tau && !keep && rate {
+                return Err(SpecError::new(
+                    p.spec().position,
+                    "saliency: `rate` needs `keep` (with `tau` alone the threshold is fixed)",
+                ));
+            }
+            let params = SaliencyParams {
+                sigma_t: p.micros("sigma_t_us", d.sigma_t)?,
+                sigma_xy: p.get("sigma_xy", d.sigma_xy)?,
+                radius: p.get("radius", d.radius)?,
+                tau: p.get("tau", d.tau)?,
+                keep: if tau && !keep {
+                    None
+                } else {
+                    Some(p.get("keep", d.keep.unwrap_or(1.0))?)
+                },
+                rate: p.get("rate", d.rate)?,
+            };
+            let stage = Saliency::new(ctx.sensor, params)
+                .map_err(|e| SpecError::new(p.spec().position, e.to_string()))?;
+            Ok(Box::new(stage))
+        },
     }
 }
 
