@@ -165,7 +165,7 @@ fn map_and_maximum_match_a_scanning_reference_on_real_recordings() {
                 assert_eq!(out.len() > before, keep, "{name} {p:?} event {i}");
                 assert_eq!(stage.max_omega(), max, "{name} {p:?} event {i}");
             }
-            let map: Vec<u32> = stage.omega_raw().iter().map(|&v| u32::from(v)).collect();
+            let map = stage.omega_map();
             assert_eq!(map, reference.map, "{name} {p:?}");
         }
     }
@@ -196,7 +196,7 @@ fn matches_the_scanning_reference_over_a_whole_recording() {
         .collect();
     assert!(events.len() > 6000);
     assert_eq!(out, expected);
-    let map: Vec<u32> = stage.omega_raw().iter().map(|&v| u32::from(v)).collect();
+    let map = stage.omega_map();
     assert_eq!(map, reference.map);
 }
 

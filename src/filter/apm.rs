@@ -43,15 +43,20 @@
 //!
 //! # Cost
 //!
-//! `Ω` holds integers (`u16`: the largest possible value, `n^A · (l + 1) ≤ 500 · 41`, fits).
+//! `Ω` holds integers, stored as `i16` (the largest possible value, `n^A · (l + 1) ≤ 500 · 41 =
+//! 20 500`, fits, and signed 16-bit maxima are SIMD instructions on every x86-64).
 //! One event updates at most two windows — `O(l²)` — and nothing else: no pass over the map.
-//! The maximum is kept exactly by a count histogram `hist[v]` = number of pixels with `Ω = v`,
-//! updated with every cell change. An increment can only raise the maximum to the largest new
-//! value; a decrement can only lower it, and the new maximum is found by walking `hist` down from
-//! the old one to the first non-empty count. The walk is amortised `O(l)`: the maximum rises by
-//! at most `l + 1` per event, so it cannot fall by more than that on average.
-//! Nothing is allocated per event. `tests/filter_apm.rs` checks map, maximum and decisions
-//! against a from-scratch recomputation after every event.
+//! The maximum is kept exactly, without rescanning the map: the map is cut into tiles of
+//! [`TILE_W`]` × `[`TILE_H`] pixels, and a tile's maximum is recomputed (four 8-lane SIMD
+//! maxima) whenever a window touches it — at most `(⌈l / 8⌉ + 1) · (⌈l / 4⌉ + 1)` tiles per
+//! window. A count histogram
+//! `hist[v]` = number of tiles whose maximum is `v` gives the global maximum: an update can only
+//! raise it to the largest tile maximum just recomputed, and after a decrease the new maximum is
+//! the first non-empty count walking `hist` down from the old one. The walk is amortised
+//! `O(l)`: the maximum rises by at most `l + 1` per event, so it cannot fall by more than that
+//! on average. Nothing is allocated per event. `tests/filter_apm.rs` checks the decisions and
+//! the maximum after every event against a recomputation of `Ω` from scratch, and against an
+//! incremental map that scans the whole map for its maximum.
 //!
 //! # Parameters (Table 2)
 //!
@@ -75,6 +80,10 @@ pub const L_MAX: u16 = 40;
 pub const N_A_MIN: u32 = 50;
 /// Largest buffer size `n^A` (Table 2).
 pub const N_A_MAX: u32 = 500;
+/// Width of the tiles of the map whose maxima are kept, pixels (one 8-lane SIMD vector).
+pub const TILE_W: usize = 8;
+/// Height of the tiles of the map whose maxima are kept, pixels.
+pub const TILE_H: usize = 4;
 
 /// Parameters of [`Apm`] (paper 002, Table 2).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -139,13 +148,24 @@ pub struct Apm {
     height: usize,
     /// Half-width of the window.
     r: usize,
-    /// Side of the full window, `2r + 1`.
-    side: usize,
-    /// Eq. (1) weights of the full window, row-major, `side × side`.
-    kernel: Vec<u16>,
-    /// `Ω`, row-major, `width × height`.
-    map: Vec<u16>,
-    /// `hist[v]` = number of pixels with `Ω = v`, `v ≤ max_possible`.
+    /// Eq. (1) weights of the full window, row-major, `side` rows of `kstride` values: the
+    /// `side` weights, then zeros (so a row can be added in whole 8-lane chunks).
+    kernel: Vec<i16>,
+    /// Row length of `kernel`: `side + chunk`.
+    kstride: usize,
+    /// `side` rounded up to a multiple of 8: the width of the chunked row update.
+    chunk: usize,
+    /// Tiles per row of tiles (`⌈width / TILE_W⌉`).
+    tiles_per_row: usize,
+    /// Row length of `map`: room for whole tiles and for a chunked row update starting at any
+    /// pixel. The padding (columns from `width`, rows from `height`) stays 0.
+    stride: usize,
+    /// `Ω`, row-major, `stride × (⌈height / TILE_H⌉ · TILE_H)`; every value in
+    /// `0 ..= max_possible`.
+    map: Vec<i16>,
+    /// Maximum of each tile, row-major, `⌈width / TILE_W⌉ × ⌈height / TILE_H⌉`.
+    tile_max: Vec<i16>,
+    /// `hist[v]` = number of tiles whose maximum is `v`, `v ≤ max_possible`.
     hist: Vec<u32>,
     /// `max Ω`, exact.
     max: u32,
@@ -163,24 +183,33 @@ impl Apm {
         params.validate()?;
         let r = usize::from(params.radius());
         let side = 2 * r + 1;
-        let mut kernel = Vec::with_capacity(side * side);
+        let chunk = side.div_ceil(8) * 8;
+        let kstride = side + chunk;
+        let mut kernel = vec![0i16; side * kstride];
         for dy in 0..side {
             for dx in 0..side {
                 let d = dy.abs_diff(r) + dx.abs_diff(r);
                 // d ≤ 2r ≤ l − 1, so the weight is at least 2.
-                kernel.push(params.weight(d as u16));
+                kernel[dy * kstride + dx] = params.weight(d as u16) as i16;
             }
         }
         let (width, height) = (usize::from(sensor.width()), usize::from(sensor.height()));
+        let tiles_per_row = width.div_ceil(TILE_W);
+        let tile_rows = height.div_ceil(TILE_H);
+        let stride = (width + chunk).div_ceil(TILE_W) * TILE_W;
         let mut apm = Apm {
             params,
             sensor,
             width,
             height,
             r,
-            side,
             kernel,
-            map: vec![0; width * height],
+            kstride,
+            chunk,
+            tiles_per_row,
+            stride,
+            map: vec![0; stride * tile_rows * TILE_H],
+            tile_max: vec![0; tiles_per_row * tile_rows],
             hist: vec![0; params.max_possible() as usize + 1],
             max: 0,
             ring: Vec::with_capacity(params.n_a as usize),
@@ -195,8 +224,9 @@ impl Apm {
     /// Empties the buffer and the map (all zero) and forgets the counts.
     pub fn reset(&mut self) {
         self.map.fill(0);
+        self.tile_max.fill(0);
         self.hist.fill(0);
-        self.hist[0] = self.map.len() as u32;
+        self.hist[0] = self.tile_max.len() as u32;
         self.max = 0;
         self.ring.clear();
         self.head = 0;
@@ -219,9 +249,22 @@ impl Apm {
         self.outside_sensor
     }
 
-    /// The raw map `Ω` (integer sums of Eq. (1) weights), row-major, `width × height`.
-    pub fn omega_raw(&self) -> &[u16] {
-        &self.map
+    /// `Ω(x, y)`, the integer sum of Eq. (1) weights (0 off the sensor).
+    pub fn omega(&self, x: u16, y: u16) -> u32 {
+        if !self.sensor.contains(x, y) {
+            return 0;
+        }
+        self.map[usize::from(y) * self.stride + usize::from(x)] as u32
+    }
+
+    /// `Ω` over the whole sensor, row-major, `width × height` (a copy, for inspection).
+    pub fn omega_map(&self) -> Vec<u32> {
+        self.map
+            .chunks_exact(self.stride)
+            .take(self.height)
+            .flat_map(|row| &row[..self.width])
+            .map(|&v| v as u32)
+            .collect()
     }
 
     /// `max Ω` over the sensor (0 while the buffer is empty).
@@ -232,10 +275,10 @@ impl Apm {
     /// Normalised priority `Ω(x, y) / max Ω` in `[0, 1]` (0 while the map is empty or off the
     /// sensor).
     pub fn priority(&self, x: u16, y: u16) -> f64 {
-        if self.max == 0 || !self.sensor.contains(x, y) {
+        if self.max == 0 {
             return 0.0;
         }
-        f64::from(self.map[self.sensor.index(x, y)]) / f64::from(self.max)
+        f64::from(self.omega(x, y)) / f64::from(self.max)
     }
 
     /// The events of `B^A`, oldest first, as pixel coordinates.
@@ -251,10 +294,10 @@ impl Apm {
         self.ring.len()
     }
 
-    /// Adds (`ADD = true`) or subtracts the window of an event at `(x, y)`, keeping `hist`
-    /// exact. Returns the largest value written.
+    /// Adds (`ADD = true`) or subtracts the window of an event at `(x, y)` and recomputes the
+    /// maxima of the tiles it touches, keeping `hist` exact. Returns the largest of those maxima.
     #[inline(always)]
-    fn apply<const ADD: bool>(&mut self, x: usize, y: usize) -> u16 {
+    fn apply<const ADD: bool>(&mut self, x: usize, y: usize) -> i16 {
         let r = self.r;
         let x0 = x.saturating_sub(r);
         let x1 = (x + r).min(self.width - 1);
@@ -263,21 +306,28 @@ impl Apm {
         let len = x1 - x0 + 1;
         // Column of the kernel that falls on x0: x0 − (x − r).
         let kx = x0 + r - x;
-        let mut largest = 0u16;
-        let hist = &mut self.hist[..];
-        for row in y0..=y1 {
-            let ky = row + r - y;
-            let k = &self.kernel[ky * self.side + kx..][..len];
-            let m = &mut self.map[row * self.width + x0..][..len];
-            for (cell, &w) in m.iter_mut().zip(k) {
-                let old = *cell;
-                let new = if ADD { old + w } else { old - w };
-                *cell = new;
-                hist[usize::from(old)] -= 1;
-                hist[usize::from(new)] += 1;
-                largest = largest.max(new);
-            }
-        }
+        // Unless the window is cut by the right edge, the kernel row from `kx` on is the
+        // window's weights followed by zeros: add a whole chunk (8-lane SIMD; the cells past the
+        // window, inside the map's padding if need be, get + 0). At the right edge, exactly `len`.
+        let span = if x + r < self.width { self.chunk } else { len };
+        let rows = y1 - y0 + 1;
+        update_window::<ADD>(
+            &mut self.map[y0 * self.stride + x0..],
+            self.stride,
+            &self.kernel[(y0 + r - y) * self.kstride + kx..],
+            self.kstride,
+            rows,
+            span,
+        );
+        let largest = refresh_tiles(
+            &self.map,
+            self.stride,
+            &mut self.tile_max,
+            self.tiles_per_row,
+            &mut self.hist,
+            (y0 / TILE_H, y1 / TILE_H),
+            (x0 / TILE_W, x1 / TILE_W),
+        );
         largest
     }
 
@@ -303,15 +353,147 @@ impl Apm {
         };
         let (x, y) = (usize::from(e.x), usize::from(e.y));
         let largest = self.apply::<true>(x, y);
-        // After the removal the maximum can only have fallen, after the addition it is at most
-        // the largest value written: walk down from the larger bound to the first occupied value.
-        let mut max = self.max.max(u32::from(largest)) as usize;
+        // After the removal the maximum can only have fallen; after the addition it is at most
+        // the largest tile maximum just recomputed: walk down from the larger bound to the first
+        // occupied value.
+        let mut max = self.max.max(largest as u32) as usize;
         while self.hist[max] == 0 {
             max -= 1;
         }
         self.max = max as u32;
-        let own = f64::from(self.map[y * self.width + x]);
+        let own = f64::from(self.map[y * self.stride + x]);
         own >= self.params.omega * f64::from(self.max)
+    }
+}
+
+/// Adds (`ADD`) or subtracts `rows` kernel rows of `span` weights, `kernel` rows `kstride`
+/// apart, to / from the map cells starting at `map[0]`, rows `stride` apart: whole 8-lane
+/// chunks as SIMD adds, the rest (a window cut by the right edge) one cell at a time.
+#[inline(always)]
+fn update_window<const ADD: bool>(
+    map: &mut [i16],
+    stride: usize,
+    kernel: &[i16],
+    kstride: usize,
+    rows: usize,
+    span: usize,
+) {
+    for row in 0..rows {
+        let cells = &mut map[row * stride..][..span];
+        let k = &kernel[row * kstride..][..span];
+        let mut chunks = cells.chunks_exact_mut(8);
+        let mut weights = k.chunks_exact(8);
+        for (c, w) in (&mut chunks).zip(&mut weights) {
+            // Never leaves 0 ..= max_possible: a subtracted window was added when its event
+            // arrived, and at most n^A windows are in the map.
+            lanes::update::<ADD>(c, w);
+        }
+        for (c, &w) in chunks.into_remainder().iter_mut().zip(weights.remainder()) {
+            *c = if ADD { *c + w } else { *c - w };
+        }
+    }
+}
+
+/// Recomputes the maxima of the tiles `ty ∈ tiles_y`, `tx ∈ tiles_x` (inclusive ranges) and
+/// moves their counts in `hist`. Returns the largest of them.
+#[inline(always)]
+fn refresh_tiles(
+    map: &[i16],
+    stride: usize,
+    tile_max: &mut [i16],
+    tiles_per_row: usize,
+    hist: &mut [u32],
+    tiles_y: (usize, usize),
+    tiles_x: (usize, usize),
+) -> i16 {
+    let mut largest = 0i16;
+    for ty in tiles_y.0..=tiles_y.1 {
+        for tx in tiles_x.0..=tiles_x.1 {
+            let start = ty * TILE_H * stride + tx * TILE_W;
+            let new = lanes::tile_max(&map[start..start + (TILE_H - 1) * stride + TILE_W], stride);
+            let slot = &mut tile_max[ty * tiles_per_row + tx];
+            if *slot != new {
+                hist[*slot as usize] -= 1;
+                hist[new as usize] += 1;
+                *slot = new;
+            }
+            largest = largest.max(new);
+        }
+    }
+    largest
+}
+
+/// The two 8-lane operations of the map: a chunk update and a tile maximum, in SSE2 (part of
+/// the x86-64 baseline, so present on every x86-64 target); plain loops elsewhere
+/// (`tests`: both give the same maps, see `tiles_histogram_and_maximum_stay_consistent`).
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+mod lanes {
+    use super::{TILE_H, TILE_W};
+    use core::arch::x86_64::{
+        _mm_add_epi16, _mm_cvtsi128_si32, _mm_loadu_si128, _mm_max_epi16, _mm_shuffle_epi32,
+        _mm_srli_epi32, _mm_storeu_si128, _mm_sub_epi16,
+    };
+
+    /// `c[i] ± w[i]` for the first 8 lanes.
+    #[inline(always)]
+    pub(super) fn update<const ADD: bool>(c: &mut [i16], w: &[i16]) {
+        let (c, w) = (&mut c[..8], &w[..8]);
+        // SAFETY: SSE2 is enabled (the module's cfg). `c` and `w` are 8 `i16` (16 bytes) each,
+        // `c` borrowed mutably; the unaligned load/store intrinsics have no alignment
+        // requirement.
+        unsafe {
+            let (a, b) = (
+                _mm_loadu_si128(c.as_ptr().cast()),
+                _mm_loadu_si128(w.as_ptr().cast()),
+            );
+            let v = if ADD {
+                _mm_add_epi16(a, b)
+            } else {
+                _mm_sub_epi16(a, b)
+            };
+            _mm_storeu_si128(c.as_mut_ptr().cast(), v);
+        }
+    }
+
+    /// The maximum of the `TILE_W × TILE_H` tile whose rows start at `block[row · stride]`.
+    #[inline(always)]
+    pub(super) fn tile_max(block: &[i16], stride: usize) -> i16 {
+        const _: () = assert!(TILE_W == 8);
+        let block = &block[..(TILE_H - 1) * stride + TILE_W];
+        // SAFETY: SSE2 is enabled (the module's cfg). Row `row < TILE_H` reads the 8 `i16` at
+        // `row · stride ..`, inside `block` (its length was checked above); unaligned loads have
+        // no alignment requirement.
+        unsafe {
+            let p = block.as_ptr();
+            let mut m = _mm_loadu_si128(p.cast());
+            for row in 1..TILE_H {
+                m = _mm_max_epi16(m, _mm_loadu_si128(p.add(row * stride).cast()));
+            }
+            m = _mm_max_epi16(m, _mm_shuffle_epi32::<0b01_00_11_10>(m));
+            m = _mm_max_epi16(m, _mm_shuffle_epi32::<0b10_11_00_01>(m));
+            m = _mm_max_epi16(m, _mm_srli_epi32::<16>(m));
+            _mm_cvtsi128_si32(m) as i16
+        }
+    }
+}
+
+/// Portable fallback of the x86-64 lane operations.
+#[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
+mod lanes {
+    use super::{TILE_H, TILE_W};
+
+    #[inline(always)]
+    pub(super) fn update<const ADD: bool>(c: &mut [i16], w: &[i16]) {
+        for (c, &w) in c[..8].iter_mut().zip(&w[..8]) {
+            *c = if ADD { *c + w } else { *c - w };
+        }
+    }
+
+    #[inline(always)]
+    pub(super) fn tile_max(block: &[i16], stride: usize) -> i16 {
+        (0..TILE_H)
+            .flat_map(|row| &block[row * stride..][..TILE_W])
+            .fold(0, |m, &v| m.max(v))
     }
 }
 
@@ -356,6 +538,59 @@ mod tests {
         Apm::new(SensorSize::new(w, h).unwrap(), ApmParams { l, n_a, omega }).unwrap()
     }
 
+    fn map(a: &Apm) -> Vec<u32> {
+        a.omega_map()
+    }
+
+    /// Recomputes every tile maximum, the histogram and the maximum from the map.
+    fn assert_consistent(a: &Apm) {
+        let rows = a.map.len() / a.stride;
+        let mut tiles = Vec::new();
+        for ty in 0..rows / TILE_H {
+            for tx in 0..a.tiles_per_row {
+                let mut m = 0i16;
+                for y in ty * TILE_H..(ty + 1) * TILE_H {
+                    for x in tx * TILE_W..(tx + 1) * TILE_W {
+                        m = m.max(a.map[y * a.stride + x]);
+                    }
+                }
+                tiles.push(m);
+            }
+        }
+        assert_eq!(tiles, a.tile_max);
+        let mut hist = vec![0u32; a.hist.len()];
+        for &t in &tiles {
+            hist[t as usize] += 1;
+        }
+        assert_eq!(hist, a.hist);
+        assert_eq!(*tiles.iter().max().unwrap() as u32, a.max_omega());
+        assert!(
+            a.map
+                .iter()
+                .all(|&v| (0..=a.params.max_possible() as i16).contains(&v))
+        );
+        for (y, row) in a.map.chunks_exact(a.stride).enumerate() {
+            let from = if y < a.height { a.width } else { 0 };
+            assert!(row[from..].iter().all(|&v| v == 0), "padding of row {y}");
+        }
+    }
+
+    #[test]
+    fn tiles_histogram_and_maximum_stay_consistent() {
+        for (w, h, l) in [(37, 9, 7), (16, 5, 40), (1, 1, 5), (50, 3, 16)] {
+            let mut a = apm(w, h, l, 50, 0.5);
+            let mut rng = crate::rng::SeededRng::new(u64::from(w));
+            for i in 0..400 {
+                let (x, y) = (
+                    rng.below(u64::from(w)) as u16,
+                    rng.below(u64::from(h)) as u16,
+                );
+                run_to_end(&mut a, &[ev(i, x, y)]);
+                assert_consistent(&a);
+            }
+        }
+    }
+
     #[test]
     fn one_event_writes_equation_one_over_its_window() {
         let mut a = apm(20, 20, 5, 50, 0.5);
@@ -369,10 +604,7 @@ mod tests {
                 } else {
                     0
                 };
-                assert_eq!(
-                    a.omega_raw()[usize::from(y) * 20 + usize::from(x)],
-                    expected
-                );
+                assert_eq!(a.omega(x, y), u32::from(expected));
             }
         }
         assert_eq!(a.max_omega(), 6);
@@ -385,7 +617,7 @@ mod tests {
         // l = 6: i ∈ [u − 2.5, u + 2.5] → half-width 2, weights 7 − D, corner weight 3.
         let mut a = apm(20, 20, 6, 50, 0.5);
         run_to_end(&mut a, &[ev(0, 10, 10)]);
-        let at = |x: usize, y: usize| a.omega_raw()[y * 20 + x];
+        let at = |x: u16, y: u16| a.omega(x, y);
         assert_eq!(at(10, 10), 7);
         assert_eq!(at(12, 12), 3);
         assert_eq!(at(13, 10), 0);
@@ -396,13 +628,16 @@ mod tests {
     fn the_window_is_clipped_at_the_border() {
         let mut a = apm(8, 6, 7, 50, 0.5);
         run_to_end(&mut a, &[ev(0, 0, 0)]);
-        let total: u32 = a.omega_raw().iter().map(|&v| u32::from(v)).sum();
+        let total: u32 = map(&a).iter().sum();
         // Quadrant 0..=3 × 0..=3 of the 7×7 window: Σ (8 − dx − dy).
         let expected: u32 = (0..=3u32)
             .flat_map(|dy| (0..=3u32).map(move |dx| 8 - dx - dy))
             .sum();
         assert_eq!(total, expected);
-        assert_eq!(a.hist[0] as usize, 8 * 6 - 16);
+        // Two 8×4 tiles cover the 8×6 sensor (rows 0–3 and 4–7, padded); the quadrant lies in
+        // the first, the second is still 0.
+        assert_eq!(a.hist[0], 1);
+        assert_consistent(&a);
     }
 
     #[test]
@@ -410,12 +645,12 @@ mod tests {
         let mut a = apm(30, 30, 9, 50, 0.0);
         let first: Vec<Event> = (0..50).map(|i| ev(i, 3 + (i % 5) as u16, 4)).collect();
         run_to_end(&mut a, &first);
-        let snapshot = a.omega_raw().to_vec();
+        let snapshot = map(&a);
         // 50 more events far away push all the first ones out: their windows are gone.
         let second: Vec<Event> = (0..50).map(|i| ev(100 + i, 25, 25)).collect();
         run_to_end(&mut a, &second);
         assert!(snapshot.iter().any(|&v| v > 0));
-        for (i, &v) in a.omega_raw().iter().enumerate() {
+        for (i, &v) in map(&a).iter().enumerate() {
             let (x, y) = (i % 30, i / 30);
             if x.abs_diff(25) > 4 || y.abs_diff(25) > 4 {
                 assert_eq!(v, 0, "({x}, {y})");
@@ -464,7 +699,7 @@ mod tests {
         assert!(out.is_empty());
         assert_eq!(a.outside_sensor(), 3);
         assert_eq!(a.buffered_len(), 0);
-        assert!(a.omega_raw().iter().all(|&v| v == 0));
+        assert!(map(&a).iter().all(|&v| v == 0));
         assert_eq!(a.stats(), StageStats::new(3, 0, 3));
     }
 
@@ -558,8 +793,10 @@ mod tests {
         a.reset();
         assert_eq!(a.max_omega(), 0);
         assert_eq!(a.buffered_len(), 0);
-        assert!(a.omega_raw().iter().all(|&v| v == 0));
-        assert_eq!(a.hist[0], 100);
+        assert!(map(&a).iter().all(|&v| v == 0));
+        // 10×10 is covered by 2 × 3 tiles of 8×4, all 0 again.
+        assert_eq!(a.hist[0], 6);
+        assert_consistent(&a);
         assert_eq!(a.stats(), StageStats::default());
     }
 }

@@ -7,6 +7,9 @@
 
 mod info;
 mod input;
+mod png;
+mod render;
+mod render_attention;
 mod run;
 mod sim;
 mod source;
@@ -38,6 +41,9 @@ enum Command {
     /// Write synthetic recordings with known content.
     #[command(subcommand)]
     Sim(sim::SimCommand),
+    /// Draw what a pipeline sees to PNG.
+    #[command(subcommand)]
+    Render(render::RenderCommand),
 }
 
 /// An error and the exit code it maps to.
@@ -96,6 +102,7 @@ fn main() -> ExitCode {
         Command::Run(args) => run::run(args),
         Command::Info(args) => info::info(args),
         Command::Sim(command) => sim::sim(command),
+        Command::Render(command) => render::render(command),
         Command::Stages => {
             stages();
             Ok(())
