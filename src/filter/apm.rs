@@ -319,7 +319,7 @@ impl Apm {
             rows,
             span,
         );
-        let largest = refresh_tiles(
+        refresh_tiles(
             &self.map,
             self.stride,
             &mut self.tile_max,
@@ -327,8 +327,7 @@ impl Apm {
             &mut self.hist,
             (y0 / TILE_H, y1 / TILE_H),
             (x0 / TILE_W, x1 / TILE_W),
-        );
-        largest
+        )
     }
 
     /// Updates the map with one event (removing the oldest if `B^A` is full) and tests it.
