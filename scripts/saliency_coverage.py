@@ -2,7 +2,8 @@
 
     python3 scripts/saliency_coverage.py            # needs numpy, dv-processing
 
-1. **More recordings.** The AEDAT4 recordings in ../shared/data/aedat4 (DAVIS346, DVXplorer; read
+1. **More recordings.** The AEDAT4 recordings in ../shared/data/aedat4 (or
+   $EVSTREAM_SHARED_DATA/aedat4) (DAVIS346, DVXplorer; read
    with dv-processing) are written as ECD text into a temporary folder and measured by
    `cargo run --release --example saliency_coverage` — the same table as for the bundled slices.
    Skipped with a message when ../shared/data is absent.
@@ -21,6 +22,7 @@ Not needed by the tests.
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -180,7 +182,7 @@ def check(name: str, path: Path, sensor: tuple[int, int], table: dict, tmp: Path
     rng = np.random.default_rng(7)
     ok = True
     for q in KEEPS:
-        out = tmp / f"{name}-{q}.txt"
+        out = tmp / f"{name.replace('/', '_')}-{q}.txt"
         run_evstream(path, sensor, f"saliency(keep={q})", out)
         mask = kept_mask(full, read_ecd(out))
         rand = rng.random(len(full)) < mask.mean()
@@ -223,7 +225,8 @@ def main() -> None:
         table = example_table([])
         for name, path, sensor in bundled:
             ok &= check(name, path, sensor, table, tmp)
-        aedat = SHARED / "aedat4"
+        # ../shared/data from the repository root; EVSTREAM_SHARED_DATA overrides it (worktrees).
+        aedat = Path(os.environ.get("EVSTREAM_SHARED_DATA", SHARED)) / "aedat4"
         if not aedat.is_dir():
             print(f"\n{aedat} is absent: the AEDAT4 recordings are skipped.")
         else:

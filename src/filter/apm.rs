@@ -330,9 +330,12 @@ impl Apm {
         )
     }
 
-    /// Updates the map with one event (removing the oldest if `B^A` is full) and tests it.
+    /// Adds `e` to the map (removing the oldest event if `B^A` is full) and tells whether it
+    /// attracts attention (`Ω(u, v) ≥ ω · max Ω` after the update). Events off the sensor touch
+    /// nothing, are counted by [`Apm::outside_sensor`] and do not pass. For callers that host the
+    /// map inside another stage; [`Stage::process`] calls this and also keeps the stats.
     #[inline(always)]
-    fn attend(&mut self, e: &Event) -> bool {
+    pub fn attend(&mut self, e: &Event) -> bool {
         if e.x >= self.sensor.width() || e.y >= self.sensor.height() {
             self.outside_sensor += 1;
             return false;
