@@ -158,6 +158,23 @@ fn main() -> Result<(), Box<dyn Error>> {
         }
     }
 
+    // A recording shorter than one window has no reference corners: it is left out (and out of
+    // the means) with a note rather than counted as 0 %.
+    recordings.retain(|rec| {
+        let enough = rec.events.len() >= rec.sensor.pixel_count() / 8;
+        if !enough {
+            eprintln!(
+                "{}: {} events, fewer than one window ({}): skipped",
+                rec.name,
+                rec.events.len(),
+                rec.sensor.pixel_count() / 8
+            );
+        }
+        enough
+    });
+    if recordings.is_empty() {
+        return Err("no recording holds a whole window of events".into());
+    }
     let mut all: Vec<(String, Row)> = Vec::new();
     for rec in &recordings {
         let s = rec.sensor;
