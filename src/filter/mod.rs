@@ -1,4 +1,4 @@
-//! Event → event stages that decide which events go on: denoising and attention.
+//! Event → event stages that decide which events go on: denoising, attention and sampling.
 //!
 //! Every filter passes events on unchanged and in order, and counts the rest as filtered
 //! (`items_in == items_out + filtered`).
@@ -14,6 +14,7 @@
 //! | [`stcf`] | `k` neighbours fired within `window` (optionally same polarity) | jAER (Guo & Delbruck 2023) |
 //! | [`femf8n`] | its 8-neighbourhood matches across adjacent windows (Hamming distance) | paper 004 |
 
+pub mod apm;
 pub mod baf;
 pub mod femf8n;
 mod grid;
@@ -21,4 +22,5 @@ pub mod hot_pixel;
 mod keep;
 pub mod knoise;
 pub mod refractory;
+pub mod saliency;
 pub mod stcf;

@@ -9,6 +9,9 @@ mod convert;
 mod info;
 mod input;
 mod output;
+mod png;
+mod render;
+mod render_attention;
 mod run;
 mod sim;
 mod source;
@@ -42,6 +45,9 @@ enum Command {
     /// Write synthetic recordings with known content.
     #[command(subcommand)]
     Sim(sim::SimCommand),
+    /// Draw what a pipeline sees to PNG.
+    #[command(subcommand)]
+    Render(render::RenderCommand),
 }
 
 /// An error and the exit code it maps to.
@@ -101,6 +107,7 @@ fn main() -> ExitCode {
         Command::Info(args) => info::info(args),
         Command::Convert(args) => convert::convert(args),
         Command::Sim(command) => sim::sim(command),
+        Command::Render(command) => render::render(command),
         Command::Stages => {
             stages();
             Ok(())
