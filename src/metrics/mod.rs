@@ -1,2 +1,5 @@
 //! Judging outputs against ground truth: denoising quality, detection confusion, trajectory
 //! error. Pure functions over counts and sequences, `no_std`.
+
+pub mod chi_square;
+pub mod trajectory;

@@ -3,5 +3,6 @@
 
 mod edges;
 pub mod noise;
+pub mod planar;
 
 pub use edges::MovingEdges;

@@ -9,6 +9,7 @@ mod info;
 mod input;
 mod run;
 mod sim;
+mod slam;
 mod stats;
 
 use std::fmt;
@@ -36,6 +37,8 @@ enum Command {
     /// Write synthetic recordings with known content.
     #[command(subcommand)]
     Sim(sim::SimCommand),
+    /// FastSLAM (1.0, 2.0, H∞, PSO & H∞) over a planar range–bearing log; prints one JSON line.
+    Slam(slam::SlamArgs),
 }
 
 /// An error and the exit code it maps to.
@@ -94,6 +97,7 @@ fn main() -> ExitCode {
         Command::Run(args) => run::run(args),
         Command::Info(args) => info::info(args),
         Command::Sim(command) => sim::sim(command),
+        Command::Slam(args) => slam::slam(args),
         Command::Stages => {
             stages();
             Ok(())

@@ -16,6 +16,32 @@ use crate::CliError;
 pub(crate) enum SimCommand {
     /// Straight edges sweeping the sensor plus background-activity noise, as ECD text.
     Edges(EdgesArgs),
+    /// A planar range–bearing SLAM log (paper 003's settings), as JSON for `evstream slam`.
+    Planar(PlanarArgs),
+}
+
+/// Options of `sim planar`.
+#[derive(Debug, clap::Args)]
+pub(crate) struct PlanarArgs {
+    /// Paper 003 setting: 50x50 (Table 1), 100x100 (Table 2), 30x60-300m or 100x100-500m
+    /// (Table 3).
+    #[arg(long, default_value = "50x50", value_parser = ["50x50", "100x100", "30x60-300m", "100x100-500m"])]
+    world: String,
+    /// Use the consistency test's noise (paper 003 Fig. 3: σ_v 0.1 m/s, σ_γ 3°, σ_r 0.05 m, σ_θ 1°).
+    #[arg(long)]
+    consistency_noise: bool,
+    /// Override the distance driven, m.
+    #[arg(long, value_name = "M")]
+    path_length: Option<f64>,
+    /// Override the number of landmarks.
+    #[arg(long, value_name = "N")]
+    landmarks: Option<usize>,
+    /// Random seed (landmark layout and noise).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output file (JSON).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
 }
 
 /// Options of `sim edges`.
@@ -38,8 +64,42 @@ pub(crate) struct EdgesArgs {
     out: PathBuf,
 }
 
+fn planar(a: PlanarArgs) -> Result<(), CliError> {
+    use evstream::sim::planar::Scenario;
+    let mut scenario = match a.world.as_str() {
+        "100x100" => Scenario::paper_100x100(),
+        "30x60-300m" => Scenario::table3_30x60(),
+        "100x100-500m" => Scenario::table3_100x100(),
+        _ => Scenario::paper_50x50(),
+    };
+    if a.consistency_noise {
+        scenario = scenario.with_consistency_noise();
+    }
+    if let Some(l) = a.path_length {
+        scenario.path_length = l;
+    }
+    if let Some(n) = a.landmarks {
+        scenario.landmarks = n;
+    }
+    let log = scenario
+        .generate(a.seed)
+        .map_err(|e| CliError::usage(e.to_string()))?;
+    std::fs::write(&a.out, log.to_json()).map_err(|e| CliError::output(&a.out, e))?;
+    let observations: usize = log.steps.iter().map(|s| s.z.len()).sum();
+    eprintln!(
+        "{}: {} steps of {} s, {} landmarks, {} observations",
+        a.out.display(),
+        log.steps.len(),
+        log.dt,
+        log.landmarks.len(),
+        observations
+    );
+    Ok(())
+}
+
 pub(crate) fn sim(command: SimCommand) -> Result<(), CliError> {
     match command {
+        SimCommand::Planar(a) => planar(a),
         SimCommand::Edges(a) => {
             if a.duration_ms <= 0 || !(a.noise_hz >= 0.0 && a.noise_hz.is_finite()) {
                 return Err(CliError::usage(

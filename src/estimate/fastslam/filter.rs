@@ -1,0 +1,548 @@
+//! The FastSLAM particle filter: predict with the controls, update with the observations,
+//! resample when degenerate.
+
+use alloc::vec::Vec;
+
+use nalgebra::{Matrix2, Matrix3, Vector3};
+
+use super::hinf::{HInfOutcome, hinf_update};
+use super::landmark::{Landmark, ekf_update};
+use super::linalg::{LogGaussSum, chol2, inv2_spd, psd_factor3, sym3};
+use super::map::LandmarkMap;
+use super::model::{Observation, innovation, predict_observation, wrap_angle};
+use super::params::{FastSlamParams, LandmarkUpdate, Proposal};
+use super::pso::{PsoScratch, pso_ga_sampling};
+use super::resample::{effective_sample_size, normalise_log_weights, systematic};
+use crate::params::ParamError;
+use crate::rng::SeededRng;
+
+/// One hypothesis: a robot pose and the map built along its trajectory.
+#[derive(Clone, Debug)]
+pub struct Particle {
+    /// `[x, y, θ]`.
+    pub pose: Vector3<f64>,
+    /// FastSLAM 2.0: covariance of the pose predicted since the proposal was last drawn (the
+    /// particle's pose is the mean of that prediction). Zero for FastSLAM 1.0.
+    pub pose_cov: Matrix3<f64>,
+    /// Unnormalised log-weight.
+    pub log_weight: f64,
+    /// The landmarks, shared copy-on-write with the particles it was resampled with.
+    pub map: LandmarkMap,
+}
+
+/// The filter's pose estimate: weighted mean (circular mean of the heading) and the mixture
+/// covariance `Σ_i w_i (P_i + d_i d_iᵀ)`, `d_i` the particle's deviation from the mean.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseEstimate {
+    /// `[x, y, θ]`.
+    pub mean: Vector3<f64>,
+    /// 3×3 covariance.
+    pub cov: Matrix3<f64>,
+}
+
+/// Counters of what the filter did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FastSlamStats {
+    /// Control steps ([`FastSlam::predict`]).
+    pub predictions: u64,
+    /// Updates with at least one observation.
+    pub updates: u64,
+    /// Observations processed (per update, not per particle).
+    pub observations: u64,
+    /// Landmarks first seen (per update, not per particle).
+    pub new_landmarks: u64,
+    /// Resamplings.
+    pub resamplings: u64,
+    /// H∞ landmark updates applied, summed over particles.
+    pub hinf_updates: u64,
+    /// H∞ updates where `J` was not positive definite and the `θ = 0` update was used instead.
+    pub hinf_fallbacks: u64,
+    /// PSO/GA passes (paper 003 §4.1), summed over updates.
+    pub pso_iterations: u64,
+    /// Particles replaced by a GA new particle.
+    pub pso_replacements: u64,
+    /// Per-particle observations skipped as degenerate (landmark on the robot, or a numerically
+    /// unusable innovation covariance).
+    pub degenerate: u64,
+}
+
+/// A Rao-Blackwellised particle filter for landmark SLAM — FastSLAM 1.0 and 2.0, with EKF or
+/// H∞ landmark filters and optional PSO/GA sampling; see the [module docs](super).
+#[derive(Clone, Debug)]
+pub struct FastSlam {
+    params: FastSlamParams,
+    control_factor: Matrix2<f64>,
+    theta: f64,
+    weighting: Matrix2<f64>,
+    margin: f64,
+    particles: Vec<Particle>,
+    rng: SeededRng,
+    stats: FastSlamStats,
+    scratch: Scratch,
+}
+
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    log_w: Vec<f64>,
+    prior_log_w: Vec<f64>,
+    weights: Vec<f64>,
+    indices: Vec<usize>,
+    spare: Vec<Particle>,
+    poses: Vec<Vector3<f64>>,
+    pso: PsoScratch,
+}
+
+impl FastSlam {
+    /// A filter with every particle at `initial_pose` (known exactly, as in the simulations),
+    /// randomness from `seed`.
+    pub fn new(
+        params: FastSlamParams,
+        initial_pose: Vector3<f64>,
+        seed: u64,
+    ) -> Result<Self, ParamError> {
+        params.validate()?;
+        let control_factor = chol2(&params.control_cov)
+            .ok_or_else(|| ParamError::new("fastslam", "control_cov", "", "positive definite"))?;
+        let (theta, weighting, margin) = match params.landmark_update {
+            LandmarkUpdate::HInf(h) => (h.theta(), h.weighting, h.margin),
+            LandmarkUpdate::Ekf => (0.0, Matrix2::zeros(), 0.0),
+        };
+        let particle = Particle {
+            pose: Vector3::new(
+                initial_pose[0],
+                initial_pose[1],
+                wrap_angle(initial_pose[2]),
+            ),
+            pose_cov: Matrix3::zeros(),
+            log_weight: 0.0,
+            map: LandmarkMap::new(),
+        };
+        Ok(FastSlam {
+            particles: alloc::vec![particle; params.particles],
+            params,
+            control_factor,
+            theta,
+            weighting,
+            margin,
+            rng: SeededRng::new(seed),
+            stats: FastSlamStats::default(),
+            scratch: Scratch::default(),
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &FastSlamParams {
+        &self.params
+    }
+
+    /// The particles.
+    pub fn particles(&self) -> &[Particle] {
+        &self.particles
+    }
+
+    /// What the filter did so far.
+    pub fn stats(&self) -> &FastSlamStats {
+        &self.stats
+    }
+
+    /// One control step then, if there are any, the observations made at its end.
+    pub fn step(&mut self, u: &nalgebra::Vector2<f64>, dt: f64, observations: &[Observation]) {
+        self.predict(u, dt);
+        self.update(observations);
+    }
+
+    /// Moves every particle by the control `u` applied for `dt` seconds.
+    ///
+    /// FastSLAM 1.0 samples the motion model: each particle's control gets its own noise
+    /// `~ N(0, control_cov)`. FastSLAM 2.0 propagates each particle's mean and accumulates the
+    /// covariance `P ← F_x P F_xᵀ + F_u Σ_u F_uᵀ`; the pose is drawn at the next update, from
+    /// the proposal that also conditions on the observations (so controls faster than
+    /// observations, as in paper 003's 50 Hz / 10 Hz setting, are handled exactly).
+    pub fn predict(&mut self, u: &nalgebra::Vector2<f64>, dt: f64) {
+        self.stats.predictions += 1;
+        let model = self.params.motion;
+        match self.params.proposal {
+            Proposal::MotionModel => {
+                for p in &mut self.particles {
+                    let n = nalgebra::Vector2::new(self.rng.normal(), self.rng.normal());
+                    let noisy = u + self.control_factor * n;
+                    p.pose = model.predict(&p.pose, &noisy, dt);
+                }
+            }
+            Proposal::Observation => {
+                let cu = self.params.control_cov;
+                for p in &mut self.particles {
+                    let (fx, fu) = model.jacobians(&p.pose, u, dt);
+                    p.pose_cov =
+                        sym3(&(fx * p.pose_cov * fx.transpose() + fu * cu * fu.transpose()));
+                    p.pose = model.predict(&p.pose, u, dt);
+                }
+            }
+        }
+    }
+
+    /// Incorporates the observations made at the current pose, then resamples if the set
+    /// has degenerated: [`incorporate`](Self::incorporate) then
+    /// [`resample_if_degenerate`](Self::resample_if_degenerate).
+    pub fn update(&mut self, observations: &[Observation]) {
+        if self.incorporate(observations) {
+            self.resample_if_degenerate();
+        }
+    }
+
+    /// Incorporates the observations made at the current pose (nothing happens for none):
+    /// draws poses (FastSLAM 2.0), weights the particles, runs PSO/GA sampling if configured,
+    /// and updates or creates the observed landmarks in every particle's map. Does not
+    /// resample, so that [`estimate`](Self::estimate) can use the weighted set. Returns whether
+    /// there was anything to incorporate.
+    pub fn incorporate(&mut self, observations: &[Observation]) -> bool {
+        if observations.is_empty() {
+            return false;
+        }
+        self.stats.updates += 1;
+        self.stats.observations += observations.len() as u64;
+        self.stats.new_landmarks += observations
+            .iter()
+            .filter(|o| self.particles[0].map.get(o.id).is_none())
+            .count() as u64;
+        let r = self.params.obs_cov;
+        match self.params.proposal {
+            Proposal::MotionModel => {
+                let hinf = self.hinf();
+                for p in &mut self.particles {
+                    let mut lw = LogGaussSum::new();
+                    for obs in observations {
+                        map_observation(
+                            &mut p.map,
+                            &p.pose,
+                            obs,
+                            &r,
+                            hinf,
+                            Some(&mut lw),
+                            &mut self.stats,
+                        );
+                    }
+                    p.log_weight += lw.total();
+                }
+            }
+            Proposal::Observation => self.update_fastslam2(observations),
+        }
+        self.normalise_weights();
+        true
+    }
+
+    fn update_fastslam2(&mut self, observations: &[Observation]) {
+        let r = self.params.obs_cov;
+        let hinf = self.hinf();
+        let any_known = observations
+            .iter()
+            .any(|o| self.particles.iter().any(|p| p.map.get(o.id).is_some()));
+        let pso = self.params.pso.filter(|_| any_known);
+        // Draw every pose from its proposal, with FastSLAM 2.0's weight — unless PSO/GA
+        // sampling follows, which weights by Eq. (10) instead.
+        for p in &mut self.particles {
+            let (pose, lw) = sample_proposal(p, observations, &r, &mut self.rng, &mut self.stats);
+            p.pose = pose;
+            p.pose_cov = Matrix3::zeros();
+            if pso.is_none() {
+                p.log_weight += lw;
+            }
+        }
+        if let Some(pso) = pso {
+            let s = &mut self.scratch;
+            s.poses.clear();
+            s.poses.extend(self.particles.iter().map(|p| p.pose));
+            s.log_w.clear();
+            s.log_w.resize(self.particles.len(), 0.0);
+            s.prior_log_w.clear();
+            s.prior_log_w
+                .extend(self.particles.iter().map(|p| p.log_weight));
+            let particles = &self.particles;
+            let mut degenerate = 0;
+            let outcome = pso_ga_sampling(
+                &mut s.poses,
+                &mut s.log_w,
+                &s.prior_log_w,
+                |i, pose| {
+                    let (l, bad) =
+                        observations_log_likelihood(pose, &particles[i].map, observations, &r);
+                    degenerate += bad;
+                    l
+                },
+                &pso,
+                &mut self.rng,
+                &mut s.pso,
+            );
+            self.stats.degenerate += degenerate;
+            self.stats.pso_iterations += u64::from(outcome.iterations);
+            self.stats.pso_replacements += u64::from(outcome.replacements);
+            for (p, (pose, lw)) in self.particles.iter_mut().zip(s.poses.iter().zip(&s.log_w)) {
+                p.pose = *pose;
+                p.log_weight = *lw;
+            }
+        }
+        for p in &mut self.particles {
+            for obs in observations {
+                // FastSLAM 2.0 weighted the particle already (proposal or Eq. 10).
+                map_observation(&mut p.map, &p.pose, obs, &r, hinf, None, &mut self.stats);
+            }
+        }
+    }
+
+    /// The H∞ update's `(θ, S̄, ρ)`, `None` for the EKF.
+    fn hinf(&self) -> Option<(f64, Matrix2<f64>, f64)> {
+        matches!(self.params.landmark_update, LandmarkUpdate::HInf(_)).then_some((
+            self.theta,
+            self.weighting,
+            self.margin,
+        ))
+    }
+
+    /// Shifts the log-weights so that the largest is 0 (they never overflow over long runs).
+    fn normalise_weights(&mut self) {
+        let max = self
+            .particles
+            .iter()
+            .map(|p| p.log_weight)
+            .filter(|l| l.is_finite())
+            .fold(f64::NEG_INFINITY, f64::max);
+        if max.is_finite() {
+            for p in &mut self.particles {
+                p.log_weight = if p.log_weight.is_finite() {
+                    p.log_weight - max
+                } else {
+                    f64::NEG_INFINITY
+                };
+            }
+        } else {
+            for p in &mut self.particles {
+                p.log_weight = 0.0;
+            }
+        }
+    }
+
+    /// The effective sample size of the current weights, `1 / Σ w_i²`.
+    pub fn effective_sample_size(&self) -> f64 {
+        effective_sample_size(&self.weights())
+    }
+
+    /// Resamples (systematic) if `N_eff < resample_threshold · N`; returns whether it did.
+    /// Resampled particles share their maps with the particle they copy.
+    pub fn resample_if_degenerate(&mut self) -> bool {
+        let n = self.particles.len();
+        let s = &mut self.scratch;
+        s.log_w.clear();
+        s.log_w.extend(self.particles.iter().map(|p| p.log_weight));
+        normalise_log_weights(&s.log_w, &mut s.weights);
+        if effective_sample_size(&s.weights) >= self.params.resample_threshold * n as f64 {
+            return false;
+        }
+        self.stats.resamplings += 1;
+        systematic(&s.weights, n, &mut self.rng, &mut s.indices);
+        s.spare.clear();
+        s.spare
+            .extend(s.indices.iter().map(|&i| self.particles[i].clone()));
+        core::mem::swap(&mut self.particles, &mut s.spare);
+        for p in &mut self.particles {
+            p.log_weight = 0.0;
+        }
+        s.spare.clear();
+        true
+    }
+
+    /// Normalised particle weights.
+    pub fn weights(&self) -> Vec<f64> {
+        let lw: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
+        let mut w = Vec::with_capacity(lw.len());
+        normalise_log_weights(&lw, &mut w);
+        w
+    }
+
+    /// The index of the particle with the largest weight.
+    pub fn best_particle(&self) -> usize {
+        (0..self.particles.len())
+            .max_by(|&a, &b| {
+                self.particles[a]
+                    .log_weight
+                    .total_cmp(&self.particles[b].log_weight)
+            })
+            .unwrap_or(0)
+    }
+
+    /// The pose estimate of the particle set (no allocation).
+    pub fn estimate(&self) -> PoseEstimate {
+        let max = self
+            .particles
+            .iter()
+            .map(|p| p.log_weight)
+            .filter(|l| l.is_finite())
+            .fold(f64::NEG_INFINITY, f64::max);
+        let weight = |p: &Particle| {
+            if max.is_finite() && p.log_weight.is_finite() {
+                libm::exp(p.log_weight - max)
+            } else if max.is_finite() {
+                0.0
+            } else {
+                1.0
+            }
+        };
+        let (mut total, mut x, mut y, mut s, mut c) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for p in &self.particles {
+            let wi = weight(p);
+            total += wi;
+            x += wi * p.pose[0];
+            y += wi * p.pose[1];
+            let (si, ci) = libm::sincos(p.pose[2]);
+            s += wi * si;
+            c += wi * ci;
+        }
+        let mean = Vector3::new(x / total, y / total, libm::atan2(s, c));
+        let mut cov = Matrix3::zeros();
+        for p in &self.particles {
+            let d = Vector3::new(
+                p.pose[0] - mean[0],
+                p.pose[1] - mean[1],
+                wrap_angle(p.pose[2] - mean[2]),
+            );
+            cov += (p.pose_cov + d * d.transpose()) * (weight(p) / total);
+        }
+        PoseEstimate {
+            mean,
+            cov: sym3(&cov),
+        }
+    }
+}
+
+/// `ln p(z | s, m)`: the likelihood of the observations of mapped landmarks at pose `s` given
+/// the map, `Σ_j ln N(z_j; g(s, μ_j), G_θ Σ_j G_θᵀ + R)` (paper 003's Eq. 10), and the number of
+/// observations skipped as degenerate.
+fn observations_log_likelihood(
+    pose: &Vector3<f64>,
+    map: &LandmarkMap,
+    observations: &[Observation],
+    r: &Matrix2<f64>,
+) -> (f64, u64) {
+    let mut sum = LogGaussSum::new();
+    let mut degenerate = 0;
+    for obs in observations {
+        let Some(lm) = map.get(obs.id) else {
+            continue;
+        };
+        let ok = predict_observation(pose, &lm.mean).is_some_and(|pred| {
+            let q = pred.g_m * lm.cov * pred.g_m.transpose() + r;
+            sum.add(&innovation(&obs.z(), &pred.z), &q)
+        });
+        if !ok {
+            degenerate += 1;
+        }
+    }
+    (sum.total(), degenerate)
+}
+
+/// FastSLAM 2.0's proposal for one particle (Montemerlo et al. 2003; Probabilistic Robotics
+/// Table 13.3), taking the observations of mapped landmarks one after the other: with the
+/// predicted pose `μ` and its covariance `Σ`, for each observation
+/// `ẑ = g(μ, μ_θ)`, `Q = G_θ Σ_θ G_θᵀ + R`, `L = G_s Σ G_sᵀ + Q`, the weight factor
+/// `N(z − ẑ; 0, L)` (FastSLAM 2.0's importance weight, the observation's likelihood with the
+/// pose marginalised), and the Kalman update `K = Σ G_sᵀ L⁻¹`, `μ ← μ + K (z − ẑ)`,
+/// `Σ ← Σ − K L Kᵀ` (the pose covariance `(Σ⁻¹ + G_sᵀ Q⁻¹ G_s)⁻¹` of Montemerlo's
+/// information form, without inverting `Σ`, which is singular after one unicycle step). Returns the pose drawn from `N(μ, Σ)` and the
+/// log-weight factor. With no mapped landmark observed, the draw is from the motion
+/// prediction and the factor is 0.
+fn sample_proposal(
+    p: &Particle,
+    observations: &[Observation],
+    r: &Matrix2<f64>,
+    rng: &mut SeededRng,
+    stats: &mut FastSlamStats,
+) -> (Vector3<f64>, f64) {
+    let mut mu = p.pose;
+    let mut sigma = p.pose_cov;
+    let mut lw = LogGaussSum::new();
+    for obs in observations {
+        let Some(lm) = p.map.get(obs.id) else {
+            continue;
+        };
+        let Some(pred) = predict_observation(&mu, &lm.mean) else {
+            stats.degenerate += 1;
+            continue;
+        };
+        let q = pred.g_m * lm.cov * pred.g_m.transpose() + r;
+        let l = pred.g_s * sigma * pred.g_s.transpose() + q;
+        let v = innovation(&obs.z(), &pred.z);
+        let Some(l_inv) = inv2_spd(&l) else {
+            stats.degenerate += 1;
+            continue;
+        };
+        let sgt = sigma * pred.g_s.transpose();
+        let k = sgt * l_inv;
+        let mut mu_next = mu + k * v;
+        mu_next[2] = wrap_angle(mu_next[2]);
+        // Σ − K L Kᵀ = Σ − Σ G_sᵀ L⁻¹ G_s Σ: symmetric by construction.
+        let sigma_next = sym3(&(sigma - k * sgt.transpose()));
+        if !(mu_next.iter().all(|x| x.is_finite()) && sigma_next.iter().all(|x| x.is_finite())) {
+            stats.degenerate += 1;
+            continue;
+        }
+        lw.add(&v, &l);
+        mu = mu_next;
+        sigma = sigma_next;
+    }
+    let a = psd_factor3(&sigma);
+    let n = Vector3::new(rng.normal(), rng.normal(), rng.normal());
+    let mut pose = mu + a * n;
+    pose[2] = wrap_angle(pose[2]);
+    (pose, lw.total())
+}
+
+/// Updates the observed landmark in `map` from `pose` (EKF, or H∞ with `hinf = (θ, S̄, ρ)`),
+/// or creates it on its first observation. With `weight`, adds the observation's
+/// log-likelihood before the update, `ln N(z; g(s, μ), G_θ Σ G_θᵀ + R)` — FastSLAM 1.0's weight
+/// factor (nothing for a new or degenerate landmark).
+fn map_observation(
+    map: &mut LandmarkMap,
+    pose: &Vector3<f64>,
+    obs: &Observation,
+    r: &Matrix2<f64>,
+    hinf: Option<(f64, Matrix2<f64>, f64)>,
+    weight: Option<&mut LogGaussSum>,
+    stats: &mut FastSlamStats,
+) {
+    match map.get_mut(obs.id) {
+        Some(lm) => {
+            let Some(pred) = predict_observation(pose, &lm.mean) else {
+                stats.degenerate += 1;
+                return;
+            };
+            let v = innovation(&obs.z(), &pred.z);
+            if let Some(w) = weight {
+                let q = pred.g_m * lm.cov * pred.g_m.transpose() + r;
+                if !w.add(&v, &q) {
+                    stats.degenerate += 1;
+                    return;
+                }
+            }
+            let updated = if let Some((theta, weighting, margin)) = hinf {
+                hinf_update(lm, &pred.g_m, &v, r, theta, &weighting, margin).map(|(l, outcome)| {
+                    stats.hinf_updates += 1;
+                    if outcome == HInfOutcome::Fallback {
+                        stats.hinf_fallbacks += 1;
+                    }
+                    l
+                })
+            } else {
+                ekf_update(lm, &pred.g_m, &v, r)
+            };
+            match updated {
+                Some(l) => *lm = l,
+                None => stats.degenerate += 1,
+            }
+        }
+        None => match Landmark::initialise(pose, obs, r) {
+            Some(l) => {
+                map.insert(obs.id, l);
+            }
+            None => stats.degenerate += 1,
+        },
+    }
+}
