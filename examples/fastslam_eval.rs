@@ -15,6 +15,9 @@
 //!   the per-step mean NEES is written to `DIR/nees_*.csv`.
 //! - `table3` — particles needed to match FastSLAM 2.0's accuracy (paper 003 Table 3).
 //! - `gamma` — the H∞ attenuation level `γ`: RMSE, NEES and fallbacks against `γ`.
+//! - `hard` — not a paper setting: the 50 × 50 m world with a 15 m sensor range and 4× / 3× the
+//!   control noise, where the particle count matters; RMSE against particle count and the
+//!   particles needed to match FastSLAM 2.0 with 35.
 //!
 //! Every run of scenario seed `s` uses filter seed `s`; all algorithms see the same logs.
 
@@ -58,7 +61,8 @@ fn par_map<T: Sync, R: Send>(items: &[T], threads: usize, f: impl Fn(&T) -> R + 
 struct Outcome {
     rmse: f64,
     yaw_rmse_deg: f64,
-    /// NEES per state (NaN where undefined).
+    /// NEES per state; +∞ where the covariance is singular (a collapsed particle set claims
+    /// certainty it does not have), NaN at the known initial state.
     nees: Vec<f64>,
     hinf_updates: u64,
     hinf_fallbacks: u64,
@@ -79,7 +83,12 @@ fn run(log: &PlanarLog, algo: Algorithm, n: usize, seed: u64, gamma: Option<f64>
         nees: r
             .nees(log)
             .into_iter()
-            .map(|v| v.unwrap_or(f64::NAN))
+            .enumerate()
+            .map(|(k, v)| match (k, v) {
+                (0, _) => f64::NAN,
+                (_, Some(v)) => v,
+                (_, None) => f64::INFINITY,
+            })
             .collect(),
         hinf_updates: s.hinf_updates,
         hinf_fallbacks: s.hinf_fallbacks,
@@ -175,9 +184,9 @@ fn particles(cfg: &Config) -> String {
         md.push_str("| particles | fs1 | fs2 | hinf | pso-hinf |\n|---|---|---|---|---|\n");
         for (c, n) in counts.iter().enumerate() {
             write!(md, "| {n} |").unwrap();
-            for a in 0..Algorithm::ALL.len() {
-                let r: Vec<f64> = res[a][c].iter().map(|o| o.rmse).collect();
-                let y: Vec<f64> = res[a][c].iter().map(|o| o.yaw_rmse_deg).collect();
+            for per_algo in &res {
+                let r: Vec<f64> = per_algo[c].iter().map(|o| o.rmse).collect();
+                let y: Vec<f64> = per_algo[c].iter().map(|o| o.yaw_rmse_deg).collect();
                 write!(md, " {:.3} ± {:.3} ({:.2}°) |", mean(&r), sem(&r), mean(&y)).unwrap();
             }
             md.push('\n');
@@ -270,11 +279,13 @@ fn nees(cfg: &Config) -> String {
          run; σ_v = 0.1 m/s, σ_γ = 3°, σ_r = 0.05 m, σ_θ = 1°, control 50 Hz, observations 10 Hz. \
          95% bounds of the mean NEES of a 3-DoF pose over {runs} runs: [{:.2}, {:.2}]. The \
          columns give, over the observation steps, the share of steps whose mean NEES lies \
-         within / above / below the bounds, and the median of the per-step mean NEES.\n",
+         within / above / below the bounds, the median of the per-step mean NEES (a run whose \
+         particle set has collapsed to a singular covariance counts as infinite NEES), and the \
+         share of (run, step) pairs with such a collapse.\n",
         bounds.lower, bounds.upper
     )
     .unwrap();
-    md.push_str("| world | particles | algorithm | within | above | below | median NEES | RMSE, m |\n|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| world | particles | algorithm | within | above | below | median NEES | collapsed | RMSE, m |\n|---|---|---|---|---|---|---|---|---|\n");
     for (name, scenario, n) in [
         (
             "30 × 60 m, 300 m",
@@ -322,14 +333,20 @@ fn nees(cfg: &Config) -> String {
             sorted.sort_by(f64::total_cmp);
             let total = mean_nees.len() as f64;
             let rmse: Vec<f64> = outs.iter().map(|o| o.rmse).collect();
+            let collapsed = outs
+                .iter()
+                .flat_map(|o| obs_steps.iter().map(move |&k| o.nees[k]))
+                .filter(|v| v.is_infinite())
+                .count();
             writeln!(
                 md,
-                "| {name} | {n} | {} | {:.0}% | {:.0}% | {:.0}% | {:.3} | {:.3} |",
+                "| {name} | {n} | {} | {:.0}% | {:.0}% | {:.0}% | {:.3e} | {:.1}% | {:.3} |",
                 algo.name(),
                 100.0 * within as f64 / total,
                 100.0 * above as f64 / total,
                 100.0 * below as f64 / total,
                 sorted[sorted.len() / 2],
+                100.0 * collapsed as f64 / (total * outs.len() as f64),
                 mean(&rmse)
             )
             .unwrap();
@@ -360,70 +377,119 @@ fn nees(cfg: &Config) -> String {
     md
 }
 
+/// Mean RMSE against particle count for every algorithm, and the smallest count at which each
+/// matches FastSLAM 2.0 with `paper_n` particles.
+fn needed(
+    cfg: &Config,
+    md: &mut String,
+    name: &str,
+    scenario: &Scenario,
+    paper_n: usize,
+    claim: &str,
+) {
+    let counts = [2, 3, 4, 5, 7, 10, 15, 20, 25, 35, 50];
+    let t0 = Instant::now();
+    let logs = logs(scenario, cfg.seeds, cfg.threads);
+    let dr: Vec<f64> = logs.iter().map(dead_reckoning_rmse).collect();
+    let res = sweep(&logs, &Algorithm::ALL, &counts, cfg.threads);
+    let rmse = |a: usize, c: usize| -> Vec<f64> { res[a][c].iter().map(|o| o.rmse).collect() };
+    let fs2 = 1;
+    let target = mean(&rmse(
+        fs2,
+        counts.iter().position(|&n| n == paper_n).unwrap(),
+    ));
+    writeln!(
+        md,
+        "\n{name} (paper: {claim}). Dead reckoning {:.3} ± {:.3} m. Target: fs2 with {paper_n} \
+         particles, {target:.3} m.\n",
+        mean(&dr),
+        sem(&dr)
+    )
+    .unwrap();
+    md.push_str("| particles |");
+    for a in Algorithm::ALL {
+        write!(md, " {} |", a.name()).unwrap();
+    }
+    md.push_str("\n|---|---|---|---|---|\n");
+    for (c, n) in counts.iter().enumerate() {
+        write!(md, "| {n} |").unwrap();
+        for a in 0..4 {
+            let r = rmse(a, c);
+            write!(md, " {:.3} ± {:.3} |", mean(&r), sem(&r)).unwrap();
+        }
+        md.push('\n');
+    }
+    md.push_str("| **needed** |");
+    for a in 0..4 {
+        match (0..counts.len()).find(|&c| mean(&rmse(a, c)) <= target) {
+            Some(c) => write!(md, " **{}** |", counts[c]).unwrap(),
+            None => md.push_str(" **> 50** |"),
+        }
+    }
+    md.push('\n');
+    eprintln!("needed/{name}: {:.0} s", t0.elapsed().as_secs_f64());
+}
+
 fn table3(cfg: &Config) -> String {
     let mut md = String::new();
-    let counts = [2, 3, 5, 7, 10, 15, 20, 25, 35, 50];
     writeln!(
         md,
         "\n#### Particles needed to match FastSLAM 2.0 (paper 003 Table 3)\n\nFor each world, the \
          target is FastSLAM 2.0's mean RMSE with the paper's particle count (35 or 50); the \
          table gives, per algorithm, the mean RMSE (± s.e., {} seeds) against the particle \
-         count and the smallest count whose mean RMSE is at or below the target.\n",
+         count and the smallest count whose mean RMSE is at or below the target.",
         cfg.seeds
     )
     .unwrap();
-    for (name, scenario, paper_n, paper_claim) in [
-        (
-            "30 × 60 m, 300 m",
-            Scenario::table3_30x60(),
-            35,
-            "proposed 5 vs FastSLAM 2.0 35",
-        ),
-        (
-            "100 × 100 m, 500 m",
-            Scenario::table3_100x100(),
-            50,
-            "proposed 10 vs FastSLAM 2.0 50",
-        ),
-    ] {
-        let t0 = Instant::now();
-        let logs = logs(&scenario, cfg.seeds, cfg.threads);
-        let res = sweep(&logs, &Algorithm::ALL, &counts, cfg.threads);
-        let rmse = |a: usize, c: usize| -> Vec<f64> { res[a][c].iter().map(|o| o.rmse).collect() };
-        let fs2 = 1;
-        let target = mean(&rmse(
-            fs2,
-            counts.iter().position(|&n| n == paper_n).unwrap(),
-        ));
-        writeln!(
-            md,
-            "\n{name} (paper: {paper_claim}). Target: fs2 with {paper_n} particles, {target:.3} m.\n"
-        )
-        .unwrap();
-        md.push_str("| particles |");
-        for a in Algorithm::ALL {
-            write!(md, " {} |", a.name()).unwrap();
-        }
-        md.push_str("\n|---|---|---|---|---|\n");
-        for (c, n) in counts.iter().enumerate() {
-            write!(md, "| {n} |").unwrap();
-            for a in 0..4 {
-                let r = rmse(a, c);
-                write!(md, " {:.3} ± {:.3} |", mean(&r), sem(&r)).unwrap();
-            }
-            md.push('\n');
-        }
-        md.push_str("| **needed** |");
-        for a in 0..4 {
-            let needed = (0..counts.len()).find(|&c| mean(&rmse(a, c)) <= target);
-            match needed {
-                Some(c) => write!(md, " **{}** |", counts[c]).unwrap(),
-                None => md.push_str(" **> 50** |"),
-            }
-        }
-        md.push('\n');
-        eprintln!("table3/{name}: {:.0} s", t0.elapsed().as_secs_f64());
+    needed(
+        cfg,
+        &mut md,
+        "30 × 60 m, 300 m",
+        &Scenario::table3_30x60(),
+        35,
+        "proposed 5 vs FastSLAM 2.0 35",
+    );
+    needed(
+        cfg,
+        &mut md,
+        "100 × 100 m, 500 m",
+        &Scenario::table3_100x100(),
+        50,
+        "proposed 10 vs FastSLAM 2.0 50",
+    );
+    md
+}
+
+/// Not one of paper 003's settings: its 50 × 50 m world with a 15 m sensor range (about 8
+/// landmarks in view instead of 20) and 4× / 3× its control noise (σ_v = 0.2 m/s, σ_γ = 6°),
+/// a regime where the number of particles matters.
+fn hard_scenario() -> Scenario {
+    Scenario {
+        max_range: 15.0,
+        sigma_v: 0.2,
+        sigma_steer: 6f64.to_radians(),
+        ..Scenario::paper_50x50()
     }
+}
+
+fn hard(cfg: &Config) -> String {
+    let mut md = String::new();
+    writeln!(
+        md,
+        "\n#### A harder regime (not a paper setting): 50 × 50 m, 60 landmarks, 15 m range, \
+         σ_v = 0.2 m/s, σ_γ = 6°\n\nMean RMSE (± s.e., {} seeds) against the particle count and \
+         the smallest count matching FastSLAM 2.0 with 35 particles.",
+        cfg.seeds
+    )
+    .unwrap();
+    needed(
+        cfg,
+        &mut md,
+        "50 × 50 m, 120 m, 15 m range",
+        &hard_scenario(),
+        35,
+        "not tested by the paper",
+    );
     md
 }
 
@@ -447,7 +513,7 @@ fn gamma(cfg: &Config) -> String {
         let r: Vec<f64> = outs.iter().map(|o| o.rmse).collect();
         let mut nees: Vec<f64> = outs
             .iter()
-            .flat_map(|o| o.nees.iter().copied().filter(|x| x.is_finite()))
+            .flat_map(|o| o.nees.iter().copied().filter(|x| !x.is_nan()))
             .collect();
         nees.sort_by(f64::total_cmp);
         let fb: u64 = outs.iter().map(|o| o.hinf_fallbacks).sum();
@@ -530,7 +596,7 @@ fn main() {
                     .expect("--threads T")
             }
             "--out" => cfg.out = args.next().expect("--out DIR").into(),
-            "particles" | "shared" | "nees" | "table3" | "gamma" => experiments.push(a),
+            "particles" | "shared" | "nees" | "table3" | "gamma" | "hard" => experiments.push(a),
             other => panic!("unknown argument {other}"),
         }
     }
@@ -546,6 +612,7 @@ fn main() {
             "shared" => shared(&cfg),
             "nees" => nees(&cfg),
             "table3" => table3(&cfg),
+            "hard" => hard(&cfg),
             _ => gamma(&cfg),
         };
         println!("{md}");

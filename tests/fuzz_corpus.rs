@@ -63,3 +63,10 @@ fn pipeline_spec_corpus() {
         fuzz::pipeline_spec(&input);
     }
 }
+
+#[test]
+fn planar_log_corpus() {
+    for input in with_mutations(corpus("planar_log"), 4) {
+        fuzz::planar_log(&input);
+    }
+}

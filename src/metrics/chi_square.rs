@@ -4,7 +4,7 @@
 
 /// `P(a, x)`, the regularised lower incomplete gamma function, for `a > 0`, `x ≥ 0`.
 pub fn regularized_gamma_p(a: f64, x: f64) -> f64 {
-    if !(a > 0.0) || x.is_nan() {
+    if a.is_nan() || a <= 0.0 || x.is_nan() {
         return f64::NAN;
     }
     if x <= 0.0 {

@@ -66,3 +66,14 @@ pub fn pipeline_spec(data: &[u8]) {
         let _ = Registry::standard().build(&spec, &ctx);
     }
 }
+
+/// Planar SLAM logs (JSON): reading never panics, and a log that reads writes back to text
+/// that reads to the identical log.
+pub fn planar_log(data: &[u8]) {
+    use crate::sim::planar::PlanarLog;
+    if let Ok(log) = PlanarLog::from_json(data) {
+        let text = log.to_json();
+        let again = PlanarLog::from_json(text.as_bytes()).expect("written log must read");
+        assert_eq!(again, log);
+    }
+}

@@ -36,6 +36,12 @@ pub(crate) struct PlanarArgs {
     /// Override the number of landmarks.
     #[arg(long, value_name = "N")]
     landmarks: Option<usize>,
+    /// Override the control period (default 0.02 s, 50 Hz).
+    #[arg(long, value_name = "S")]
+    dt: Option<f64>,
+    /// Override how many control steps pass between observations (default 5: 10 Hz).
+    #[arg(long, value_name = "K")]
+    observe_every: Option<usize>,
     /// Random seed (landmark layout and noise).
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -80,6 +86,12 @@ fn planar(a: PlanarArgs) -> Result<(), CliError> {
     }
     if let Some(n) = a.landmarks {
         scenario.landmarks = n;
+    }
+    if let Some(dt) = a.dt {
+        scenario.dt = dt;
+    }
+    if let Some(k) = a.observe_every {
+        scenario.observe_every = k;
     }
     let log = scenario
         .generate(a.seed)

@@ -546,3 +546,125 @@ fn map_observation(
         },
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix2x3, Vector2};
+
+    fn setup() -> (Particle, Observation, Matrix2<f64>, Landmark) {
+        let lm = Landmark {
+            mean: Vector2::new(6.0, 4.0),
+            cov: Matrix2::new(0.02, 0.005, 0.005, 0.03),
+        };
+        let mut map = LandmarkMap::new();
+        map.insert(3, lm);
+        let p = Particle {
+            pose: Vector3::new(1.0, 2.0, 0.3),
+            pose_cov: Matrix3::new(0.04, 0.01, 0.0, 0.01, 0.09, 0.005, 0.0, 0.005, 0.01),
+            log_weight: 0.0,
+            map,
+        };
+        // What a robot at a slightly different pose would measure.
+        let z = predict_observation(&Vector3::new(1.1, 1.9, 0.33), &lm.mean)
+            .unwrap()
+            .z;
+        let obs = Observation {
+            range: z[0] + 0.02,
+            bearing: z[1] - 0.01,
+            id: 3,
+        };
+        (p, obs, Matrix2::new(0.01, 0.0, 0.0, 0.0004), lm)
+    }
+
+    /// Gaussian log-density by nalgebra's general inverse and determinant.
+    fn ln_normal(v: &Vector2<f64>, s: &Matrix2<f64>) -> f64 {
+        let q = (v.transpose() * s.try_inverse().unwrap() * v)[0];
+        -0.5 * q - libm::log(core::f64::consts::TAU) - 0.5 * libm::log(s.determinant())
+    }
+
+    #[test]
+    fn fastslam2_weight_is_the_marginal_likelihood() {
+        let (p, obs, r, lm) = setup();
+        let pred = predict_observation(&p.pose, &lm.mean).unwrap();
+        let q = pred.g_m * lm.cov * pred.g_m.transpose() + r;
+        let l = pred.g_s * p.pose_cov * pred.g_s.transpose() + q;
+        let v = innovation(&obs.z(), &pred.z);
+        let mut rng = SeededRng::new(1);
+        let mut stats = FastSlamStats::default();
+        let (_, lw) = sample_proposal(&p, &[obs], &r, &mut rng, &mut stats);
+        assert!((lw - ln_normal(&v, &l)).abs() < 1e-10, "{lw}");
+        // Monte-Carlo: ∫ N(z; g(s, μ), Q) N(s; ŝ, Σ) ds, with the nonlinear g.
+        let a = psd_factor3(&p.pose_cov);
+        let n = 400_000;
+        let mut sum = 0.0;
+        for _ in 0..n {
+            let s = p.pose + a * Vector3::new(rng.normal(), rng.normal(), rng.normal());
+            let ps = predict_observation(&s, &lm.mean).unwrap();
+            let qs = ps.g_m * lm.cov * ps.g_m.transpose() + r;
+            sum += libm::exp(ln_normal(&innovation(&obs.z(), &ps.z), &qs));
+        }
+        let mc = libm::log(sum / n as f64);
+        assert!((lw - mc).abs() < 0.03, "linearised {lw}, Monte-Carlo {mc}");
+    }
+
+    #[test]
+    fn fastslam2_proposal_is_the_gaussian_posterior_of_the_pose() {
+        let (p, obs, r, lm) = setup();
+        // The posterior in information form, computed independently.
+        let pred = predict_observation(&p.pose, &lm.mean).unwrap();
+        let q = pred.g_m * lm.cov * pred.g_m.transpose() + r;
+        let gs: Matrix2x3<f64> = pred.g_s;
+        let q_inv = q.try_inverse().unwrap();
+        let post_cov = (p.pose_cov.try_inverse().unwrap() + gs.transpose() * q_inv * gs)
+            .try_inverse()
+            .unwrap();
+        let post_mean = p.pose + post_cov * gs.transpose() * q_inv * innovation(&obs.z(), &pred.z);
+        let mut rng = SeededRng::new(2);
+        let mut stats = FastSlamStats::default();
+        let n = 100_000;
+        let draws: Vec<Vector3<f64>> = (0..n)
+            .map(|_| sample_proposal(&p, &[obs], &r, &mut rng, &mut stats).0)
+            .collect();
+        let mean = draws.iter().sum::<Vector3<f64>>() / n as f64;
+        let cov = draws
+            .iter()
+            .map(|d| (d - mean) * (d - mean).transpose())
+            .sum::<Matrix3<f64>>()
+            / (n - 1) as f64;
+        for i in 0..3 {
+            let se = libm::sqrt(post_cov[(i, i)] / n as f64);
+            assert!(
+                (mean[i] - post_mean[i]).abs() < 5.0 * se,
+                "mean {i}: {mean} {post_mean}"
+            );
+            for j in 0..3 {
+                let scale = libm::sqrt(post_cov[(i, i)] * post_cov[(j, j)]);
+                assert!(
+                    (cov[(i, j)] - post_cov[(i, j)]).abs() < 0.03 * scale,
+                    "cov {i}{j}: {cov} {post_cov}"
+                );
+            }
+        }
+        // The proposal is tighter than the prediction.
+        assert!(post_cov.determinant() < p.pose_cov.determinant());
+        assert_eq!(stats, FastSlamStats::default());
+    }
+
+    #[test]
+    fn fastslam2_without_mapped_landmarks_draws_from_the_prediction() {
+        let (mut p, obs, r, _) = setup();
+        p.map = LandmarkMap::new();
+        let mut rng = SeededRng::new(3);
+        let mut stats = FastSlamStats::default();
+        let n = 50_000;
+        let mut m = Vector3::zeros();
+        for _ in 0..n {
+            let (s, lw) = sample_proposal(&p, &[obs], &r, &mut rng, &mut stats);
+            assert_eq!(lw, 0.0);
+            m += s;
+        }
+        m /= n as f64;
+        assert!((m - p.pose).norm() < 0.01, "{m}");
+    }
+}

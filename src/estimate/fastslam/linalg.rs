@@ -28,13 +28,13 @@ pub(crate) fn chol2(m: &Matrix2<f64>) -> Option<Matrix2<f64>> {
     let a = m[(0, 0)];
     let scale = a.abs().max(m[(1, 1)].abs());
     let tiny = 1e-14 * scale;
-    if !(a > tiny) {
+    if a.is_nan() || a <= tiny {
         return None;
     }
     let l00 = libm::sqrt(a);
     let l10 = m[(1, 0)] / l00;
     let d = m[(1, 1)] - l10 * l10;
-    if !(d > tiny) {
+    if d.is_nan() || d <= tiny {
         return None;
     }
     Some(Matrix2::new(l00, 0.0, l10, libm::sqrt(d)))

@@ -17,6 +17,9 @@ const BITS: u32 = 3;
 const WIDTH: usize = 1 << BITS;
 const MASK: u32 = (WIDTH as u32) - 1;
 
+// Nodes live behind `Arc`s, one allocation each; the few inner nodes carrying the leaf's size
+// cost less than an extra indirection on every lookup would.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 enum Node {
     Leaf([Option<Landmark>; WIDTH]),

@@ -149,7 +149,7 @@ pub fn predict_observation(pose: &Vector3<f64>, landmark: &Vector2<f64>) -> Opti
     let dx = landmark[0] - pose[0];
     let dy = landmark[1] - pose[1];
     let q = dx * dx + dy * dy;
-    if !(q > 1e-12) {
+    if q.is_nan() || q <= 1e-12 {
         return None;
     }
     let r = libm::sqrt(q);
@@ -252,16 +252,16 @@ mod tests {
             .iter()
             .enumerate()
         {
-            for i in 0..2 {
-                assert!((p.g_m[(i, j)] - col[i]).abs() < 1e-7);
+            for (i, c) in col.iter().enumerate() {
+                assert!((p.g_m[(i, j)] - c).abs() < 1e-7);
             }
         }
         for (j, col) in numeric_jacobian(|s| h(s, lm.as_slice()), pose.as_slice())
             .iter()
             .enumerate()
         {
-            for i in 0..2 {
-                assert!((p.g_s[(i, j)] - col[i]).abs() < 1e-7);
+            for (i, c) in col.iter().enumerate() {
+                assert!((p.g_s[(i, j)] - c).abs() < 1e-7);
             }
         }
         let obs = Observation {

@@ -193,7 +193,7 @@ impl PlanarLog {
         }
         let dt_v = require(&root, "dt", "")?;
         let dt = number(dt_v, "dt")?;
-        if !(dt > 0.0) {
+        if dt <= 0.0 {
             return Err(field_err("dt", dt_v, "a positive number"));
         }
         let motion = match get(&root, "motion_model") {
@@ -203,7 +203,7 @@ impl PlanarLog {
                 Kind::String(s) if s == "bicycle" => {
                     let wv = require(&root, "wheelbase", "")?;
                     let wheelbase = number(wv, "wheelbase")?;
-                    if !(wheelbase > 0.0) {
+                    if wheelbase <= 0.0 {
                         return Err(field_err("wheelbase", wv, "a positive number"));
                     }
                     MotionModel::Bicycle { wheelbase }
@@ -263,7 +263,7 @@ impl PlanarLog {
                 if !(id >= 0.0 && id == libm::floor(id) && id <= f64::from(u32::MAX)) {
                     return Err(field_err(&opath, o, "a landmark id in 0..2^32"));
                 }
-                if !(range >= 0.0) {
+                if range < 0.0 {
                     return Err(field_err(&opath, o, "a non-negative range"));
                 }
                 z.push(Observation {

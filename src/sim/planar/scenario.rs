@@ -240,10 +240,13 @@ impl Scenario {
         let wp = self.waypoints();
         let start = Vector3::new(wp[0][0], wp[0][1], 0.0);
         let (mut x, mut dr) = (start, start);
-        let (mut target, mut steer, mut travelled) = (1usize, 0.0f64, 0.0f64);
-        let mut steps = Vec::new();
-        let mut k = 0usize;
-        while travelled < self.path_length {
+        let (mut target, mut steer) = (1usize, 0.0f64);
+        // Steps of speed·dt until path_length is covered (the tolerance absorbs the round-off
+        // of path_length / (speed·dt) for lengths that are whole multiples).
+        let n_steps =
+            libm::ceil(self.path_length / (self.speed * self.dt) - 1e-9).max(0.0) as usize;
+        let mut steps = Vec::with_capacity(n_steps);
+        for k in 1..=n_steps {
             // Bailey's compute_steering: turn towards the current waypoint at a bounded rate.
             if (wp[target] - x.xy()).norm_squared() < self.waypoint_radius * self.waypoint_radius {
                 target = (target + 1) % wp.len();
@@ -255,13 +258,11 @@ impl Scenario {
                 (steer + want.clamp(-max_delta, max_delta)).clamp(-self.max_steer, self.max_steer);
             let u = Vector2::new(self.speed, steer);
             x = model.predict(&x, &u, self.dt);
-            travelled += self.speed * self.dt;
             let ud = Vector2::new(
                 u[0] + self.sigma_v * rng.normal(),
                 u[1] + self.sigma_steer * rng.normal(),
             );
             dr = model.predict(&dr, &ud, self.dt);
-            k += 1;
             let mut z = Vec::new();
             if k % self.observe_every == 0 {
                 for (id, m) in landmarks.iter().enumerate() {

@@ -1,0 +1,4 @@
+//! Fuzz target: `evstream::testing::fuzz::planar_log` (see its docs for the invariant checked).
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| evstream::testing::fuzz::planar_log(data));
