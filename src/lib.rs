@@ -34,9 +34,10 @@
 //! - [`stage`]: the [`Stage`](stage::Stage) contract and composition.
 //! - [`filter`]: event → event stages (denoising).
 //! - [`spec`]: pipelines from text (`"baf(window_us=2000)"`), as the CLI builds them.
-//! - [`estimate`]: state estimation (filters over IMU and features).
-//! - [`metrics`]: judging outputs against ground truth.
-//! - [`sim`]: synthetic event streams with known content.
+//! - [`estimate`]: state estimation (filters over IMU and features; FastSLAM for planar
+//!   landmark maps).
+//! - [`metrics`]: judging outputs against ground truth (trajectory RMSE, NEES, chi-square).
+//! - [`sim`]: synthetic event streams with known content; planar SLAM logs and scenarios.
 //! - [`rng`]: the seeded random source everything random uses.
 //! - [`io`] (`std`): readers and writers of recording formats.
 //! - `testing` (feature `testing`): the property harness every stage passes.

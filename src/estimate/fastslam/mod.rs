@@ -7,7 +7,8 @@
 //! FastSLAM is a Rao-Blackwellised particle filter (paper 001, Eq. 2.8): the SLAM posterior
 //! over the trajectory and the map factors as
 //! `p(s^t, m | z^t, u^t) = p(s^t | z^t, u^t) · Π_k p(m_k | s^t, z^t)` — conditioned on the
-//! trajectory the landmarks are independent. A particle filter estimates the trajectory, and
+//! trajectory the landmarks are independent (paper 003, Eq. 7, with the landmark factors
+//! estimated by H∞ filters instead of EKFs). A particle filter estimates the trajectory, and
 //! each particle carries one small filter per landmark (2-D mean and 2×2 covariance), `N·K`
 //! filters in all, stored in a [`LandmarkMap`] that particles share copy-on-write so that
 //! resampling copies pointers, not maps.
@@ -22,8 +23,8 @@
 //! | `pso-hinf` PSO & H∞ FastSLAM 2.0 (paper 003) | as `fs2`, then PSO/GA sampling ([`pso`]) while `N_eff < N/2` | paper 003 Eq. (10): `Π_j N(z_j; g(s, μ_j), G_θ Σ_j G_θᵀ + R)` at the final pose; Eq. (19) for GA particles | H∞ |
 //!
 //! Landmarks are associated by identity (known data association, as in all of paper 003's
-//! simulations). A landmark's first observation initialises it from the particle's pose; it
-//! does not change the weight (every particle sees it for the first time at the same step).
+//! simulations; its maximum-likelihood association, Eq. 21, is not implemented). A
+//! landmark's first observation initialises it from the particle's pose; it does not change the weight (every particle sees it for the first time at the same step).
 //! After every update the filter resamples (systematic, [`resample`]) when
 //! `N_eff < resample_threshold · N` ([`FastSlamParams::resample_threshold`], ½ by default).
 //!
