@@ -3,7 +3,7 @@
 //!
 //! - `fastslam_step/<algo>/100p_60lm`: paper 003's 50 × 50 m world with 60 landmarks, all
 //!   already in every particle's map, 100 particles, control and observations at 10 Hz (about
-//!   20 landmarks seen per step: 30 m range, 180° field of view). The filter is first run over
+//!   30 observations per step: 30 m range, 180° field of view). The filter is first run over
 //!   the scenario until every landmark is mapped; each iteration then runs the next 50 steps
 //!   from a clone of that state (a clone shares all maps, as after a resampling).
 //! - `fastslam_step/fs1/100p_8lm_shared`: the shared PythonRobotics log seed0 (8 landmarks,
