@@ -24,8 +24,9 @@
 //!
 //! Landmarks are associated by identity (known data association, as in all of paper 003's
 //! simulations; its maximum-likelihood association, Eq. 21, is not implemented). A
-//! landmark's first observation initialises it from the particle's pose; it does not change the weight (every particle sees it for the first time at the same step).
-//! After every update the filter resamples (systematic, [`resample`]) when
+//! landmark's first observation initialises it from the particle's pose; it does not change
+//! the weight (every particle sees it for the first time at the same step). After every
+//! update the filter resamples (systematic, [`resample`]) when
 //! `N_eff < resample_threshold · N` ([`FastSlamParams::resample_threshold`], ½ by default).
 //!
 //! In FastSLAM 2.0 the pose is drawn only when observations arrive; between them each particle
