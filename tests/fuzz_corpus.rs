@@ -98,3 +98,10 @@ fn csv_events_corpus() {
         fuzz::csv_events(&input);
     }
 }
+
+#[test]
+fn planar_log_corpus() {
+    for input in with_mutations(corpus("planar_log"), 4) {
+        fuzz::planar_log(&input);
+    }
+}

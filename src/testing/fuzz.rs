@@ -187,3 +187,14 @@ pub fn csv_events(data: &[u8]) {
         assert_eq!(run(&[split]), run(&[]), "split at {split}");
     }
 }
+
+/// Planar SLAM logs (JSON): reading never panics, and a log that reads writes back to text
+/// that reads to the identical log.
+pub fn planar_log(data: &[u8]) {
+    use crate::sim::planar::PlanarLog;
+    if let Ok(log) = PlanarLog::from_json(data) {
+        let text = log.to_json();
+        let again = PlanarLog::from_json(text.as_bytes()).expect("written log must read");
+        assert_eq!(again, log);
+    }
+}

@@ -14,6 +14,7 @@ mod render;
 mod render_attention;
 mod run;
 mod sim;
+mod slam;
 mod source;
 mod stats;
 mod threaded;
@@ -48,6 +49,8 @@ enum Command {
     /// Draw what a pipeline sees to PNG.
     #[command(subcommand)]
     Render(render::RenderCommand),
+    /// FastSLAM (1.0, 2.0, H∞, PSO & H∞) over a planar range–bearing log; prints one JSON line.
+    Slam(slam::SlamArgs),
 }
 
 /// An error and the exit code it maps to.
@@ -108,6 +111,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => convert::convert(args),
         Command::Sim(command) => sim::sim(command),
         Command::Render(command) => render::render(command),
+        Command::Slam(args) => slam::slam(args),
         Command::Stages => {
             stages();
             Ok(())
