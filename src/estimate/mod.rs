@@ -1,2 +1,15 @@
 //! State estimation from IMU samples and event features: particle filters, Kalman baselines,
 //! FastSLAM. `no_std`; randomness from [`crate::rng::SeededRng`].
+//!
+//! Visual-inertial pose (paper 000): [`imu`] propagation, the [`camera`] model, feature
+//! [`track`] inputs, the shared landmark [`map`], the [`vio`] front end, the particle filter
+//! [`pf`] and its EKF baseline [`ekf`]; [`rotation`] estimates a pure rotation from tracks.
+
+pub mod camera;
+pub mod ekf;
+pub mod imu;
+pub mod map;
+pub mod pf;
+pub mod rotation;
+pub mod track;
+pub mod vio;

@@ -1,0 +1,566 @@
+//! The landmark map shared by the visual-inertial estimators: landmarks initialised from feature
+//! tracks in anchored inverse depth, refined by a small EKF each, matured, re-identified when a
+//! corner is re-detected under a new track id, and evicted when the store is full. `no_std`,
+//! fixed capacity, no allocation after construction.
+//!
+//! # Shared map, not one map per particle — and why
+//!
+//! FastSLAM (paper 001 §2.2.3, eq. 2.8) conditions every landmark on each particle's trajectory
+//! and so keeps N × L landmark filters (copy-on-write on resampling). Its cost per update is
+//! N × M landmark EKF updates (M features): at N = 64, M = 50 that is 3 200 3×3 filter updates
+//! plus tree copies, several times the 100 µs budget of one update on this machine, and it buys
+//! little here: the IMU makes metric structure observable and the pose posterior is tight
+//! (millimetres), so the per-particle maps would differ by far less than their own uncertainty.
+//! This map is therefore **shared**: one set of landmarks, refined with the estimator's
+//! posterior mean pose after each update (the "map-mean" approximation), whose uncertainty
+//! (3×3 world covariance) is handed to the estimators with each match. The particles then cost
+//! one projection and one kernel per feature. The price is that pose–map correlations are not
+//! represented; the cost of that is visible in the measured drift (README, `vio_eval`).
+//!
+//! # A landmark
+//!
+//! Anchored inverse depth (Civera et al. 2008, with the anchor frame fixed): the camera pose
+//! `(R_a, p_a)` of the first observation and `x = (α, β, ρ)` with the point at
+//! `p_a + R_a (α, β, 1)ᵀ / ρ`. The first observation gives `α, β` (normalised coordinates) and a
+//! prior `ρ = 1 / initial_depth` with a wide `σ_ρ`, so a landmark exists from its first sight
+//! and converges as parallax accrues. The measurement of a camera at `(R, p)` is, up to the scale
+//! the projection removes, `h = R_ca (α, β, 1)ᵀ + ρ t_ca` with `R_ca = Rᵀ R_a`,
+//! `t_ca = Rᵀ (p_a − p)`: linear in `x`, so its Jacobian is `[R_ca e_x, R_ca e_y, t_ca]` through
+//! the pinhole. A landmark is **mature** (used by the estimators) once its relative depth
+//! uncertainty `σ_ρ / ρ` falls below `mature_relative_sigma` after `min_observations`.
+//!
+//! # Tracks and re-identification
+//!
+//! The tracker numbers tracks; a corner lost and found again gets a new id. A new id is first
+//! matched against the mature landmarks that no live track holds: projected with the current
+//! pose, the nearest within `association_gate_px` wins if the second nearest is at least
+//! `ambiguity_ratio` times farther. That is how a revisited place is recognised and drift is
+//! pulled back (SLAM rather than odometry). Otherwise the track starts a new landmark. A track
+//! not updated for `track_timeout` releases its landmark; a landmark whose updates are mostly
+//! rejected by the innovation gate (a wrong association, an outlier track) is deleted.
+
+use alloc::vec::Vec;
+
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
+
+use crate::event::{TimeDelta, Timestamp};
+use crate::params::ParamError;
+
+/// Parameters of the [`LandmarkMap`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapParams {
+    /// Landmarks held at most. Default 1024.
+    pub capacity: usize,
+    /// Live tracks held at most. Default 256.
+    pub max_tracks: usize,
+    /// Depth prior of a new landmark, m. Default 3 (the middle of a 10 m room).
+    pub initial_depth: f64,
+    /// Standard deviation of the inverse-depth prior, 1/m. Default 0.5 (depths from 0.8 m to
+    /// infinity within 2σ).
+    pub inverse_depth_sigma: f64,
+    /// Measurement noise of a track position for landmark refinement, pixels (tracker noise
+    /// plus pose uncertainty). Default 1.5.
+    pub observation_sigma_px: f64,
+    /// A landmark matures when `σ_ρ / ρ` is below this. Default 0.08.
+    pub mature_relative_sigma: f64,
+    /// ... and it has been observed this often. Default 5.
+    pub min_observations: u32,
+    /// A track not updated for this long releases its landmark. Default 100 ms.
+    pub track_timeout: TimeDelta,
+    /// Largest reprojection distance of a re-identification, pixels. Default 4.
+    pub association_gate_px: f64,
+    /// The second-best candidate must be this many times farther than the best. Default 2.
+    pub ambiguity_ratio: f64,
+    /// Innovation gate of a refinement (χ², 2 dof). Default 13.8 (99.9 %).
+    pub gate_chi2: f64,
+}
+
+impl Default for MapParams {
+    fn default() -> Self {
+        MapParams {
+            capacity: 1024,
+            max_tracks: 256,
+            initial_depth: 3.0,
+            inverse_depth_sigma: 0.5,
+            observation_sigma_px: 1.5,
+            mature_relative_sigma: 0.08,
+            min_observations: 5,
+            track_timeout: TimeDelta::from_millis(100),
+            association_gate_px: 4.0,
+            ambiguity_ratio: 2.0,
+            gate_chi2: 13.8,
+        }
+    }
+}
+
+impl MapParams {
+    /// Checks the documented ranges.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let err = |p, v: f64, e| Err(ParamError::new("map", p, v, e));
+        if self.capacity == 0 || self.max_tracks == 0 || self.max_tracks > self.capacity {
+            return err("capacity", self.capacity as f64, "≥ max_tracks > 0");
+        }
+        for (name, v) in [
+            ("initial_depth", self.initial_depth),
+            ("inverse_depth_sigma", self.inverse_depth_sigma),
+            ("observation_sigma_px", self.observation_sigma_px),
+            ("mature_relative_sigma", self.mature_relative_sigma),
+            ("association_gate_px", self.association_gate_px),
+            ("gate_chi2", self.gate_chi2),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return err(name, v, "> 0");
+            }
+        }
+        if !(self.ambiguity_ratio >= 1.0) {
+            return err("ambiguity_ratio", self.ambiguity_ratio, "≥ 1");
+        }
+        if !self.track_timeout.is_positive() {
+            return err(
+                "track_timeout_us",
+                self.track_timeout.as_micros() as f64,
+                "> 0",
+            );
+        }
+        Ok(())
+    }
+}
+
+/// What the estimators see of a landmark.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LandmarkView {
+    /// Position in the world, m.
+    pub world: Vector3<f64>,
+    /// Covariance of `world`, m².
+    pub world_cov: Matrix3<f64>,
+    /// Usable by the estimators.
+    pub mature: bool,
+    /// Observations accepted so far.
+    pub observations: u32,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Landmark {
+    anchor_r: Matrix3<f64>,
+    anchor_p: Vector3<f64>,
+    x: Vector3<f64>,
+    cov: Matrix3<f64>,
+    view: LandmarkView,
+    rejected: u32,
+    bound: bool,
+    alive: bool,
+    last_seen: Timestamp,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct TrackSlot {
+    id: u32,
+    /// Index into `landmarks`, or `NONE` for a track whose landmark was deleted.
+    landmark: u32,
+    last_t: Timestamp,
+}
+
+const NONE: u32 = u32::MAX;
+
+/// Counts of what the map did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MapStats {
+    /// Landmarks created.
+    pub created: u64,
+    /// New tracks matched to an existing landmark.
+    pub reidentified: u64,
+    /// Refinements rejected by the innovation gate.
+    pub rejected: u64,
+    /// Landmarks deleted as inconsistent.
+    pub deleted: u64,
+    /// Landmarks evicted to make room.
+    pub evicted: u64,
+}
+
+/// The shared landmark map. See the [module docs](self).
+#[derive(Clone, Debug)]
+pub struct LandmarkMap {
+    params: MapParams,
+    landmarks: Vec<Landmark>,
+    tracks: Vec<TrackSlot>,
+    stats: MapStats,
+}
+
+impl LandmarkMap {
+    /// An empty map; fails if `params` are out of range.
+    pub fn new(params: MapParams) -> Result<Self, ParamError> {
+        params.validate()?;
+        Ok(LandmarkMap {
+            landmarks: Vec::with_capacity(params.capacity),
+            tracks: Vec::with_capacity(params.max_tracks),
+            params,
+            stats: MapStats::default(),
+        })
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &MapParams {
+        &self.params
+    }
+
+    /// Counts so far.
+    pub fn stats(&self) -> MapStats {
+        self.stats
+    }
+
+    /// Landmark `index`, if it exists.
+    pub fn landmark(&self, index: usize) -> Option<&LandmarkView> {
+        self.landmarks
+            .get(index)
+            .filter(|l| l.alive)
+            .map(|l| &l.view)
+    }
+
+    /// Every live landmark.
+    pub fn landmarks(&self) -> impl Iterator<Item = &LandmarkView> {
+        self.landmarks.iter().filter(|l| l.alive).map(|l| &l.view)
+    }
+
+    /// Number of live mature landmarks.
+    pub fn mature(&self) -> usize {
+        self.landmarks().filter(|l| l.mature).count()
+    }
+
+    /// Live tracks.
+    pub fn live_tracks(&self) -> usize {
+        self.tracks.len()
+    }
+
+    /// The landmark of track `id` observed at normalised `(u, v)` at time `t` by a camera at
+    /// `(r_wc, p_wc)`: the track's landmark if it is known, else a re-identified mature landmark,
+    /// else a new one. `None` if the track's landmark was deleted as inconsistent.
+    pub fn bind(
+        &mut self,
+        id: u32,
+        t: Timestamp,
+        uv: (f64, f64),
+        r_wc: &Matrix3<f64>,
+        p_wc: &Vector3<f64>,
+        focal: f64,
+    ) -> Option<usize> {
+        if let Some(slot) = self.tracks.iter_mut().find(|s| s.id == id) {
+            slot.last_t = t;
+            return (slot.landmark != NONE).then_some(slot.landmark as usize);
+        }
+        if self.tracks.len() == self.params.max_tracks {
+            // Release the stalest track to make room.
+            if let Some((i, _)) = self
+                .tracks
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, s)| s.last_t)
+            {
+                self.release(i);
+            }
+        }
+        let index = match self.reidentify(uv, r_wc, p_wc, focal) {
+            Some(i) => {
+                self.stats.reidentified += 1;
+                Some(i)
+            }
+            None => self.create(t, uv, r_wc, p_wc, focal),
+        };
+        let landmark = index.map_or(NONE, |i| i as u32);
+        if let Some(i) = index {
+            self.landmarks[i].bound = true;
+            self.landmarks[i].last_seen = t;
+        }
+        self.tracks.push(TrackSlot {
+            id,
+            landmark,
+            last_t: t,
+        });
+        index
+    }
+
+    fn release(&mut self, slot: usize) {
+        let s = self.tracks.swap_remove(slot);
+        if let Some(l) = self.landmarks.get_mut(s.landmark as usize) {
+            l.bound = false;
+        }
+    }
+
+    /// Releases every track not updated since `now − track_timeout`.
+    pub fn expire(&mut self, now: Timestamp) {
+        let oldest = now - self.params.track_timeout;
+        let mut i = 0;
+        while i < self.tracks.len() {
+            if self.tracks[i].last_t < oldest {
+                self.release(i);
+            } else {
+                i += 1;
+            }
+        }
+    }
+
+    fn reidentify(
+        &self,
+        (u, v): (f64, f64),
+        r_wc: &Matrix3<f64>,
+        p_wc: &Vector3<f64>,
+        focal: f64,
+    ) -> Option<usize> {
+        let gate = self.params.association_gate_px / focal;
+        let mut best = (f64::INFINITY, usize::MAX);
+        let mut second = f64::INFINITY;
+        let rt = r_wc.transpose();
+        for (i, l) in self.landmarks.iter().enumerate() {
+            if !(l.alive && l.view.mature) || l.bound {
+                continue;
+            }
+            let pc = rt * (l.view.world - p_wc);
+            if pc.z < 0.05 {
+                continue;
+            }
+            let (du, dv) = (pc.x / pc.z - u, pc.y / pc.z - v);
+            let d = libm::sqrt(du * du + dv * dv);
+            if d < best.0 {
+                second = best.0;
+                best = (d, i);
+            } else if d < second {
+                second = d;
+            }
+        }
+        (best.0 <= gate && second >= best.0 * self.params.ambiguity_ratio).then_some(best.1)
+    }
+
+    fn create(
+        &mut self,
+        t: Timestamp,
+        (u, v): (f64, f64),
+        r_wc: &Matrix3<f64>,
+        p_wc: &Vector3<f64>,
+        focal: f64,
+    ) -> Option<usize> {
+        let p = &self.params;
+        let sn = p.observation_sigma_px / focal;
+        let rho = 1.0 / p.initial_depth;
+        let mut lm = Landmark {
+            anchor_r: *r_wc,
+            anchor_p: *p_wc,
+            x: Vector3::new(u, v, rho),
+            cov: Matrix3::from_diagonal(&Vector3::new(
+                sn * sn,
+                sn * sn,
+                p.inverse_depth_sigma * p.inverse_depth_sigma,
+            )),
+            view: LandmarkView {
+                world: Vector3::zeros(),
+                world_cov: Matrix3::zeros(),
+                mature: false,
+                observations: 1,
+            },
+            rejected: 0,
+            bound: false,
+            alive: true,
+            last_seen: t,
+        };
+        lm.refresh_world();
+        self.stats.created += 1;
+        if let Some(i) = self.landmarks.iter().position(|l| !l.alive) {
+            self.landmarks[i] = lm;
+            return Some(i);
+        }
+        if self.landmarks.len() < self.params.capacity {
+            self.landmarks.push(lm);
+            return Some(self.landmarks.len() - 1);
+        }
+        // Evict the unbound landmark seen longest ago, immature ones first.
+        let victim = self
+            .landmarks
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| !l.bound)
+            .min_by_key(|(_, l)| (l.view.mature, l.last_seen))
+            .map(|(i, _)| i)?;
+        self.stats.evicted += 1;
+        self.landmarks[victim] = lm;
+        Some(victim)
+    }
+
+    /// Refines landmark `index` with the normalised observation `(u, v)` of a camera at
+    /// `(r_wc, p_wc)` (an EKF update on the anchored inverse depth, innovation-gated). Returns
+    /// `false` if the update was rejected or the landmark does not exist.
+    pub fn refine(
+        &mut self,
+        index: usize,
+        t: Timestamp,
+        (u, v): (f64, f64),
+        r_wc: &Matrix3<f64>,
+        p_wc: &Vector3<f64>,
+        focal: f64,
+    ) -> bool {
+        let params = self.params;
+        let Some(l) = self.landmarks.get_mut(index).filter(|l| l.alive) else {
+            return false;
+        };
+        l.last_seen = t;
+        let rt = r_wc.transpose();
+        let r_ca = rt * l.anchor_r;
+        let t_ca = rt * (l.anchor_p - p_wc);
+        let m = Vector3::new(l.x.x, l.x.y, 1.0);
+        let h = r_ca * m + t_ca * l.x.z;
+        if h.z < 1e-6 {
+            return self.reject(index);
+        }
+        let iz = 1.0 / h.z;
+        let jp = Matrix2x3::new(iz, 0.0, -h.x * iz * iz, 0.0, iz, -h.y * iz * iz);
+        let jx = Matrix3::from_columns(&[r_ca.column(0).into(), r_ca.column(1).into(), t_ca]);
+        let hm = jp * jx;
+        let sigma = params.observation_sigma_px / focal;
+        let s = hm * l.cov * hm.transpose() + Matrix2::identity() * (sigma * sigma);
+        let Some(s_inv) = s.try_inverse() else {
+            return self.reject(index);
+        };
+        let nu = Vector2::new(u - h.x * iz, v - h.y * iz);
+        let d2 = (nu.transpose() * s_inv * nu)[0];
+        if !(d2 <= params.gate_chi2) {
+            return self.reject(index);
+        }
+        let k = l.cov * hm.transpose() * s_inv;
+        l.x += k * nu;
+        let i_kh = Matrix3::identity() - k * hm;
+        // Joseph form: stays symmetric positive definite.
+        l.cov = i_kh * l.cov * i_kh.transpose() + k * k.transpose() * (sigma * sigma);
+        if l.x.z < 1e-3 {
+            l.x.z = 1e-3; // beyond 1 km: keep the point finite, it stays immature
+        }
+        l.view.observations += 1;
+        l.refresh_world();
+        let rel = libm::sqrt(l.cov[(2, 2)].max(0.0)) / l.x.z;
+        if rel < params.mature_relative_sigma && l.view.observations >= params.min_observations
+        {
+            l.view.mature = true;
+        }
+        true
+    }
+
+    fn reject(&mut self, index: usize) -> bool {
+        self.stats.rejected += 1;
+        let l = &mut self.landmarks[index];
+        l.rejected += 1;
+        if l.rejected >= 3 && l.rejected * 2 > l.view.observations {
+            l.alive = false;
+            l.bound = false;
+            self.stats.deleted += 1;
+            for s in self.tracks.iter_mut().filter(|s| s.landmark == index as u32) {
+                s.landmark = NONE;
+            }
+        }
+        false
+    }
+}
+
+impl Landmark {
+    fn refresh_world(&mut self) {
+        let rho = self.x.z;
+        let m = Vector3::new(self.x.x, self.x.y, 1.0);
+        self.view.world = self.anchor_p + self.anchor_r * m / rho;
+        let j = Matrix3::from_columns(&[
+            self.anchor_r.column(0) / rho,
+            self.anchor_r.column(1) / rho,
+            -(self.anchor_r * m) / (rho * rho),
+        ]);
+        self.view.world_cov = j * self.cov * j.transpose();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn look(p: Vector3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+        // Camera looking along world +y: cam z = world y, cam x = world x, cam y = world −z.
+        let r = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
+        (r, p)
+    }
+
+    fn obs(r: &Matrix3<f64>, p: &Vector3<f64>, x: &Vector3<f64>) -> (f64, f64) {
+        let c = r.transpose() * (x - p);
+        (c.x / c.z, c.y / c.z)
+    }
+
+    #[test]
+    fn a_landmark_converges_to_its_point_with_parallax_and_matures() {
+        let mut map = LandmarkMap::new(MapParams::default()).unwrap();
+        let x = Vector3::new(0.5, 4.0, 1.2);
+        let mut idx = None;
+        for k in 0..40 {
+            let (r, p) = look(Vector3::new(0.02 * k as f64, 0.0, 1.0));
+            let t = Timestamp(k * 10_000);
+            let uv = obs(&r, &p, &x);
+            let i = map.bind(7, t, uv, &r, &p, 200.0).unwrap();
+            if k > 0 {
+                assert!(map.refine(i, t, uv, &r, &p, 200.0));
+            }
+            idx = Some(i);
+        }
+        let l = map.landmark(idx.unwrap()).unwrap();
+        assert!(l.mature, "{l:?}");
+        assert!((l.world - x).norm() < 0.01, "{}", l.world);
+        assert!(l.world_cov.trace() < 0.01);
+    }
+
+    #[test]
+    fn a_new_track_on_a_mature_landmark_is_reidentified_and_gated() {
+        let mut map = LandmarkMap::new(MapParams::default()).unwrap();
+        let x = Vector3::new(0.5, 4.0, 1.2);
+        let other = Vector3::new(-1.0, 5.0, 0.5);
+        for k in 0..40 {
+            let (r, p) = look(Vector3::new(0.02 * k as f64, 0.0, 1.0));
+            let t = Timestamp(k * 10_000);
+            for (id, pt) in [(1, &x), (2, &other)] {
+                let uv = obs(&r, &p, pt);
+                let i = map.bind(id, t, uv, &r, &p, 200.0).unwrap();
+                map.refine(i, t, uv, &r, &p, 200.0);
+            }
+        }
+        assert_eq!(map.mature(), 2);
+        map.expire(Timestamp(10_000_000));
+        assert_eq!(map.live_tracks(), 0);
+        let (r, p) = look(Vector3::new(0.3, 0.5, 1.0));
+        let before = map.stats().created;
+        let i = map
+            .bind(99, Timestamp(10_000_001), obs(&r, &p, &x), &r, &p, 200.0)
+            .unwrap();
+        assert_eq!(map.stats().created, before, "re-identified, not created");
+        assert_eq!(map.stats().reidentified, 1);
+        assert!((map.landmark(i).unwrap().world - x).norm() < 0.02);
+        // An observation far off is rejected by the gate.
+        let (u, v) = obs(&r, &p, &x);
+        assert!(!map.refine(i, Timestamp(10_000_002), (u + 0.2, v), &r, &p, 200.0));
+    }
+
+    #[test]
+    fn the_store_is_bounded() {
+        let params = MapParams {
+            capacity: 8,
+            max_tracks: 4,
+            ..MapParams::default()
+        };
+        let mut map = LandmarkMap::new(params).unwrap();
+        let (r, p) = look(Vector3::zeros());
+        for id in 0..100u32 {
+            let uv = (f64::from(id % 10) * 0.01, 0.0);
+            assert!(
+                map.bind(id, Timestamp(i64::from(id)), uv, &r, &p, 200.0)
+                    .is_some()
+            );
+            assert!(map.live_tracks() <= 4);
+        }
+        assert!(map.landmarks().count() <= 8);
+        assert!(map.stats().evicted > 0);
+        assert!(
+            LandmarkMap::new(MapParams {
+                gate_chi2: f64::NAN,
+                ..MapParams::default()
+            })
+            .is_err()
+        );
+    }
+}
