@@ -61,7 +61,7 @@ pub struct MapParams {
     /// Measurement noise of a track position for landmark refinement, pixels (tracker noise
     /// plus pose uncertainty). Default 1.5.
     pub observation_sigma_px: f64,
-    /// A landmark matures when `σ_ρ / ρ` is below this. Default 0.08.
+    /// A landmark matures when `σ_ρ / ρ` is below this. Default 0.03.
     pub mature_relative_sigma: f64,
     /// ... and it has been observed this often. Default 5.
     pub min_observations: u32,
@@ -73,6 +73,14 @@ pub struct MapParams {
     pub ambiguity_ratio: f64,
     /// Innovation gate of a refinement (χ², 2 dof). Default 13.8 (99.9 %).
     pub gate_chi2: f64,
+    /// Stop refining a landmark once it is mature (it is still gated, to catch wrong
+    /// associations). Default `true`: a mature landmark then anchors the poses that see it
+    /// instead of following their drift.
+    pub freeze_mature: bool,
+    /// Standard deviation added to every landmark's world position for the estimators, m:
+    /// the anchor pose's own error, which the landmark filter (conditioned on the pose) does
+    /// not carry. Default 0.01.
+    pub anchor_sigma: f64,
 }
 
 impl Default for MapParams {
@@ -83,12 +91,14 @@ impl Default for MapParams {
             initial_depth: 3.0,
             inverse_depth_sigma: 0.5,
             observation_sigma_px: 1.5,
-            mature_relative_sigma: 0.08,
+            mature_relative_sigma: 0.03,
             min_observations: 5,
             track_timeout: TimeDelta::from_millis(100),
             association_gate_px: 4.0,
             ambiguity_ratio: 2.0,
             gate_chi2: 13.8,
+            freeze_mature: true,
+            anchor_sigma: 0.01,
         }
     }
 }
@@ -111,6 +121,9 @@ impl MapParams {
             if !(v > 0.0 && v.is_finite()) {
                 return err(name, v, "> 0");
             }
+        }
+        if !(self.anchor_sigma >= 0.0 && self.anchor_sigma.is_finite()) {
+            return err("anchor_sigma", self.anchor_sigma, "≥ 0");
         }
         if !(self.ambiguity_ratio >= 1.0) {
             return err("ambiguity_ratio", self.ambiguity_ratio, "≥ 1");
@@ -249,12 +262,7 @@ impl LandmarkMap {
         }
         if self.tracks.len() == self.params.max_tracks {
             // Release the stalest track to make room.
-            if let Some((i, _)) = self
-                .tracks
-                .iter()
-                .enumerate()
-                .min_by_key(|(_, s)| s.last_t)
-            {
+            if let Some((i, _)) = self.tracks.iter().enumerate().min_by_key(|(_, s)| s.last_t) {
                 self.release(i);
             }
         }
@@ -283,6 +291,37 @@ impl LandmarkMap {
         if let Some(l) = self.landmarks.get_mut(s.landmark as usize) {
             l.bound = false;
         }
+    }
+
+    /// Adds a known landmark (localisation against a known map): mature from the start, at
+    /// `world` with isotropic standard deviation `sigma` (m), never refined when
+    /// `freeze_mature`. New tracks are bound to it by re-identification. `None` if the store
+    /// is full.
+    pub fn insert_known(&mut self, world: Vector3<f64>, sigma: f64) -> Option<usize> {
+        if self.landmarks.len() >= self.params.capacity {
+            return None;
+        }
+        // An anchor one metre "behind" the point along −z, so the inverse-depth form holds it.
+        let anchor_p = world - Vector3::z();
+        let cov =
+            Matrix3::from_diagonal(&Vector3::new(sigma * sigma, sigma * sigma, sigma * sigma));
+        self.landmarks.push(Landmark {
+            anchor_r: Matrix3::identity(),
+            anchor_p,
+            x: Vector3::new(0.0, 0.0, 1.0),
+            cov,
+            view: LandmarkView {
+                world,
+                world_cov: cov,
+                mature: true,
+                observations: self.params.min_observations,
+            },
+            rejected: 0,
+            bound: false,
+            alive: true,
+            last_seen: Timestamp::MIN,
+        });
+        Some(self.landmarks.len() - 1)
     }
 
     /// Releases every track not updated since `now − track_timeout`.
@@ -360,7 +399,7 @@ impl LandmarkMap {
             alive: true,
             last_seen: t,
         };
-        lm.refresh_world();
+        lm.refresh_world(p.anchor_sigma);
         self.stats.created += 1;
         if let Some(i) = self.landmarks.iter().position(|l| !l.alive) {
             self.landmarks[i] = lm;
@@ -422,6 +461,10 @@ impl LandmarkMap {
         if !(d2 <= params.gate_chi2) {
             return self.reject(index);
         }
+        if l.view.mature && params.freeze_mature {
+            l.view.observations += 1;
+            return true;
+        }
         let k = l.cov * hm.transpose() * s_inv;
         l.x += k * nu;
         let i_kh = Matrix3::identity() - k * hm;
@@ -431,10 +474,9 @@ impl LandmarkMap {
             l.x.z = 1e-3; // beyond 1 km: keep the point finite, it stays immature
         }
         l.view.observations += 1;
-        l.refresh_world();
+        l.refresh_world(params.anchor_sigma);
         let rel = libm::sqrt(l.cov[(2, 2)].max(0.0)) / l.x.z;
-        if rel < params.mature_relative_sigma && l.view.observations >= params.min_observations
-        {
+        if rel < params.mature_relative_sigma && l.view.observations >= params.min_observations {
             l.view.mature = true;
         }
         true
@@ -448,7 +490,11 @@ impl LandmarkMap {
             l.alive = false;
             l.bound = false;
             self.stats.deleted += 1;
-            for s in self.tracks.iter_mut().filter(|s| s.landmark == index as u32) {
+            for s in self
+                .tracks
+                .iter_mut()
+                .filter(|s| s.landmark == index as u32)
+            {
                 s.landmark = NONE;
             }
         }
@@ -457,7 +503,7 @@ impl LandmarkMap {
 }
 
 impl Landmark {
-    fn refresh_world(&mut self) {
+    fn refresh_world(&mut self, anchor_sigma: f64) {
         let rho = self.x.z;
         let m = Vector3::new(self.x.x, self.x.y, 1.0);
         self.view.world = self.anchor_p + self.anchor_r * m / rho;
@@ -466,7 +512,8 @@ impl Landmark {
             self.anchor_r.column(1) / rho,
             -(self.anchor_r * m) / (rho * rho),
         ]);
-        self.view.world_cov = j * self.cov * j.transpose();
+        self.view.world_cov =
+            j * self.cov * j.transpose() + Matrix3::identity() * (anchor_sigma * anchor_sigma);
     }
 }
 
@@ -504,6 +551,7 @@ mod tests {
         assert!(l.mature, "{l:?}");
         assert!((l.world - x).norm() < 0.01, "{}", l.world);
         assert!(l.world_cov.trace() < 0.01);
+        assert!(l.world_cov[(0, 0)] >= 0.01 * 0.01);
     }
 
     #[test]

@@ -35,7 +35,9 @@ pub fn rotation_from_bearings(
             d[(2, 2)] = -1.0;
         }
         // max Σ b0ᵀ R b1  ⇒  R = V D Uᵀ for H = Σ b1 b0ᵀ = U S Vᵀ.
-        Some(Rotation3::from_matrix(&(vt.transpose() * d * u.transpose())))
+        Some(Rotation3::from_matrix(
+            &(vt.transpose() * d * u.transpose()),
+        ))
     };
     let r = solve(&|_| true)?;
     let res = &mut scratch[..pairs.len()];

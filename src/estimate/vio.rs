@@ -257,6 +257,11 @@ impl<F: VioFilter> VioStage<F> {
         &self.map
     }
 
+    /// The landmark map, to seed it with known landmarks (localisation mode).
+    pub fn map_mut(&mut self) -> &mut LandmarkMap {
+        &mut self.map
+    }
+
     /// Front-end counts.
     pub fn vio_stats(&self) -> VioStats {
         self.vio
@@ -290,7 +295,12 @@ impl<F: VioFilter> VioStage<F> {
         let t_last = self.frame.iter().map(|e| e.t).max().unwrap_or(self.t);
         self.propagate_to(t_last.max(self.t), None);
         let focal = self.camera.focal();
-        let r_up_t = self.reference.q.to_rotation_matrix().into_inner().transpose();
+        let r_up_t = self
+            .reference
+            .q
+            .to_rotation_matrix()
+            .into_inner()
+            .transpose();
         let p_up = self.reference.p;
         self.matched.clear();
         self.bound.clear();
@@ -402,7 +412,8 @@ impl<F: VioFilter> Stage for VioStage<F> {
                     self.propagate_to(s.t, reading);
                     self.held = Some((s.accel, s.gyro));
                     self.vio.imu_samples += 1;
-                    if self.frame_open.is_none() && self.t >= self.last_emit + self.params.pose_period
+                    if self.frame_open.is_none()
+                        && self.t >= self.last_emit + self.params.pose_period
                     {
                         let dt = (self.t - self.last_update).as_secs_f64();
                         self.filter.update(&[], dt);

@@ -11,6 +11,7 @@
 
 pub mod ecd;
 pub mod text;
+pub mod tracks;
 
 use std::fmt;
 

@@ -5,3 +5,4 @@ mod edges;
 pub mod noise;
 
 pub use edges::MovingEdges;
+pub mod flight;

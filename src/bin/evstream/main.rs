@@ -7,11 +7,14 @@
 
 mod info;
 mod input;
+mod render;
 mod run;
 mod sim;
+mod sim_flight;
 mod source;
 mod stats;
 mod threaded;
+mod vio;
 
 use std::fmt;
 use std::path::Path;
@@ -38,6 +41,9 @@ enum Command {
     /// Write synthetic recordings with known content.
     #[command(subcommand)]
     Sim(sim::SimCommand),
+    /// Draw results as PNG images.
+    #[command(subcommand)]
+    Render(render::RenderCommand),
 }
 
 /// An error and the exit code it maps to.
@@ -96,6 +102,7 @@ fn main() -> ExitCode {
         Command::Run(args) => run::run(args),
         Command::Info(args) => info::info(args),
         Command::Sim(command) => sim::sim(command),
+        Command::Render(command) => render::render(command),
         Command::Stages => {
             stages();
             Ok(())

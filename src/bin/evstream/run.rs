@@ -61,6 +61,10 @@ pub(crate) struct RunArgs {
     /// thread, like --queue.
     #[arg(long, value_name = "MODE")]
     pub(crate) batcher: Option<BatchMode>,
+    /// With `--pipeline vio`: write the estimated trajectory here in TUM format
+    /// (`t x y z qx qy qz qw`, t in seconds).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) trajectory: Option<PathBuf>,
 }
 
 /// Where the events leaving the pipeline are written.
@@ -105,6 +109,21 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
     let spec_text = args.pipeline.as_deref().unwrap_or(DEFAULT_PIPELINE);
     let pipeline_spec =
         spec::parse(spec_text).map_err(|e| CliError::usage(spec_error(spec_text, &e)))?;
+    if let [stage] = pipeline_spec.stages.as_slice() {
+        if stage.name == "vio" {
+            return crate::vio::run(
+                args.input.as_deref(),
+                stage,
+                args.sensor,
+                args.trajectory.as_deref(),
+            );
+        }
+    }
+    if args.trajectory.is_some() {
+        return Err(CliError::usage(
+            "--trajectory is written by the `vio` pipeline (--pipeline vio)",
+        ));
+    }
     let (sensor, sensor_source) = input.sensor(args.sensor)?;
     let registry = Registry::standard();
     let chain = registry

@@ -16,6 +16,8 @@ use crate::CliError;
 pub(crate) enum SimCommand {
     /// Straight edges sweeping the sensor plus background-activity noise, as ECD text.
     Edges(EdgesArgs),
+    /// A drone flight through the simulated warehouse (paper 000 §4.1) as an ECD directory.
+    Flight(crate::sim_flight::FlightArgs),
 }
 
 /// Options of `sim edges`.
@@ -40,6 +42,7 @@ pub(crate) struct EdgesArgs {
 
 pub(crate) fn sim(command: SimCommand) -> Result<(), CliError> {
     match command {
+        SimCommand::Flight(a) => crate::sim_flight::flight(a),
         SimCommand::Edges(a) => {
             if a.duration_ms <= 0 || !(a.noise_hz >= 0.0 && a.noise_hz.is_finite()) {
                 return Err(CliError::usage(

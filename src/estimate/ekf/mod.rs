@@ -85,7 +85,11 @@ impl EkfParams {
                 return Err(ParamError::new("ekf", name, v, "> 0"));
             }
         }
-        if !self.initial_sigma.iter().all(|s| *s >= 0.0 && s.is_finite()) {
+        if !self
+            .initial_sigma
+            .iter()
+            .all(|s| *s >= 0.0 && s.is_finite())
+        {
             return Err(ParamError::new(
                 "ekf",
                 "initial_sigma",
@@ -212,7 +216,8 @@ impl VioFilter for Eskf {
             let jp = Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal;
             let drt = o.rel_r.transpose();
             let mut h = SMatrix::<f64, 2, 15>::zeros();
-            h.fixed_view_mut::<2, 3>(0, 0).copy_from(&(jp * (-(drt * r_t))));
+            h.fixed_view_mut::<2, 3>(0, 0)
+                .copy_from(&(jp * (-(drt * r_t))));
             h.fixed_view_mut::<2, 3>(0, 6)
                 .copy_from(&(jp * (drt * y.cross_matrix())));
             let jw = jp * drt * r_t;

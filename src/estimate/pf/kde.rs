@@ -172,7 +172,13 @@ mod tests {
     #[test]
     fn crowded_features_get_narrower_kernels() {
         let params = KdeParams::default();
-        let pts = [(10.0, 10.0), (12.0, 10.0), (10.0, 13.0), (11.0, 11.0), (200.0, 150.0)];
+        let pts = [
+            (10.0, 10.0),
+            (12.0, 10.0),
+            (10.0, 13.0),
+            (11.0, 11.0),
+            (200.0, 150.0),
+        ];
         let mut k = [Kernel::default(); 5];
         adaptive_kernels(&pts, &params, &mut k);
         let h = |k: &Kernel| libm::sqrt(0.5 / k.inv2h2);

@@ -38,7 +38,7 @@ use alloc::vec::Vec;
 
 use nalgebra::{Matrix6, Quaternion, UnitQuaternion, Vector3, Vector6};
 
-use self::kde::{Kernel, KdeParams};
+use self::kde::{KdeParams, Kernel};
 use self::proposal::{FeaturePose, ProposalParams, feature_pose};
 use self::resample::{Resampling, effective_sample_size, resample};
 use super::camera::PinholeCamera;
@@ -419,33 +419,48 @@ impl ParticleFilter {
         let sa = (self.params.sigma_attitude * s).max(1e-9);
         let mut lambda = 1.0;
         let mut feat_q = UnitQuaternion::identity();
-        let mut chol_inv = Matrix6::identity();
-        let mut log_det_feat = 0.0;
+        let feat_p = feat.as_ref().map_or(self.mean.p, |f| f.p);
+        // Fused feature term per particle: 𝒩(x̂_IMU,i ⊕ K_f (x̂_feat ⊖ x̂_IMU,i), Σ_fused) with
+        // Σ_fused = (Σ_move⁻¹ + Σ_feat⁻¹)⁻¹, K_f = Σ_fused Σ_feat⁻¹ (see `proposal`).
+        let mut k_f = Matrix6::zeros();
+        let mut chol_fused = Matrix6::zeros();
+        let mut chol_fused_inv = Matrix6::identity();
+        let mut log_det_fused = 0.0;
         if let Some(f) = &feat {
             self.stats.feature_poses += 1;
             feat_q = UnitQuaternion::from_matrix(&f.r);
             let dp = f.p - self.mean.p;
             let dth = rot_error(&self.mean.q, &feat_q);
             let delta = Vector6::new(dp.x, dp.y, dp.z, dth.x, dth.y, dth.z);
+            let mut s_move_inv = Matrix6::zeros();
             let mut s_tot = self.cov + f.cov;
             for k in 0..3 {
                 s_tot[(k, k)] += sp * sp;
                 s_tot[(k + 3, k + 3)] += sa * sa;
+                s_move_inv[(k, k)] = 1.0 / (sp * sp);
+                s_move_inv[(k + 3, k + 3)] = 1.0 / (sa * sa);
             }
             let d2 = s_tot
                 .try_inverse()
                 .map_or(f64::NAN, |si| (delta.transpose() * si * delta)[0]);
-            lambda = self.params.proposal.lambda(d2);
-            chol_inv = f
-                .chol
-                .try_inverse()
-                .unwrap_or_else(Matrix6::identity);
-            log_det_feat = (0..6).map(|k| libm::log(f.chol[(k, k)])).sum();
+            let fused = f.cov.try_inverse().and_then(|sf_inv| {
+                let fused = (s_move_inv + sf_inv).try_inverse()?;
+                let l = nalgebra::Cholesky::new(fused)?.l();
+                Some((fused * sf_inv, l))
+            });
+            if let Some((k, l)) = fused {
+                lambda = self.params.proposal.lambda(d2);
+                k_f = k;
+                chol_fused = l;
+                chol_fused_inv = l.try_inverse().unwrap_or_else(Matrix6::identity);
+                log_det_fused = (0..6).map(|k| libm::log(l[(k, k)])).sum();
+            }
         }
         self.stats.last_lambda = lambda;
         self.stats.lambda_sum += lambda;
         self.stats.updates += 1;
         let log_det_imu = 3.0 * libm::log(sp) + 3.0 * libm::log(sa);
+        let _ = &feat;
         let (ln_l, ln_1l) = (libm::log(lambda), libm::log(1.0 - lambda));
         // Kernels from the feature layout (once per step).
         for (pt, o) in self.points.iter_mut().zip(obs) {
@@ -456,34 +471,38 @@ impl ParticleFilter {
             let pred = self.particles[i];
             let (np, na) = self.move_noise(i, dt);
             let from_features = lambda < 1.0 && !self.rng.chance(lambda);
-            let (p, q) = match (&feat, from_features) {
-                (Some(f), true) => {
-                    self.stats.feature_draws += 1;
-                    let z: [f64; 6] = normals(&mut self.rng);
-                    let d = f.chol * Vector6::from(z);
-                    (
-                        f.p + Vector3::new(d[0], d[1], d[2]),
-                        perturb(&feat_q, &Vector3::new(d[3], d[4], d[5])),
-                    )
-                }
-                _ => (pred.p + np, perturb(&pred.q, &na)),
+            // Pull of the feature pose on this particle's prediction.
+            let pull = if lambda < 1.0 {
+                let dp = feat_p - pred.p;
+                let da = rot_error(&pred.q, &feat_q);
+                k_f * Vector6::new(dp.x, dp.y, dp.z, da.x, da.y, da.z)
+            } else {
+                Vector6::zeros()
             };
-            // Importance correction of the mixture (pose part).
+            let (p, q) = if from_features {
+                self.stats.feature_draws += 1;
+                let z: [f64; 6] = normals(&mut self.rng);
+                let d = pull + chol_fused * Vector6::from(z);
+                (
+                    pred.p + Vector3::new(d[0], d[1], d[2]),
+                    perturb(&pred.q, &Vector3::new(d[3], d[4], d[5])),
+                )
+            } else {
+                (pred.p + np, perturb(&pred.q, &na))
+            };
+            // Importance correction of the mixture (pose part):
+            // −ln(λ + (1 − λ) 𝒩_fused(x) / 𝒩_IMU(x)).
             let mut corr = 0.0;
-            if let Some(f) = &feat {
-                if lambda < 1.0 {
-                    let dpi = (p - pred.p) / sp;
-                    let dai = rot_error(&pred.q, &q) / sa;
-                    let log_imu = -0.5 * (dpi.norm_squared() + dai.norm_squared()) - log_det_imu;
-                    let dp = p - f.p;
-                    let da = rot_error(&feat_q, &q);
-                    let e = chol_inv * Vector6::new(dp.x, dp.y, dp.z, da.x, da.y, da.z);
-                    let log_feat = -0.5 * e.norm_squared() - log_det_feat;
-                    let x = ln_1l + log_feat - log_imu;
-                    // −ln(λ + (1 − λ) N_feat / N_imu) = −logaddexp(ln λ, x)
-                    let hi = ln_l.max(x);
-                    corr = -(hi + libm::log(libm::exp(ln_l - hi) + libm::exp(x - hi)));
-                }
+            if lambda < 1.0 {
+                let dp = p - pred.p;
+                let da = rot_error(&pred.q, &q);
+                let log_imu =
+                    -0.5 * ((dp / sp).norm_squared() + (da / sa).norm_squared()) - log_det_imu;
+                let off = Vector6::new(dp.x, dp.y, dp.z, da.x, da.y, da.z) - pull;
+                let log_fused = -0.5 * (chol_fused_inv * off).norm_squared() - log_det_fused;
+                let x = ln_1l + log_fused - log_imu;
+                let hi = ln_l.max(x);
+                corr = -(hi + libm::log(libm::exp(ln_l - hi) + libm::exp(x - hi)));
             }
             let x = &mut self.particles[i];
             x.p = p;
@@ -526,7 +545,9 @@ impl VioFilter for ParticleFilter {
                 ba: state.ba + v3(12) * s.accel_bias,
             };
         }
-        self.log_w.iter_mut().for_each(|l| *l = -libm::log(n as f64));
+        self.log_w
+            .iter_mut()
+            .for_each(|l| *l = -libm::log(n as f64));
         self.weights.iter_mut().for_each(|w| *w = 1.0 / n as f64);
         self.stats = PfStats::default();
         self.recompute_estimate();

@@ -13,6 +13,16 @@
 //!   `s² (JᵀWJ)⁻¹` with `s² = max(σ², robust residual variance)`, inflated by `inflation²`.
 //!   The mixture acts on the pose (6-D); velocity and biases always come from the particle's own
 //!   IMU propagation plus their part of `Σ_move`.
+//! - **The feature term per particle.** Drawn literally, `𝒩(x̂_feat, Σ_feat)` ignores the
+//!   particle it replaces: with `Σ_move` of a few millimetres per step and `Σ_feat` of a
+//!   centimetre, such a sample almost never lies where its parent's transition density is
+//!   appreciable, its importance weight is ~0, and the filter degenerates (measured on the
+//!   tuning flights: N_eff ≈ 1.5 of 64 and divergence). The feature term of particle `i` is
+//!   therefore the feature pose *fused with the particle's own prediction*:
+//!   `𝒩(x̂_IMU,i ⊕ K_f (x̂_feat ⊖ x̂_IMU,i), Σ_fused)`, `Σ_fused = (Σ_move⁻¹ + Σ_feat⁻¹)⁻¹`,
+//!   `K_f = Σ_fused Σ_feat⁻¹` — the Gaussian "optimal" proposal of FastSLAM 2.0 with the feature
+//!   pose as the measurement. It equals the paper's `𝒩(x̂_feat, Σ_feat)` in the limit
+//!   `Σ_move ≫ Σ_feat` and degrades to the IMU term in the opposite limit.
 //! - **λ, the exact rule.** The paper makes λ "adaptive, increasing when the innovation
 //!   covariance grows beyond a threshold, indicating larger process noise or bias". We measure
 //!   the innovation as the normalised distance between the feature pose and the mean IMU
@@ -28,8 +38,8 @@
 //!
 //! The particle weights carry the importance correction of the mixture: a particle drawn from
 //! π gets `w ∝ w_prev · L(z | x) · p(x | x_prev) / π(x | x_prev, z)` with the transition
-//! `p(x | x_prev) = 𝒩(x̂_IMU, Σ_move)`, i.e. a factor `1 / (λ + (1 − λ) 𝒩_feat(x) / 𝒩_IMU(x))` on
-//! the pose. The paper's `w ∝ w_prev · L` omits it; without it a mixture proposal is biased
+//! `p(x | x_prev) = 𝒩(x̂_IMU, Σ_move)`, i.e. a factor `1 / (λ + (1 − λ) 𝒩_fused(x) / 𝒩_IMU(x))`
+//! on the pose. The paper's `w ∝ w_prev · L` omits it; without it a mixture proposal is biased
 //! towards the feature pose.
 
 use nalgebra::{Cholesky, Matrix2x3, Matrix3, Matrix6, Rotation3, SMatrix, Vector3, Vector6};
@@ -231,7 +241,11 @@ mod tests {
     use super::*;
     use crate::rng::SeededRng;
 
-    fn scene(r: &Matrix3<f64>, p: &Vector3<f64>, rng: &mut SeededRng) -> alloc::vec::Vec<MatchedObservation> {
+    fn scene(
+        r: &Matrix3<f64>,
+        p: &Vector3<f64>,
+        rng: &mut SeededRng,
+    ) -> alloc::vec::Vec<MatchedObservation> {
         (0..30)
             .map(|_| {
                 let pc = Vector3::new(
@@ -242,7 +256,10 @@ mod tests {
                 let world = r * pc + p;
                 let noise = 0.5 / 200.0;
                 MatchedObservation {
-                    uv: (pc.x / pc.z + rng.normal() * noise, pc.y / pc.z + rng.normal() * noise),
+                    uv: (
+                        pc.x / pc.z + rng.normal() * noise,
+                        pc.y / pc.z + rng.normal() * noise,
+                    ),
                     px: (0.0, 0.0),
                     world,
                     world_cov: Matrix3::zeros(),

@@ -89,7 +89,12 @@ pub fn resample(
                 residual_total += scratch[i];
             }
             if k < n {
-                multinomial(&scratch[..weights.len()], residual_total, rng, &mut out[k..]);
+                multinomial(
+                    &scratch[..weights.len()],
+                    residual_total,
+                    rng,
+                    &mut out[k..],
+                );
                 insertion_sort(out);
             }
         }

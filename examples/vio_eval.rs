@@ -1,0 +1,209 @@
+//! Evaluation of the visual-inertial estimators on simulated warehouse flights (paper 000
+//! §4.1): the particle filter with N = 16, 32, 64, 128 particles, the error-state EKF and the
+//! IMU-only particle filter, on the same flights, observations and landmark-map policy.
+//!
+//! ```text
+//! cargo run --release --example vio_eval                 # evaluation flights: seeds 1–10
+//! cargo run --release --example vio_eval -- --tuning     # tuning flights: seeds 1001–1005
+//! cargo run --release --example vio_eval -- --seeds 1-3 --duration 10
+//! ```
+//!
+//! Parameters were chosen on the tuning flights only; the evaluation seeds were not used for
+//! any choice. Prints one line per flight and estimator, then the summary table of the README
+//! (position RMSE in cm without alignment — every estimator starts from the true initial pose
+//! and velocity — orientation RMSE in degrees, ATE after rigid alignment, average position NEES
+//! with its 95 % bounds, time per measurement update).
+
+use std::time::Instant;
+
+use evstream::estimate::ekf::{EkfParams, ekf_stage};
+use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
+use evstream::estimate::track::merge_inputs;
+use evstream::estimate::vio::{PoseEstimate, VioParams};
+use evstream::event::{Pose, TimeDelta};
+use evstream::metrics::trajectory3d as m;
+use evstream::sim::flight::{Flight, FlightConfig};
+use evstream::stage::Stage;
+use nalgebra::{DMatrix, DVector};
+
+#[derive(Clone, Copy, Debug)]
+enum Kind {
+    Pf(usize),
+    Ekf,
+    ImuOnly,
+}
+
+impl Kind {
+    fn label(&self) -> String {
+        match self {
+            Kind::Pf(n) => format!("PF N={n}"),
+            Kind::Ekf => "EKF".into(),
+            Kind::ImuOnly => "IMU-only PF (N=64)".into(),
+        }
+    }
+}
+
+struct Run {
+    rmse_cm: f64,
+    rot_deg: f64,
+    ate_cm: f64,
+    nees: f64,
+    us_per_update: f64,
+}
+
+fn run(kind: Kind, flight: &Flight, seed: u64) -> Run {
+    let inputs = merge_inputs(&flight.imu, &flight.tracks);
+    let cam = flight.config.camera;
+    let init = flight.initial_state();
+    let t0 = flight.imu[0].t;
+    let vio = VioParams::default();
+    let mut out: Vec<PoseEstimate> = Vec::with_capacity(4096);
+    let started;
+    let updates;
+    match kind {
+        Kind::Pf(n) => {
+            let params = PfParams {
+                particles: n,
+                seed,
+                ..PfParams::default()
+            };
+            let mut s = pf_stage(params, vio, cam, init, t0).unwrap();
+            started = Instant::now();
+            s.process(&inputs, &mut out);
+            s.flush(&mut out);
+            updates = s.vio_stats().updates;
+        }
+        Kind::ImuOnly => {
+            let params = PfParams {
+                seed,
+                ..PfParams::default()
+            };
+            let mut s = imu_only_pf_stage(params, vio, cam, init, t0).unwrap();
+            started = Instant::now();
+            s.process(&inputs, &mut out);
+            s.flush(&mut out);
+            updates = out.len() as u64;
+        }
+        Kind::Ekf => {
+            let mut s = ekf_stage(EkfParams::default(), vio, cam, init, t0).unwrap();
+            started = Instant::now();
+            s.process(&inputs, &mut out);
+            s.flush(&mut out);
+            updates = s.vio_stats().updates;
+        }
+    }
+    let wall = started.elapsed().as_secs_f64();
+    let est: Vec<Pose> = out.iter().map(|e| e.pose()).collect();
+    let pairs: Vec<(Pose, Pose)> = est.iter().map(|e| (*e, flight.pose_at(e.t))).collect();
+    let mut nees_sum = 0.0;
+    let mut nees_n = 0usize;
+    for (e, (_, g)) in out.iter().zip(&pairs) {
+        let err = e.state.p - g.position;
+        let cov = e.covariance.fixed_view::<3, 3>(0, 0).into_owned();
+        let (ed, cd) = (
+            DVector::from_column_slice(err.as_slice()),
+            DMatrix::from_column_slice(3, 3, cov.as_slice()),
+        );
+        if let Some(v) = m::nees(&ed, &cd) {
+            nees_sum += v;
+            nees_n += 1;
+        }
+    }
+    Run {
+        rmse_cm: m::position_rmse(&pairs) * 100.0,
+        rot_deg: m::orientation_rmse_deg(&pairs),
+        ate_cm: m::ate_rmse(&pairs) * 100.0,
+        nees: nees_sum / nees_n.max(1) as f64,
+        us_per_update: wall * 1e6 / updates.max(1) as f64,
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut seeds: Vec<u64> = (1..=10).collect();
+    let mut duration = 30;
+    let mut kinds = vec![
+        Kind::Pf(16),
+        Kind::Pf(32),
+        Kind::Pf(64),
+        Kind::Pf(128),
+        Kind::Ekf,
+        Kind::ImuOnly,
+    ];
+    let mut i = 0;
+    while i < args.len() {
+        match args[i].as_str() {
+            "--tuning" => seeds = (1001..=1005).collect(),
+            "--seeds" => {
+                i += 1;
+                let (a, b) = args[i].split_once('-').expect("--seeds A-B");
+                seeds = (a.parse().unwrap()..=b.parse().unwrap()).collect();
+            }
+            "--duration" => {
+                i += 1;
+                duration = args[i].parse().expect("--duration SECONDS");
+            }
+            "--only" => {
+                i += 1;
+                kinds = args[i]
+                    .split(',')
+                    .map(|k| match k {
+                        "ekf" => Kind::Ekf,
+                        "imu" => Kind::ImuOnly,
+                        n => Kind::Pf(n.parse().expect("--only 64,ekf,imu")),
+                    })
+                    .collect();
+            }
+            other => panic!("unknown argument {other}"),
+        }
+        i += 1;
+    }
+    println!(
+        "flights: seeds {:?}, {duration} s each, warehouse seed 0",
+        seeds
+    );
+    let mut table: Vec<Vec<Run>> = kinds.iter().map(|_| Vec::new()).collect();
+    for &seed in &seeds {
+        let flight = Flight::generate(&FlightConfig {
+            duration: TimeDelta::from_secs(duration),
+            ..FlightConfig::new(seed)
+        });
+        for (k, kind) in kinds.iter().enumerate() {
+            let r = run(*kind, &flight, seed);
+            println!(
+                "seed {seed:>4} {:<20} rmse {:>8.2} cm  rot {:>6.3}°  ate {:>8.2} cm  nees {:>9.2}  {:>7.1} µs/update",
+                kind.label(),
+                r.rmse_cm,
+                r.rot_deg,
+                r.ate_cm,
+                r.nees,
+                r.us_per_update
+            );
+            table[k].push(r);
+        }
+    }
+    let (lo, hi) = m::nees_bounds(3, 1, 0.95);
+    println!(
+        "\n| estimator | position RMSE (cm), mean ± sd over {} flights | median | orientation RMSE (°) | ATE (cm) | mean NEES (3-dof; 95 % bounds per flight-average {lo:.2}–{hi:.2}) | µs / update |",
+        seeds.len()
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (kind, runs) in kinds.iter().zip(&table) {
+        let v: Vec<f64> = runs.iter().map(|r| r.rmse_cm).collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64)
+            .sqrt();
+        let mut s = v.clone();
+        s.sort_by(f64::total_cmp);
+        let med = s[s.len() / 2];
+        let avg = |f: fn(&Run) -> f64| runs.iter().map(f).sum::<f64>() / runs.len() as f64;
+        println!(
+            "| {} | {mean:.2} ± {sd:.2} | {med:.2} | {:.3} | {:.2} | {:.2} | {:.1} |",
+            kind.label(),
+            avg(|r| r.rot_deg),
+            avg(|r| r.ate_cm),
+            avg(|r| r.nees),
+            avg(|r| r.us_per_update),
+        );
+    }
+}

@@ -1,0 +1,222 @@
+//! `evstream run DIR --pipeline vio --trajectory FILE`: visual-inertial pose estimation over a
+//! recording directory in the ECD layout, written as a TUM trajectory (`t x y z qx qy qz qw`).
+//!
+//! The `vio` preset is `event → corners → tracks → estimator`. The corner and tracker stages
+//! (`features::`) are not part of this build, so the preset runs on the feature tracks in the
+//! directory's `tracks.txt` (`t[s] id x y`, written by `evstream sim flight`) and fails with an
+//! error naming what is missing when there is none. Parameters: `vio(estimator=pf|ekf|imu,
+//! particles=64, seed=1, resampling=systematic)`.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use evstream::estimate::camera::PinholeCamera;
+use evstream::estimate::ekf::{EkfParams, ekf_stage};
+use evstream::estimate::imu::{NavState, level_from_accel};
+use evstream::estimate::pf::resample::Resampling;
+use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
+use evstream::estimate::track::{TrackUpdate, merge_inputs};
+use evstream::estimate::vio::{PoseEstimate, VioParams};
+use evstream::event::{ImuSample, Pose, SensorSize, Timestamp};
+use evstream::io::ecd::{EcdDir, GroundTruthReader, ImuReader, write_poses};
+use evstream::io::tracks::TrackReader;
+use evstream::metrics::trajectory3d as metrics;
+use evstream::spec::StageSpec;
+use evstream::stage::Stage;
+use nalgebra::Vector3;
+
+use crate::CliError;
+
+/// The name of the feature-track file of the layout.
+pub(crate) const TRACKS: &str = "tracks.txt";
+
+fn read_all<T, I>(path: &Path, reader: I) -> Result<Vec<T>, CliError>
+where
+    I: Iterator<Item = Result<Vec<T>, evstream::io::ReadError>>,
+{
+    let mut out = Vec::new();
+    for packet in reader {
+        out.extend(packet.map_err(|e| CliError::data(format!("{}: {e}", path.display())))?);
+    }
+    Ok(out)
+}
+
+/// Runs the `vio` preset; `spec` is its parsed stage spec.
+pub(crate) fn run(
+    input: Option<&Path>,
+    spec: &StageSpec,
+    sensor: Option<SensorSize>,
+    trajectory: Option<&Path>,
+) -> Result<(), CliError> {
+    let Some(dir_path) = input.filter(|p| p.is_dir()) else {
+        return Err(CliError::usage(
+            "--pipeline vio needs a recording directory in the ECD layout (events.txt, imu.txt, calib.txt)",
+        ));
+    };
+    let Some(trajectory) = trajectory else {
+        return Err(CliError::usage("--pipeline vio needs --trajectory FILE"));
+    };
+    let mut estimator = "pf".to_string();
+    let mut pf = PfParams::default();
+    for (k, v) in &spec.params {
+        let bad = || CliError::usage(format!("vio: `{k}={v}` is not valid"));
+        match k.as_str() {
+            "estimator" if ["pf", "ekf", "imu"].contains(&v.as_str()) => estimator = v.clone(),
+            "particles" => pf.particles = v.parse().map_err(|_| bad())?,
+            "seed" => pf.seed = v.parse().map_err(|_| bad())?,
+            "resampling" => pf.resampling = v.parse::<Resampling>().map_err(|_| bad())?,
+            _ => {
+                return Err(CliError::usage(format!(
+                    "vio has no parameter `{k}={v}` (it has: estimator=pf|ekf|imu, particles, seed, resampling)"
+                )));
+            }
+        }
+    }
+    let dir = EcdDir::open(dir_path).map_err(|e| CliError::input(dir_path, e))?;
+    let Some(imu_path) = dir.imu_path() else {
+        return Err(CliError::usage(format!(
+            "{}: --pipeline vio needs imu.txt (IMU samples `t ax ay az gx gy gz`)",
+            dir_path.display()
+        )));
+    };
+    let tracks_path = dir.root().join(TRACKS);
+    if !tracks_path.is_file() {
+        return Err(CliError::usage(format!(
+            "{}: no {TRACKS}. The vio preset needs feature tracks: this build has no corner detector \
+             and feature tracker stages (features::fa_harris / arc_star and features::tracker) to \
+             make them from events.txt. Provide {TRACKS} (`t[s] id x y` per line, as `evstream sim \
+             flight` writes it) or use a build with the tracker.",
+            dir_path.display()
+        )));
+    }
+    let calib = match dir.calibration() {
+        Some(c) => {
+            c.map_err(|e| CliError::data(format!("{}: calib.txt: {e}", dir_path.display())))?
+        }
+        None => {
+            return Err(CliError::usage(format!(
+                "{}: --pipeline vio needs calib.txt (fx fy cx cy k1 k2 p1 p2 k3)",
+                dir_path.display()
+            )));
+        }
+    };
+    let sensor = sensor.unwrap_or(SensorSize::DAVIS240);
+    let camera = PinholeCamera {
+        fx: calib.fx,
+        fy: calib.fy,
+        cx: calib.cx,
+        cy: calib.cy,
+        distortion: calib.distortion,
+        width: sensor.width(),
+        height: sensor.height(),
+    };
+    let imu: Vec<ImuSample> = read_all(
+        &imu_path,
+        ImuReader::open(&imu_path).map_err(|e| CliError::input(&imu_path, e))?,
+    )?;
+    let tracks: Vec<TrackUpdate> = read_all(
+        &tracks_path,
+        TrackReader::open(&tracks_path).map_err(|e| CliError::input(&tracks_path, e))?,
+    )?;
+    if imu.is_empty() {
+        return Err(CliError::data(format!(
+            "{}: no IMU samples",
+            imu_path.display()
+        )));
+    }
+    let groundtruth: Option<Vec<Pose>> = match dir.groundtruth_path() {
+        Some(p) => Some(read_all(
+            &p,
+            GroundTruthReader::open(&p).map_err(|e| CliError::input(&p, e))?,
+        )?),
+        None => None,
+    };
+    let t0 = imu[0].t;
+    let (initial, init_source) = initial_state(&imu[0], groundtruth.as_deref(), t0);
+    let inputs = merge_inputs(&imu, &tracks);
+    let vio = VioParams::default();
+    let mut out: Vec<PoseEstimate> = Vec::with_capacity(inputs.len() / 50 + 16);
+    let started = std::time::Instant::now();
+    let updates = match estimator.as_str() {
+        "ekf" => {
+            let mut s = ekf_stage(EkfParams::default(), vio, camera, initial, t0)
+                .map_err(|e| CliError::usage(e.to_string()))?;
+            s.process(&inputs, &mut out);
+            s.flush(&mut out);
+            s.vio_stats().updates
+        }
+        "imu" => {
+            let mut s = imu_only_pf_stage(pf, vio, camera, initial, t0)
+                .map_err(|e| CliError::usage(e.to_string()))?;
+            s.process(&inputs, &mut out);
+            s.flush(&mut out);
+            0
+        }
+        _ => {
+            let mut s = pf_stage(pf, vio, camera, initial, t0)
+                .map_err(|e| CliError::usage(e.to_string()))?;
+            s.process(&inputs, &mut out);
+            s.flush(&mut out);
+            s.vio_stats().updates
+        }
+    };
+    let wall = started.elapsed().as_secs_f64();
+    let poses: Vec<Pose> = out.iter().map(PoseEstimate::pose).collect();
+    write_trajectory(trajectory, &poses)?;
+    let mut summary = format!(
+        "{}: {} IMU samples, {} track updates -> vio({estimator}) -> {} poses ({updates} updates) \
+         in {wall:.3} s; start {init_source}; trajectory {}",
+        dir_path.display(),
+        imu.len(),
+        tracks.len(),
+        poses.len(),
+        trajectory.display()
+    );
+    if let Some(gt) = &groundtruth {
+        let pairs = metrics::associate(&poses, gt);
+        if !pairs.is_empty() {
+            summary += &format!(
+                "; vs groundtruth.txt: position RMSE {:.2} cm, orientation RMSE {:.3}°, ATE {:.2} cm",
+                metrics::position_rmse(&pairs) * 100.0,
+                metrics::orientation_rmse_deg(&pairs),
+                metrics::ate_rmse(&pairs) * 100.0
+            );
+        }
+    }
+    eprintln!("{summary}");
+    Ok(())
+}
+
+/// The initial state: the ground truth's pose and velocity at the first IMU sample when the
+/// directory has a `groundtruth.txt`, else a static alignment (level from the first
+/// accelerometer reading, at the origin, at rest).
+fn initial_state(
+    first: &ImuSample,
+    gt: Option<&[Pose]>,
+    t0: Timestamp,
+) -> (NavState, &'static str) {
+    if let Some(gt) = gt {
+        if let Some(p) = metrics::interpolate(gt, t0) {
+            let later = metrics::interpolate(gt, t0 + evstream::event::TimeDelta::from_millis(10));
+            let v = later.map_or(Vector3::zeros(), |l| (l.position - p.position) / 0.01);
+            return (NavState::from_pose(&p, v), "from groundtruth.txt");
+        }
+    }
+    let q = level_from_accel(&first.accel).unwrap_or_default();
+    (
+        NavState {
+            q,
+            ..NavState::default()
+        },
+        "static alignment (no ground truth)",
+    )
+}
+
+fn write_trajectory(path: &Path, poses: &[Pose]) -> Result<(), CliError> {
+    let file = File::create(path).map_err(|e| CliError::output(path, e))?;
+    let mut w = BufWriter::new(file);
+    write_poses(&mut w, poses)
+        .and_then(|_| w.flush())
+        .map_err(|e| CliError::output(path, e))
+}
