@@ -95,3 +95,35 @@ fn the_counter_sees_allocations() {
     assert!(allocations() > before);
     drop(v);
 }
+
+#[test]
+fn a_particle_filter_update_allocates_nothing() {
+    use evstream::estimate::pf::{PfParams, pf_stage};
+    use evstream::estimate::track::{VioInput, merge_inputs};
+    use evstream::estimate::vio::VioParams;
+    use evstream::sim::flight::{Flight, FlightConfig};
+    let flight = Flight::generate(&FlightConfig {
+        duration: evstream::event::TimeDelta::from_secs(3),
+        ..FlightConfig::new(31)
+    });
+    let inputs: Vec<VioInput> = merge_inputs(&flight.imu, &flight.tracks);
+    let mut stage = pf_stage(
+        PfParams::default(),
+        VioParams::default(),
+        flight.config.camera,
+        flight.initial_state(),
+        flight.imu[0].t,
+    )
+    .unwrap();
+    let mut out = Vec::with_capacity(inputs.len());
+    // Warm up on the first second (buffers grow to their bounds), then count.
+    let split = inputs.partition_point(|i| evstream::event::Timed::time(i).0 < 1_000_000);
+    stage.process(&inputs[..split], &mut out);
+    let before = allocations();
+    for packet in inputs[split..].chunks(256) {
+        stage.process(packet, &mut out);
+    }
+    let updates = stage.vio_stats().updates;
+    assert!(updates > 100, "{updates}");
+    assert_eq!(allocations() - before, 0);
+}

@@ -1,0 +1,245 @@
+//! The particle filter and its baselines: unbiased resampling, determinism for a seed, the
+//! stage contract, localisation against a known map, and the SLAM front end on simulated
+//! flights (short ones: the full evaluation is `examples/vio_eval.rs`).
+
+use evstream::estimate::ekf::{EkfParams, ekf_stage};
+use evstream::estimate::pf::resample::{Resampling, resample};
+use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
+use evstream::estimate::track::{VioInput, merge_inputs};
+use evstream::estimate::vio::{PoseEstimate, VioParams};
+use evstream::event::{Pose, TimeDelta};
+use evstream::metrics::trajectory3d as metrics;
+use evstream::rng::SeededRng;
+use evstream::sim::flight::{Flight, FlightConfig};
+use evstream::stage::{Stage, run_to_end};
+use evstream::testing::StageHarness;
+
+const SCHEMES: [Resampling; 4] = [
+    Resampling::Systematic,
+    Resampling::Stratified,
+    Resampling::Residual,
+    Resampling::Multinomial,
+];
+
+/// Mean copies of each particle over `reps` resamplings.
+fn mean_copies(
+    weights: &[f64],
+    reps: usize,
+    mut draw: impl FnMut(&mut SeededRng, &mut [usize]),
+) -> Vec<f64> {
+    let n = weights.len();
+    let mut rng = SeededRng::new(42);
+    let mut out = vec![0usize; n];
+    let mut counts = vec![0u64; n];
+    for _ in 0..reps {
+        draw(&mut rng, &mut out);
+        for &i in &out {
+            counts[i] += 1;
+        }
+    }
+    counts.iter().map(|&c| c as f64 / reps as f64).collect()
+}
+
+/// Every mean copy count within 5 standard errors of `N · w_i`, using the multinomial variance
+/// `N w (1 − w)` (the largest of the four schemes') as the bound.
+fn unbiased(weights: &[f64], copies: &[f64], reps: usize) -> Result<(), String> {
+    let n = weights.len() as f64;
+    for (i, (&w, &c)) in weights.iter().zip(copies).enumerate() {
+        let expected = n * w;
+        let se = (n * w * (1.0 - w) / reps as f64).sqrt().max(1e-3);
+        if (c - expected).abs() > 5.0 * se {
+            return Err(format!(
+                "particle {i}: {c:.4} copies on average, expected {expected:.4} (±{:.4})",
+                5.0 * se
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn test_weights() -> Vec<f64> {
+    // Particles with N·w > 1 (several copies), fractional ones, and a zero.
+    let raw = [5.0, 0.3, 2.2, 0.0, 1.0, 0.05, 3.7, 0.75, 1.5, 0.5];
+    let s: f64 = raw.iter().sum();
+    raw.iter().map(|w| w / s).collect()
+}
+
+#[test]
+fn every_resampling_scheme_is_unbiased() {
+    let w = test_weights();
+    let reps = 40_000;
+    let mut scratch = vec![0.0; w.len()];
+    for scheme in SCHEMES {
+        let copies = mean_copies(&w, reps, |rng, out| {
+            resample(scheme, &w, rng, out, &mut scratch)
+        });
+        unbiased(&w, &copies, reps).unwrap_or_else(|e| panic!("{scheme:?}: {e}"));
+    }
+}
+
+#[test]
+fn the_check_catches_the_residual_resampling_bug_of_a_well_known_python_library() {
+    // The copy counts subtracted from w instead of from N·w, then the (partly negative)
+    // residuals normalised and drawn from: light particles are drawn too often.
+    let w = test_weights();
+    let n = w.len();
+    let reps = 40_000;
+    let copies = mean_copies(&w, reps, |rng, out| {
+        let floors: Vec<usize> = w.iter().map(|x| (n as f64 * x).floor() as usize).collect();
+        let mut k = 0;
+        for (i, &c) in floors.iter().enumerate() {
+            for _ in 0..c {
+                out[k] = i;
+                k += 1;
+            }
+        }
+        let residual: Vec<f64> = w.iter().zip(&floors).map(|(x, &c)| x - c as f64).collect();
+        let total: f64 = residual.iter().sum();
+        let mut cum = 0.0;
+        let cdf: Vec<f64> = residual
+            .iter()
+            .map(|r| {
+                cum += r / total;
+                cum
+            })
+            .collect();
+        for slot in &mut out[k..] {
+            let u = rng.unit();
+            *slot = cdf.iter().position(|&c| u < c).unwrap_or(n - 1);
+        }
+    });
+    assert!(unbiased(&w, &copies, reps).is_err(), "{copies:?}");
+}
+
+fn short_flight(seed: u64, secs: f64) -> Flight {
+    Flight::generate(&FlightConfig {
+        duration: TimeDelta::from_secs_f64(secs).unwrap(),
+        ..FlightConfig::new(seed)
+    })
+}
+
+fn pf_run(flight: &Flight, params: PfParams, inputs: &[VioInput]) -> Vec<PoseEstimate> {
+    let mut s = pf_stage(
+        params,
+        VioParams::default(),
+        flight.config.camera,
+        flight.initial_state(),
+        flight.imu[0].t,
+    )
+    .unwrap();
+    run_to_end(&mut s, inputs)
+}
+
+#[test]
+fn the_particle_filter_is_deterministic_for_a_seed() {
+    let flight = short_flight(21, 1.5);
+    let inputs = merge_inputs(&flight.imu, &flight.tracks);
+    let params = PfParams {
+        particles: 32,
+        seed: 5,
+        ..PfParams::default()
+    };
+    let a = pf_run(&flight, params, &inputs);
+    let b = pf_run(&flight, params, &inputs);
+    assert!(!a.is_empty());
+    assert_eq!(a, b);
+    let c = pf_run(&flight, PfParams { seed: 6, ..params }, &inputs);
+    assert_ne!(a, c, "another seed, other particles");
+}
+
+#[test]
+fn pf_and_ekf_stages_keep_the_stage_contract() {
+    let flight = short_flight(22, 0.4);
+    let inputs = merge_inputs(&flight.imu, &flight.tracks);
+    let cam = flight.config.camera;
+    let init = flight.initial_state();
+    let t0 = flight.imu[0].t;
+    StageHarness::new(|| {
+        pf_stage(
+            PfParams {
+                particles: 16,
+                ..PfParams::default()
+            },
+            VioParams::default(),
+            cam,
+            init,
+            t0,
+        )
+        .unwrap()
+    })
+    .cases(6)
+    .check(&inputs);
+    StageHarness::new(|| ekf_stage(EkfParams::default(), VioParams::default(), cam, init, t0).unwrap())
+        .cases(6)
+        .check(&inputs);
+}
+
+fn rmse(flight: &Flight, out: &[PoseEstimate]) -> f64 {
+    let pairs: Vec<(Pose, Pose)> = out.iter().map(|e| (e.pose(), flight.pose_at(e.t))).collect();
+    metrics::position_rmse(&pairs)
+}
+
+#[test]
+fn localisation_against_a_known_map_beats_dead_reckoning() {
+    let flight = short_flight(23, 4.0);
+    let inputs = merge_inputs(&flight.imu, &flight.tracks);
+    let cam = flight.config.camera;
+    let init = flight.initial_state();
+    let t0 = flight.imu[0].t;
+    let known = |map: &mut evstream::estimate::map::LandmarkMap| {
+        for l in &flight.warehouse.landmarks {
+            map.insert_known(l.position, 0.002).unwrap();
+        }
+    };
+    let mut ekf = ekf_stage(EkfParams::default(), VioParams::default(), cam, init, t0).unwrap();
+    known(ekf.map_mut());
+    let ekf_out = run_to_end(&mut ekf, &inputs);
+    let mut pf = pf_stage(PfParams::default(), VioParams::default(), cam, init, t0).unwrap();
+    known(pf.map_mut());
+    let pf_out = run_to_end(&mut pf, &inputs);
+    let mut imu =
+        imu_only_pf_stage(PfParams::default(), VioParams::default(), cam, init, t0).unwrap();
+    let imu_out = run_to_end(&mut imu, &inputs);
+    let (e, p, i) = (
+        rmse(&flight, &ekf_out),
+        rmse(&flight, &pf_out),
+        rmse(&flight, &imu_out),
+    );
+    assert!(ekf.map().stats().reidentified > 50, "{:?}", ekf.map().stats());
+    assert!(e < 0.02, "EKF against the known map: {e} m");
+    assert!(p < 0.5 * i, "PF {p} m vs IMU only {i} m");
+}
+
+#[test]
+fn slam_builds_a_map_and_tracks_the_pose_on_a_short_flight() {
+    let flight = short_flight(24, 3.0);
+    let inputs = merge_inputs(&flight.imu, &flight.tracks);
+    let cam = flight.config.camera;
+    let mut ekf = ekf_stage(
+        EkfParams::default(),
+        VioParams::default(),
+        cam,
+        flight.initial_state(),
+        flight.imu[0].t,
+    )
+    .unwrap();
+    let out = run_to_end(&mut ekf, &inputs);
+    let map = ekf.map();
+    assert!(map.mature() > 30, "{} mature landmarks", map.mature());
+    // Mature landmarks lie on the warehouse's corners (within the map's own drift).
+    let near = map
+        .landmarks()
+        .filter(|l| l.mature)
+        .filter(|l| {
+            flight
+                .warehouse
+                .landmarks
+                .iter()
+                .any(|g| (g.position - l.world).norm() < 0.15)
+        })
+        .count();
+    assert!(near * 10 >= map.mature() * 8, "{near} of {}", map.mature());
+    let e = rmse(&flight, &out);
+    assert!(e < 0.15, "{e} m over 3 s");
+    assert!(ekf.vio_stats().updates > 200);
+}
