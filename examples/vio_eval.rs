@@ -6,13 +6,15 @@
 //! cargo run --release --example vio_eval                 # evaluation flights: seeds 1–10
 //! cargo run --release --example vio_eval -- --tuning     # tuning flights: seeds 1001–1005
 //! cargo run --release --example vio_eval -- --seeds 1-3 --duration 10
+//! cargo run --release --example vio_eval -- --known-map     # localisation against the true map
 //! ```
 //!
 //! Parameters were chosen on the tuning flights only; the evaluation seeds were not used for
 //! any choice. Prints one line per flight and estimator, then the summary table of the README
 //! (position RMSE in cm without alignment — every estimator starts from the true initial pose
 //! and velocity — orientation RMSE in degrees, ATE after rigid alignment, average position NEES
-//! with its 95 % bounds, time per measurement update).
+//! with its 95 % bounds, wall time of the whole run per measurement update in this build —
+//! the per-update figure to quote is `benches/pf.rs`).
 
 use std::time::Instant;
 
@@ -51,7 +53,7 @@ struct Run {
     us_per_update: f64,
 }
 
-fn run(kind: Kind, flight: &Flight, seed: u64) -> Run {
+fn run(kind: Kind, flight: &Flight, seed: u64, known_map: bool) -> Run {
     let inputs = merge_inputs(&flight.imu, &flight.tracks);
     let cam = flight.config.camera;
     let init = flight.initial_state();
@@ -68,6 +70,11 @@ fn run(kind: Kind, flight: &Flight, seed: u64) -> Run {
                 ..PfParams::default()
             };
             let mut s = pf_stage(params, vio, cam, init, t0).unwrap();
+            if known_map {
+                for l in &flight.warehouse.landmarks {
+                    s.map_mut().insert_known(l.position, 0.002);
+                }
+            }
             started = Instant::now();
             s.process(&inputs, &mut out);
             s.flush(&mut out);
@@ -86,6 +93,11 @@ fn run(kind: Kind, flight: &Flight, seed: u64) -> Run {
         }
         Kind::Ekf => {
             let mut s = ekf_stage(EkfParams::default(), vio, cam, init, t0).unwrap();
+            if known_map {
+                for l in &flight.warehouse.landmarks {
+                    s.map_mut().insert_known(l.position, 0.002);
+                }
+            }
             started = Instant::now();
             s.process(&inputs, &mut out);
             s.flush(&mut out);
@@ -130,9 +142,11 @@ fn main() {
         Kind::Ekf,
         Kind::ImuOnly,
     ];
+    let mut known_map = false;
     let mut i = 0;
     while i < args.len() {
         match args[i].as_str() {
+            "--known-map" => known_map = true,
             "--tuning" => seeds = (1001..=1005).collect(),
             "--seeds" => {
                 i += 1;
@@ -159,8 +173,13 @@ fn main() {
         i += 1;
     }
     println!(
-        "flights: seeds {:?}, {duration} s each, warehouse seed 0",
-        seeds
+        "flights: seeds {:?}, {duration} s each, warehouse seed 0, {}",
+        seeds,
+        if known_map {
+            "localisation against the known landmark map"
+        } else {
+            "SLAM (map built from the tracks)"
+        }
     );
     let mut table: Vec<Vec<Run>> = kinds.iter().map(|_| Vec::new()).collect();
     for &seed in &seeds {
@@ -169,7 +188,7 @@ fn main() {
             ..FlightConfig::new(seed)
         });
         for (k, kind) in kinds.iter().enumerate() {
-            let r = run(*kind, &flight, seed);
+            let r = run(*kind, &flight, seed, known_map);
             println!(
                 "seed {seed:>4} {:<20} rmse {:>8.2} cm  rot {:>6.3}°  ate {:>8.2} cm  nees {:>9.2}  {:>7.1} µs/update",
                 kind.label(),
@@ -182,9 +201,10 @@ fn main() {
             table[k].push(r);
         }
     }
-    let (lo, hi) = m::nees_bounds(3, 1, 0.95);
+    // The 95 % interval of one 3-dof NEES sample is χ²₃(0.025, 0.975) = 0.216–9.35; a
+    // consistent filter's mean NEES is 3.
     println!(
-        "\n| estimator | position RMSE (cm), mean ± sd over {} flights | median | orientation RMSE (°) | ATE (cm) | mean NEES (3-dof; 95 % bounds per flight-average {lo:.2}–{hi:.2}) | µs / update |",
+        "\n| estimator | position RMSE (cm), mean ± sd over {} flights | median | orientation RMSE (°) | ATE (cm) | mean position NEES (consistent: 3; one sample's 95 % interval 0.216–9.35) | wall µs / update (this build) |",
         seeds.len()
     );
     println!("|---|---|---|---|---|---|---|");

@@ -11,7 +11,7 @@ use evstream::event::{Pose, TimeDelta};
 use evstream::metrics::trajectory3d as metrics;
 use evstream::rng::SeededRng;
 use evstream::sim::flight::{Flight, FlightConfig};
-use evstream::stage::{Stage, run_to_end};
+use evstream::stage::run_to_end;
 use evstream::testing::StageHarness;
 
 const SCHEMES: [Resampling; 4] = [
@@ -169,13 +169,18 @@ fn pf_and_ekf_stages_keep_the_stage_contract() {
     })
     .cases(6)
     .check(&inputs);
-    StageHarness::new(|| ekf_stage(EkfParams::default(), VioParams::default(), cam, init, t0).unwrap())
-        .cases(6)
-        .check(&inputs);
+    StageHarness::new(|| {
+        ekf_stage(EkfParams::default(), VioParams::default(), cam, init, t0).unwrap()
+    })
+    .cases(6)
+    .check(&inputs);
 }
 
 fn rmse(flight: &Flight, out: &[PoseEstimate]) -> f64 {
-    let pairs: Vec<(Pose, Pose)> = out.iter().map(|e| (e.pose(), flight.pose_at(e.t))).collect();
+    let pairs: Vec<(Pose, Pose)> = out
+        .iter()
+        .map(|e| (e.pose(), flight.pose_at(e.t)))
+        .collect();
     metrics::position_rmse(&pairs)
 }
 
@@ -205,7 +210,11 @@ fn localisation_against_a_known_map_beats_dead_reckoning() {
         rmse(&flight, &pf_out),
         rmse(&flight, &imu_out),
     );
-    assert!(ekf.map().stats().reidentified > 50, "{:?}", ekf.map().stats());
+    assert!(
+        ekf.map().stats().reidentified > 50,
+        "{:?}",
+        ekf.map().stats()
+    );
     assert!(e < 0.02, "EKF against the known map: {e} m");
     assert!(p < 0.5 * i, "PF {p} m vs IMU only {i} m");
 }

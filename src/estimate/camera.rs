@@ -72,7 +72,7 @@ impl PinholeCamera {
     /// (`Z ≤ 1 mm`). The pixel may lie outside the image; see [`contains`](Self::contains).
     #[inline]
     pub fn project(&self, pc: &Vector3<f64>) -> Option<(f64, f64)> {
-        if !(pc.z > 1e-3) {
+        if pc.z.is_nan() || pc.z <= 1e-3 {
             return None;
         }
         let (x, y) = self.distort(pc.x / pc.z, pc.y / pc.z);

@@ -125,7 +125,7 @@ impl MapParams {
         if !(self.anchor_sigma >= 0.0 && self.anchor_sigma.is_finite()) {
             return err("anchor_sigma", self.anchor_sigma, "≥ 0");
         }
-        if !(self.ambiguity_ratio >= 1.0) {
+        if self.ambiguity_ratio.is_nan() || self.ambiguity_ratio < 1.0 {
             return err("ambiguity_ratio", self.ambiguity_ratio, "≥ 1");
         }
         if !self.track_timeout.is_positive() {
@@ -458,7 +458,7 @@ impl LandmarkMap {
         };
         let nu = Vector2::new(u - h.x * iz, v - h.y * iz);
         let d2 = (nu.transpose() * s_inv * nu)[0];
-        if !(d2 <= params.gate_chi2) {
+        if d2.is_nan() || d2 > params.gate_chi2 {
             return self.reject(index);
         }
         if l.view.mature && params.freeze_mature {

@@ -49,7 +49,7 @@ pub fn rotation_from_bearings(
         res.sort_unstable_by(|a, b| a.total_cmp(b));
         res[res.len() / 2]
     };
-    if !(sorted_median > 0.0) {
+    if sorted_median.is_nan() || sorted_median <= 0.0 {
         sorted_median = f64::MIN_POSITIVE;
     }
     let limit = 3.0 * sorted_median;

@@ -158,7 +158,7 @@ impl VioParams {
         if self.max_frame == 0 {
             return Err(ParamError::new("vio", "max_frame", 0, "> 0"));
         }
-        if !(self.border_px >= 0.0) {
+        if self.border_px.is_nan() || self.border_px < 0.0 {
             return Err(ParamError::new("vio", "border_px", self.border_px, "≥ 0"));
         }
         self.map.validate()

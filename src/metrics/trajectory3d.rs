@@ -153,6 +153,7 @@ pub fn nees(error: &DVector<f64>, covariance: &DMatrix<f64>) -> Option<f64> {
 }
 
 /// Standard normal quantile (Acklam's rational approximation, |error| < 1.2·10⁻⁹).
+#[allow(clippy::excessive_precision)] // the published coefficients, as published
 pub fn normal_quantile(p: f64) -> f64 {
     const A: [f64; 6] = [
         -3.969683028665376e1,

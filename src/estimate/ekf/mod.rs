@@ -230,7 +230,7 @@ impl VioFilter for Eskf {
                 continue;
             };
             let d2 = (nu.transpose() * s_inv * nu)[0];
-            if !(d2 <= self.params.gate_chi2) {
+            if d2.is_nan() || d2 > self.params.gate_chi2 {
                 self.stats.gated += 1;
                 continue;
             }

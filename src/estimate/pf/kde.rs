@@ -26,24 +26,25 @@ use crate::params::ParamError;
 /// Parameters of the KDE likelihood.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KdeParams {
-    /// Base bandwidth `h₀`, pixels. Default 1.5 (about three times the tracker's noise in the
-    /// simulation, so that the pose-error part of the residual still discriminates).
+    /// Base bandwidth `h₀`, pixels. Default 0.75 (chosen on the tuning flights: 1.5× the
+    /// simulated tracker's 0.5 px noise; with 0.5, 1.0 or 1.5 the 64-particle filter lost the
+    /// pose on some tuning flights even against a known map).
     pub bandwidth_px: f64,
     /// Radius of the pilot density, pixels. Default 24 (a tenth of the DVS width).
     pub density_radius_px: f64,
-    /// Smallest bandwidth, pixels. Default 0.75.
+    /// Smallest bandwidth, pixels. Default 0.4.
     pub min_bandwidth_px: f64,
-    /// Largest bandwidth, pixels. Default 4.
+    /// Largest bandwidth, pixels. Default 3.
     pub max_bandwidth_px: f64,
 }
 
 impl Default for KdeParams {
     fn default() -> Self {
         KdeParams {
-            bandwidth_px: 1.5,
+            bandwidth_px: 0.75,
             density_radius_px: 24.0,
-            min_bandwidth_px: 0.75,
-            max_bandwidth_px: 4.0,
+            min_bandwidth_px: 0.4,
+            max_bandwidth_px: 3.0,
         }
     }
 }
@@ -160,7 +161,7 @@ mod tests {
 
     #[test]
     fn one_outlier_costs_at_most_its_share() {
-        let ks = [Kernel::new(1.5); 10];
+        let ks = [Kernel::new(0.75); 10];
         let mut t = [0.0; 10];
         let clean = log_likelihood(&[0.25; 10], &ks, &mut t);
         let mut one_bad = [0.25; 10];

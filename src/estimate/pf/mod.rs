@@ -8,9 +8,9 @@
 //!    ([`NavState::propagate`], driven by the front end at every IMU sample), then perturbed by
 //!    `η ~ 𝒩(0, Σ_move)` once per step, `Σ_move = diag(σ²) · dt` from the `sigma_*` densities.
 //! 2. **Hybrid proposal** (§3.3, [`proposal`]): with probability λ a particle keeps the IMU
-//!    sample, otherwise its pose is drawn from the feature-driven `𝒩(x̂_feat, Σ_feat)`; λ adapts
-//!    to the innovation by the rule stated in [`proposal`]; the weight carries the mixture's
-//!    importance correction.
+//!    sample, otherwise its pose is drawn from the feature-driven term (the paper's
+//!    `𝒩(x̂_feat, Σ_feat)` by default, or a per-particle fused form with importance
+//!    correction); λ adapts to the innovation by the rule stated in [`proposal`].
 //! 3. **Weight** (§3.2 eq. 2, §3.4, [`kde`]): `ln w += ln L`, the kernel-density likelihood over
 //!    the pixel reprojection residuals of the matched landmarks, bandwidth adaptive to the local
 //!    feature density. Each observation is predicted from the particle's pose at the
@@ -39,7 +39,7 @@ use alloc::vec::Vec;
 use nalgebra::{Matrix6, Quaternion, UnitQuaternion, Vector3, Vector6};
 
 use self::kde::{KdeParams, Kernel};
-use self::proposal::{FeaturePose, ProposalParams, feature_pose};
+use self::proposal::{FeaturePose, FeatureTerm, ProposalParams, feature_pose};
 use self::resample::{Resampling, effective_sample_size, resample};
 use super::camera::PinholeCamera;
 use super::imu::{NavState, gravity_world};
@@ -244,10 +244,13 @@ pub struct ParticleFilter {
     scratch: Vec<f64>,
     kernels: Vec<Kernel>,
     points: Vec<(f64, f64)>,
-    sq: Vec<f64>,
+    /// Per observation: kernel scale on squared normalised residuals (`focal² / 2h²`) and
+    /// log-normaliser.
+    coef: Vec<(f64, f64)>,
     terms: Vec<f64>,
     mean: NavState,
     cov: Matrix6<f64>,
+    feat_chol: Matrix6<f64>,
     stats: PfStats,
 }
 
@@ -270,10 +273,11 @@ impl ParticleFilter {
             scratch: vec![0.0; n],
             kernels: vec![Kernel::default(); m],
             points: vec![(0.0, 0.0); m],
-            sq: vec![0.0; m],
+            coef: vec![(0.0, 0.0); m],
             terms: vec![0.0; m],
             mean: NavState::default(),
             cov: Matrix6::zeros(),
+            feat_chol: Matrix6::zeros(),
             stats: PfStats::default(),
             params,
         };
@@ -448,6 +452,7 @@ impl ParticleFilter {
                 let l = nalgebra::Cholesky::new(fused)?.l();
                 Some((fused * sf_inv, l))
             });
+            self.feat_chol = f.chol;
             if let Some((k, l)) = fused {
                 lambda = self.params.proposal.lambda(d2);
                 k_f = k;
@@ -467,6 +472,9 @@ impl ParticleFilter {
             *pt = o.px;
         }
         kde::adaptive_kernels(&self.points[..m], &self.params.kde, &mut self.kernels[..m]);
+        for (c, k) in self.coef.iter_mut().zip(&self.kernels[..m]) {
+            *c = (k.inv2h2 * focal * focal, k.log_norm);
+        }
         for i in 0..self.particles.len() {
             let pred = self.particles[i];
             let (np, na) = self.move_noise(i, dt);
@@ -479,7 +487,16 @@ impl ParticleFilter {
             } else {
                 Vector6::zeros()
             };
-            let (p, q) = if from_features {
+            let global = self.params.proposal.feature_term == FeatureTerm::Global;
+            let (p, q) = if from_features && global {
+                self.stats.feature_draws += 1;
+                let z: [f64; 6] = normals(&mut self.rng);
+                let d = self.feat_chol * Vector6::from(z);
+                (
+                    feat_p + Vector3::new(d[0], d[1], d[2]),
+                    perturb(&feat_q, &Vector3::new(d[3], d[4], d[5])),
+                )
+            } else if from_features {
                 self.stats.feature_draws += 1;
                 let z: [f64; 6] = normals(&mut self.rng);
                 let d = pull + chol_fused * Vector6::from(z);
@@ -493,7 +510,7 @@ impl ParticleFilter {
             // Importance correction of the mixture (pose part):
             // −ln(λ + (1 − λ) 𝒩_fused(x) / 𝒩_IMU(x)).
             let mut corr = 0.0;
-            if lambda < 1.0 {
+            if lambda < 1.0 && !global {
                 let dp = p - pred.p;
                 let da = rot_error(&pred.q, &q);
                 let log_imu =
@@ -507,20 +524,33 @@ impl ParticleFilter {
             let x = &mut self.particles[i];
             x.p = p;
             x.q = q;
-            // KDE likelihood over pixel residuals, each from the pose at its own time.
+            // KDE likelihood over pixel residuals, each from the pose at its own time: the
+            // kernel exponents in one pass (focal² folded into the kernel scale), then the
+            // log-mean-exp (`kde::log_likelihood`, fused here to keep the hot loop tight).
             let r_t = q.to_rotation_matrix().into_inner().transpose();
-            for (sq, o) in self.sq.iter_mut().zip(obs) {
+            let mut max = f64::NEG_INFINITY;
+            for ((t, o), k) in self.terms.iter_mut().zip(obs).zip(&self.coef) {
                 let c = o.camera_point(&r_t, &p);
-                *sq = if c.z > 0.05 {
+                let r2 = if c.z > 0.05 {
                     let iz = 1.0 / c.z;
-                    let du = (c.x * iz - o.uv.0) * focal;
-                    let dv = (c.y * iz - o.uv.1) * focal;
+                    let du = c.x * iz - o.uv.0;
+                    let dv = c.y * iz - o.uv.1;
                     du * du + dv * dv
                 } else {
-                    1e12
+                    1e6
                 };
+                *t = k.1 - r2 * k.0;
+                max = max.max(*t);
             }
-            let ll = kde::log_likelihood(&self.sq[..m], &self.kernels[..m], &mut self.terms);
+            let mut sum = 0.0;
+            for &t in &self.terms[..m] {
+                // exp(−40) ≈ 4·10⁻¹⁸ relative to the largest term (≥ 1): negligible.
+                let d = t - max;
+                if d > -40.0 {
+                    sum += libm::exp(d);
+                }
+            }
+            let ll = max + libm::log(sum) - libm::log(m as f64);
             self.log_w[i] += corr + ll;
         }
         self.normalise();

@@ -13,16 +13,20 @@
 //!   `s² (JᵀWJ)⁻¹` with `s² = max(σ², robust residual variance)`, inflated by `inflation²`.
 //!   The mixture acts on the pose (6-D); velocity and biases always come from the particle's own
 //!   IMU propagation plus their part of `Σ_move`.
-//! - **The feature term per particle.** Drawn literally, `𝒩(x̂_feat, Σ_feat)` ignores the
-//!   particle it replaces: with `Σ_move` of a few millimetres per step and `Σ_feat` of a
-//!   centimetre, such a sample almost never lies where its parent's transition density is
-//!   appreciable, its importance weight is ~0, and the filter degenerates (measured on the
-//!   tuning flights: N_eff ≈ 1.5 of 64 and divergence). The feature term of particle `i` is
-//!   therefore the feature pose *fused with the particle's own prediction*:
+//! - **Two forms of the feature term** ([`FeatureTerm`]). *Global* (default) is the paper's
+//!   literal `𝒩(x̂_feat, Σ_feat)`, the same for every particle, with the paper's weight update
+//!   `w ∝ w_prev · L(z | x)`. *Fused* is the importance-sampling-correct alternative: the
+//!   feature pose fused with each particle's own prediction,
 //!   `𝒩(x̂_IMU,i ⊕ K_f (x̂_feat ⊖ x̂_IMU,i), Σ_fused)`, `Σ_fused = (Σ_move⁻¹ + Σ_feat⁻¹)⁻¹`,
-//!   `K_f = Σ_fused Σ_feat⁻¹` — the Gaussian "optimal" proposal of FastSLAM 2.0 with the feature
-//!   pose as the measurement. It equals the paper's `𝒩(x̂_feat, Σ_feat)` in the limit
-//!   `Σ_move ≫ Σ_feat` and degrades to the IMU term in the opposite limit.
+//!   `K_f = Σ_fused Σ_feat⁻¹` (the Gaussian "optimal" proposal of FastSLAM 2.0 with the feature
+//!   pose as the measurement), with the mixture's importance correction below. The global form
+//!   with that correction degenerates (a global sample almost never lies where its parent's
+//!   transition density is appreciable: measured N_eff ≈ 1.5 of 64 and divergence), hence the
+//!   fused form. On the tuning flights against a known map the global form tracked every
+//!   flight (≈ 1.4 cm) while the fused one, limited by what 64 particles can explore through
+//!   `Σ_move`, lost some; so global is the default. The global form is biased towards the
+//!   feature pose: it makes the filter follow the map, which is what a localiser should do and
+//!   what lets a SLAM map drift with it (README).
 //! - **λ, the exact rule.** The paper makes λ "adaptive, increasing when the innovation
 //!   covariance grows beyond a threshold, indicating larger process noise or bias". We measure
 //!   the innovation as the normalised distance between the feature pose and the mean IMU
@@ -36,11 +40,11 @@
 //!   the innovation grows. Without a feature pose (fewer than `min_observations` matches, or a
 //!   singular system) λ = 1.
 //!
-//! The particle weights carry the importance correction of the mixture: a particle drawn from
+//! With the fused term the particle weights carry the importance correction of the mixture: a
+//! particle drawn from
 //! π gets `w ∝ w_prev · L(z | x) · p(x | x_prev) / π(x | x_prev, z)` with the transition
 //! `p(x | x_prev) = 𝒩(x̂_IMU, Σ_move)`, i.e. a factor `1 / (λ + (1 − λ) 𝒩_fused(x) / 𝒩_IMU(x))`
-//! on the pose. The paper's `w ∝ w_prev · L` omits it; without it a mixture proposal is biased
-//! towards the feature pose.
+//! on the pose. The paper's `w ∝ w_prev · L` (used with the global term) omits it.
 
 use nalgebra::{Cholesky, Matrix2x3, Matrix3, Matrix6, Rotation3, SMatrix, Vector3, Vector6};
 
@@ -69,6 +73,21 @@ pub struct ProposalParams {
     pub inflation: f64,
     /// Fewest matches for a feature pose. Default 6.
     pub min_observations: usize,
+    /// The form of the feature term: the paper's literal [`FeatureTerm::Global`] (default,
+    /// chosen on the tuning flights) or [`FeatureTerm::Fused`].
+    pub feature_term: FeatureTerm,
+}
+
+/// The form of the feature term of the proposal; see the [module docs](self).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FeatureTerm {
+    /// `𝒩(x̂_IMU,i ⊕ K_f (x̂_feat ⊖ x̂_IMU,i), Σ_fused)`, importance-corrected.
+    Fused,
+    /// The paper's `𝒩(x̂_feat, Σ_feat)` for every particle, weighted as the paper writes it
+    /// (`w ∝ w_prev · L`, no importance correction): robust recovery from IMU drift at the
+    /// price of a bias towards the feature pose.
+    #[default]
+    Global,
 }
 
 impl Default for ProposalParams {
@@ -82,6 +101,7 @@ impl Default for ProposalParams {
             sigma_px: 1.0,
             inflation: 1.5,
             min_observations: 6,
+            feature_term: FeatureTerm::Global,
         }
     }
 }
@@ -122,7 +142,7 @@ impl ProposalParams {
 
     /// λ for the normalised innovation `d2` (the rule in the [module docs](self)).
     pub fn lambda(&self, d2: f64) -> f64 {
-        if !(d2 > self.threshold) {
+        if d2.is_nan() || d2 <= self.threshold {
             // Also NaN: no evidence of drift.
             self.lambda_max
         } else {

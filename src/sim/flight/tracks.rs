@@ -108,8 +108,8 @@ pub fn simulate(
     for k in 0..=ticks {
         let tick_us = k * period_us;
         let ts = (start - Timestamp(0)).as_secs_f64() + tick_us as f64 * 1e-6;
-        for i in 0..n_lm {
-            match live[i] {
+        for (i, slot) in live.iter_mut().enumerate() {
+            match *slot {
                 Some(l) => {
                     let t_us = tick_us + l.phase_us;
                     let te = (start - Timestamp(0)).as_secs_f64() + t_us as f64 * 1e-6;
@@ -136,7 +136,7 @@ pub fn simulate(
                             });
                         }
                         None => {
-                            live[i] = None;
+                            *slot = None;
                             alive -= 1;
                         }
                     }
@@ -148,7 +148,7 @@ pub fn simulate(
                     {
                         let id = truth.len() as u32;
                         truth.push(i as u32);
-                        live[i] = Some(Live {
+                        *slot = Some(Live {
                             id,
                             phase_us: rng.below(period_us as u64) as i64,
                             end: ts + 0.2 + rng.exponential(1.0 / model.mean_lifetime_s),

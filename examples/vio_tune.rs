@@ -1,5 +1,11 @@
-//! Parameter sweeps on the tuning flights (seeds ≥ 1001), parameters from environment
-//! variables so that one build serves a whole sweep. Not part of the evaluation.
+//! Parameter sweeps on the tuning flights (seeds 1001…), parameters from environment variables
+//! so that one build serves a whole sweep (`N`, `SP`, `SA`, `SV`, `SBG`, `SBA`, `LMAX`, `LMIN`,
+//! `INFL`, `H`, `GLOBAL`, `MATURE`, `FREEZE`, `ANCHOR`, `MAPSIG`, `EPIX`, `KNOWN`, `SEEDS`,
+//! `DUR`, `VERBOSE`). The evaluation flights (seeds 1–10) are never used here.
+//!
+//! ```text
+//! H=0.75 KNOWN=1 SEEDS=5 DUR=20 cargo run --release --example vio_tune -- pf
+//! ```
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::pf::{PfParams, pf_stage};
 use evstream::estimate::track::merge_inputs;
@@ -35,6 +41,9 @@ fn main() {
     pf.proposal.lambda_min = env("LMIN", pf.proposal.lambda_min);
     pf.proposal.inflation = env("INFL", pf.proposal.inflation);
     pf.kde.bandwidth_px = env("H", pf.kde.bandwidth_px);
+    if env("GLOBAL", 0.0) > 0.0 {
+        pf.proposal.feature_term = evstream::estimate::pf::proposal::FeatureTerm::Global;
+    }
     pf.kde.min_bandwidth_px = pf.kde.min_bandwidth_px.min(pf.kde.bandwidth_px);
     let mut ekf = EkfParams::default();
     ekf.pixel_sigma = env("EPIX", ekf.pixel_sigma);
@@ -48,8 +57,7 @@ fn main() {
         let inputs = merge_inputs(&flight.imu, &flight.tracks);
         let cam = flight.config.camera;
         let mut out: Vec<PoseEstimate> = Vec::new();
-        let stats;
-        if which == "ekf" {
+        let stats = if which == "ekf" {
             let mut s = ekf_stage(ekf, vio, cam, flight.initial_state(), flight.imu[0].t).unwrap();
             if env("KNOWN", 0.0) > 0.0 {
                 for l in &flight.warehouse.landmarks {
@@ -57,7 +65,7 @@ fn main() {
                 }
             }
             s.process(&inputs, &mut out);
-            stats = format!("{:?} {:?}", s.map().stats(), s.filter().stats());
+            format!("{:?} {:?}", s.map().stats(), s.filter().stats())
         } else {
             let mut s = pf_stage(
                 PfParams { seed, ..pf },
@@ -74,14 +82,14 @@ fn main() {
             }
             s.process(&inputs, &mut out);
             let st = s.filter().stats();
-            stats = format!(
+            format!(
                 "{:?} resamples {} mean λ {:.2} neff {:.1}",
                 s.map().stats(),
                 st.resamples,
                 st.lambda_sum / st.updates.max(1) as f64,
                 st.last_neff
-            );
-        }
+            )
+        };
         let pairs: Vec<(Pose, Pose)> = out
             .iter()
             .map(|e| (e.pose(), flight.pose_at(e.t)))

@@ -1,0 +1,122 @@
+//! Time per measurement update of the particle filter (N = 16, 32, 64, 128 particles, 50
+//! matched features — the issue's target is ≤ 100 µs at N = 64), against the EKF baseline on
+//! the same observations in the same run, and the whole stage on a simulated flight.
+//!
+//! ```text
+//! cargo bench --bench pf
+//! ```
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use nalgebra::{Matrix3, Rotation3, Vector3};
+
+use evstream::estimate::camera::PinholeCamera;
+use evstream::estimate::ekf::{EkfParams, Eskf};
+use evstream::estimate::imu::NavState;
+use evstream::estimate::pf::{ParticleFilter, PfParams, pf_stage};
+use evstream::estimate::track::merge_inputs;
+use evstream::estimate::vio::{MatchedObservation, VioFilter, VioParams};
+use evstream::event::TimeDelta;
+use evstream::rng::SeededRng;
+use evstream::sim::flight::{Flight, FlightConfig};
+use evstream::stage::Stage;
+
+/// 50 landmarks 2–6 m in front of a camera at `state`, observed with 0.5 px noise and 1 %
+/// outliers, spread over the image, with the small intra-frame motion of an asynchronous
+/// tracker.
+fn observations(state: &NavState, m: usize, seed: u64) -> Vec<MatchedObservation> {
+    let cam = PinholeCamera::DVS240;
+    let mut rng = SeededRng::new(seed);
+    let r = state.q.to_rotation_matrix().into_inner();
+    (0..m)
+        .map(|k| {
+            let pc = Vector3::new((rng.unit() - 0.5) * 2.4, (rng.unit() - 0.5) * 1.8, 1.0)
+                * (2.0 + 4.0 * rng.unit());
+            let world = r * pc + state.p;
+            let noise = if k % 100 == 0 { 8.0 } else { 0.5 };
+            let (u, v) = (
+                pc.x / pc.z + rng.normal() * noise / cam.fx,
+                pc.y / pc.z + rng.normal() * noise / cam.fy,
+            );
+            MatchedObservation {
+                uv: (u, v),
+                px: (cam.fx * u + cam.cx, cam.fy * v + cam.cy),
+                world,
+                world_cov: Matrix3::identity() * 1e-4,
+                rel_r: Rotation3::new(Vector3::new(0.0, 0.0, 1e-4 * rng.unit())).into_inner(),
+                rel_p: Vector3::new(1e-3 * rng.unit(), 0.0, 0.0),
+            }
+        })
+        .collect()
+}
+
+fn updates(c: &mut Criterion) {
+    let state = NavState {
+        p: Vector3::new(5.0, 5.0, 1.5),
+        v: Vector3::new(1.0, 0.0, 0.0),
+        q: nalgebra::UnitQuaternion::from_euler_angles(-1.5, 0.1, 0.3),
+        ..NavState::default()
+    };
+    let obs = observations(&state, 50, 7);
+    let mut g = c.benchmark_group("vio_update_50_features");
+    g.throughput(Throughput::Elements(1));
+    for n in [16usize, 32, 64, 128] {
+        let mut pf = ParticleFilter::new(
+            PfParams {
+                particles: n,
+                ..PfParams::default()
+            },
+            PinholeCamera::DVS240,
+        )
+        .unwrap();
+        pf.reset(&state);
+        g.bench_with_input(BenchmarkId::new("pf", n), &n, |b, _| {
+            b.iter(|| {
+                // One frame: the IMU steps since the last update, then the update.
+                pf.propagate(&Vector3::new(0.0, 9.8, 0.0), &Vector3::zeros(), 0.005);
+                pf.propagate(&Vector3::new(0.0, 9.8, 0.0), &Vector3::zeros(), 0.005);
+                pf.update(&obs, 0.01);
+            })
+        });
+    }
+    let mut ekf = Eskf::new(EkfParams::default(), PinholeCamera::DVS240).unwrap();
+    ekf.reset(&state);
+    g.bench_function("ekf", |b| {
+        b.iter(|| {
+            ekf.propagate(&Vector3::new(0.0, 9.8, 0.0), &Vector3::zeros(), 0.005);
+            ekf.propagate(&Vector3::new(0.0, 9.8, 0.0), &Vector3::zeros(), 0.005);
+            ekf.update(&obs, 0.01);
+        })
+    });
+    g.finish();
+}
+
+fn stage(c: &mut Criterion) {
+    let flight = Flight::generate(&FlightConfig {
+        duration: TimeDelta::from_secs(5),
+        ..FlightConfig::new(77)
+    });
+    let inputs = merge_inputs(&flight.imu, &flight.tracks);
+    let mut g = c.benchmark_group("pf_stage_flight_5s");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(inputs.len() as u64));
+    g.bench_function("pf64", |b| {
+        b.iter(|| {
+            let mut s = pf_stage(
+                PfParams::default(),
+                VioParams::default(),
+                flight.config.camera,
+                flight.initial_state(),
+                flight.imu[0].t,
+            )
+            .unwrap();
+            let mut out = Vec::with_capacity(1024);
+            s.process(&inputs, &mut out);
+            s.flush(&mut out);
+            out.len()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, updates, stage);
+criterion_main!(benches);

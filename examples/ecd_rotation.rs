@@ -1,0 +1,132 @@
+//! Real-data check on the bundled Event Camera Dataset slices: the camera rotation over each
+//! slice estimated from feature tracks (`estimate::rotation`, Kabsch on the bearings of each
+//! track at its first and last update) against the IMU's mean angular velocity over the slice
+//! (`motion.txt` × duration) and, for `shapes_rotation`, the motion-capture ground truth
+//! (`groundtruth.txt`, the 2.0–2.3 s lines of the MIT-licensed file, see `data/README.md`).
+//! Rotation angles are compared (the angle of a relative rotation does not depend on the
+//! camera–marker hand-eye rotation, which the dataset does not give).
+//!
+//! ```text
+//! cargo run --release --example ecd_rotation [-- --tracks-dir DIR]
+//! ```
+//!
+//! Tracks come from `<slice>/tracks.txt` or `DIR/<slice>.txt` (`t[s] id x y`, pixels). They
+//! must come from the event stream, through corners and a tracker (`features::tracker`), which
+//! this build does not have: without track files the example reports the check as pending for
+//! each slice and exits with success. It never fabricates tracks.
+
+use std::path::PathBuf;
+
+use evstream::estimate::camera::PinholeCamera;
+use evstream::estimate::rotation::rotation_from_bearings;
+use evstream::estimate::track::TrackUpdate;
+use evstream::io::ecd::{Calibration, EcdReader, GroundTruthReader};
+use evstream::io::tracks::TrackReader;
+use evstream::metrics::trajectory3d::{interpolate, orientation_error};
+use nalgebra::Vector3;
+
+const SLICES: [&str; 4] = [
+    "shapes_rotation",
+    "boxes_rotation",
+    "dynamic_rotation",
+    "poster_rotation",
+];
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let tracks_dir = args
+        .iter()
+        .position(|a| a == "--tracks-dir")
+        .and_then(|i| args.get(i + 1))
+        .map(PathBuf::from);
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/ecd");
+    for name in SLICES {
+        let dir = root.join(name);
+        let calib =
+            Calibration::parse(&std::fs::read_to_string(dir.join("calib.txt")).unwrap()).unwrap();
+        let cam = PinholeCamera {
+            fx: calib.fx,
+            fy: calib.fy,
+            cx: calib.cx,
+            cy: calib.cy,
+            distortion: calib.distortion,
+            width: 240,
+            height: 180,
+        };
+        let events: Vec<_> = EcdReader::open(dir.join("events.txt"))
+            .unwrap()
+            .flat_map(Result::unwrap)
+            .collect();
+        let (t0, t1) = (events[0].t, events[events.len() - 1].t);
+        let dur = (t1 - t0).as_secs_f64();
+        let motion = std::fs::read_to_string(dir.join("motion.txt")).unwrap();
+        let w: Vec<f64> = motion
+            .split_whitespace()
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let imu_angle = Vector3::new(w[0], w[1], w[2]).norm() * dur;
+        let gt_angle = dir.join("groundtruth.txt").is_file().then(|| {
+            let gt: Vec<_> = GroundTruthReader::open(dir.join("groundtruth.txt"))
+                .unwrap()
+                .flat_map(Result::unwrap)
+                .collect();
+            let (a, b) = (interpolate(&gt, t0).unwrap(), interpolate(&gt, t1).unwrap());
+            orientation_error(&b.orientation, &a.orientation)
+        });
+        let track_file = [
+            Some(dir.join("tracks.txt")),
+            tracks_dir.as_ref().map(|d| d.join(format!("{name}.txt"))),
+        ]
+        .into_iter()
+        .flatten()
+        .find(|p| p.is_file());
+        let reference = format!(
+            "IMU mean rate × {:.1} ms = {:.3}°{}",
+            dur * 1e3,
+            imu_angle.to_degrees(),
+            gt_angle.map_or(String::new(), |g| format!(
+                ", ground truth {:.3}°",
+                g.to_degrees()
+            ))
+        );
+        let Some(track_file) = track_file else {
+            println!(
+                "{name}: PENDING — no feature tracks (needs the corner + tracker stages, \
+                 features::tracker, not in this build); reference: {reference}"
+            );
+            continue;
+        };
+        let tracks: Vec<TrackUpdate> = TrackReader::open(&track_file)
+            .unwrap()
+            .flat_map(Result::unwrap)
+            .collect();
+        let mut ids: Vec<u32> = tracks.iter().map(|u| u.id).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let bearing = |u: &TrackUpdate| {
+            let (x, y) = cam.normalize(u.x, u.y);
+            Vector3::new(x, y, 1.0).normalize()
+        };
+        let pairs: Vec<(Vector3<f64>, Vector3<f64>)> = ids
+            .iter()
+            .filter_map(|&id| {
+                let first = tracks.iter().find(|u| u.id == id)?;
+                let last = tracks.iter().rev().find(|u| u.id == id)?;
+                ((last.t - first.t).as_secs_f64() >= 0.5 * dur)
+                    .then(|| (bearing(first), bearing(last)))
+            })
+            .collect();
+        let mut scratch = vec![0.0; pairs.len()];
+        match rotation_from_bearings(&pairs, &mut scratch) {
+            Some(r) => println!(
+                "{name}: {} tracks spanning the slice -> rotation {:.3}°; {reference}",
+                pairs.len(),
+                r.angle().to_degrees()
+            ),
+            None => println!(
+                "{name}: FAILED — only {} tracks span half the slice; {reference}",
+                pairs.len()
+            ),
+        }
+    }
+}
