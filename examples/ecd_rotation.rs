@@ -2,7 +2,8 @@
 //! slice estimated from feature tracks (`estimate::rotation`, Kabsch on the bearings of each
 //! track at its first and last update) against the IMU's mean angular velocity over the slice
 //! (`motion.txt` × duration) and, for `shapes_rotation`, the motion-capture ground truth
-//! (`groundtruth.txt`, the 2.0–2.3 s lines of the MIT-licensed file, see `data/README.md`).
+//! (`mocap_2.0-2.3s.txt`, the 2.0–2.3 s lines of the MIT-licensed ground truth, see
+//! `data/README.md`).
 //! Rotation angles are compared (the angle of a relative rotation does not depend on the
 //! camera–marker hand-eye rotation, which the dataset does not give).
 //!
@@ -65,8 +66,8 @@ fn main() {
             .map(|v| v.parse().unwrap())
             .collect();
         let imu_angle = Vector3::new(w[0], w[1], w[2]).norm() * dur;
-        let gt_angle = dir.join("groundtruth.txt").is_file().then(|| {
-            let gt: Vec<_> = GroundTruthReader::open(dir.join("groundtruth.txt"))
+        let gt_angle = dir.join("mocap_2.0-2.3s.txt").is_file().then(|| {
+            let gt: Vec<_> = GroundTruthReader::open(dir.join("mocap_2.0-2.3s.txt"))
                 .unwrap()
                 .flat_map(Result::unwrap)
                 .collect();

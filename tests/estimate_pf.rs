@@ -216,7 +216,8 @@ fn localisation_against_a_known_map_beats_dead_reckoning() {
         ekf.map().stats()
     );
     assert!(e < 0.02, "EKF against the known map: {e} m");
-    assert!(p < 0.5 * i, "PF {p} m vs IMU only {i} m");
+    assert!(p < 0.05, "PF against the known map: {p} m");
+    assert!(p < 0.1 * i, "PF {p} m vs IMU only {i} m");
 }
 
 #[test]

@@ -534,24 +534,37 @@ mod tests {
 
     #[test]
     fn a_landmark_converges_to_its_point_with_parallax_and_matures() {
-        let mut map = LandmarkMap::new(MapParams::default()).unwrap();
-        let x = Vector3::new(0.5, 4.0, 1.2);
-        let mut idx = None;
-        for k in 0..40 {
-            let (r, p) = look(Vector3::new(0.02 * k as f64, 0.0, 1.0));
-            let t = Timestamp(k * 10_000);
-            let uv = obs(&r, &p, &x);
-            let i = map.bind(7, t, uv, &r, &p, 200.0).unwrap();
-            if k > 0 {
-                assert!(map.refine(i, t, uv, &r, &p, 200.0));
+        for freeze in [true, false] {
+            let mut map = LandmarkMap::new(MapParams {
+                freeze_mature: freeze,
+                ..MapParams::default()
+            })
+            .unwrap();
+            let x = Vector3::new(0.5, 4.0, 1.2);
+            let mut idx = None;
+            for k in 0..40 {
+                let (r, p) = look(Vector3::new(0.02 * k as f64, 0.0, 1.0));
+                let t = Timestamp(k * 10_000);
+                let uv = obs(&r, &p, &x);
+                let i = map.bind(7, t, uv, &r, &p, 200.0).unwrap();
+                if k > 0 {
+                    assert!(map.refine(i, t, uv, &r, &p, 200.0));
+                }
+                idx = Some(i);
             }
-            idx = Some(i);
+            let l = map.landmark(idx.unwrap()).unwrap();
+            assert!(l.mature, "{l:?}");
+            assert!(l.world_cov[(0, 0)] >= 0.01 * 0.01, "anchor term");
+            let err = (l.world - x).norm();
+            let sd = l.world_cov.trace().sqrt();
+            assert!(err < 3.0 * sd, "{err} vs σ {sd}");
+            if freeze {
+                // Frozen at maturity: about 3 % of the 4 m depth.
+                assert!(sd < 0.2, "{sd}");
+            } else {
+                assert!(err < 0.01 && sd < 0.1, "{err} {sd}");
+            }
         }
-        let l = map.landmark(idx.unwrap()).unwrap();
-        assert!(l.mature, "{l:?}");
-        assert!((l.world - x).norm() < 0.01, "{}", l.world);
-        assert!(l.world_cov.trace() < 0.01);
-        assert!(l.world_cov[(0, 0)] >= 0.01 * 0.01);
     }
 
     #[test]

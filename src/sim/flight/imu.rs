@@ -13,7 +13,7 @@ use crate::rng::SeededRng;
 /// Noise model and rate of the simulated IMU.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ImuModel {
-    /// Sample rate, Hz. Default 200.
+    /// Sample rate, Hz (the period is rounded to whole microseconds). Default 200.
     pub rate_hz: f64,
     /// Accelerometer white noise per sample, m/s². Default 0.01 g.
     pub accel_sigma: f64,
@@ -65,16 +65,16 @@ pub fn simulate(
     seed: u64,
 ) -> (Vec<ImuSample>, Vec<Biases>) {
     let mut rng = SeededRng::new(seed ^ 0x494d_5553);
-    let period = 1.0 / model.rate_hz;
-    let n = libm::floor(duration.as_secs_f64() / period) as usize + 1;
+    let period_us = libm::round(1e6 / model.rate_hz).max(1.0) as i64;
+    let period = period_us as f64 * 1e-6;
+    let n = (duration.as_micros().max(0) / period_us) as usize + 1;
     let mut ba = gauss3(&mut rng) * model.accel_bias_sigma;
     let mut bg = gauss3(&mut rng) * model.gyro_bias_sigma;
     let g = gravity_world();
     let mut samples = Vec::with_capacity(n);
     let mut biases = Vec::with_capacity(n);
     for k in 0..n {
-        let us = libm::round(k as f64 * period * 1e6) as i64;
-        let t = start + TimeDelta(us);
+        let t = start + TimeDelta(k as i64 * period_us);
         let ts = (t - Timestamp(0)).as_secs_f64();
         let rot = trajectory.rotation(ts);
         let f = rot.inverse() * (trajectory.position(ts, 2) - g);
