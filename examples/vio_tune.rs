@@ -27,7 +27,7 @@ fn main() {
     let verbose = env("VERBOSE", 0.0) > 0.0;
     let mut vio = VioParams::default();
     vio.map.mature_relative_sigma = env("MATURE", vio.map.mature_relative_sigma);
-    vio.map.freeze_mature = env("FREEZE", 1.0) > 0.0;
+    vio.map.freeze_mature = env("FREEZE", f64::from(u8::from(vio.map.freeze_mature))) > 0.0;
     vio.map.anchor_sigma = env("ANCHOR", vio.map.anchor_sigma);
     vio.map.observation_sigma_px = env("MAPSIG", vio.map.observation_sigma_px);
     let mut pf = PfParams::default();
@@ -45,6 +45,7 @@ fn main() {
         pf.proposal.feature_term = evstream::estimate::pf::proposal::FeatureTerm::Global;
     }
     pf.kde.min_bandwidth_px = pf.kde.min_bandwidth_px.min(pf.kde.bandwidth_px);
+    pf.kde.landmark_uncertainty = env("WIDEN", 1.0) > 0.0;
     let mut ekf = EkfParams::default();
     ekf.pixel_sigma = env("EPIX", ekf.pixel_sigma);
     let mut total = 0.0;

@@ -74,8 +74,11 @@ pub struct MapParams {
     /// Innovation gate of a refinement (χ², 2 dof). Default 13.8 (99.9 %).
     pub gate_chi2: f64,
     /// Stop refining a landmark once it is mature (it is still gated, to catch wrong
-    /// associations). Default `true`: a mature landmark then anchors the poses that see it
-    /// instead of following their drift.
+    /// associations). Default `false`: freezing makes a mature landmark anchor the poses that
+    /// see it, but it freezes its error at maturity too (σ_ρ/ρ = 3 %, about 12 cm at 4 m);
+    /// on the tuning flights the EKF's SLAM error was 1.41 m frozen and 0.50 m refined
+    /// (`FREEZE=0|1 DUR=30 cargo run --release --example vio_tune -- ekf`). Known landmarks
+    /// ([`LandmarkMap::insert_known`]) are never refined either way.
     pub freeze_mature: bool,
     /// Standard deviation added to every landmark's world position for the estimators, m:
     /// the anchor pose's own error, which the landmark filter (conditioned on the pose) does
@@ -97,7 +100,7 @@ impl Default for MapParams {
             association_gate_px: 4.0,
             ambiguity_ratio: 2.0,
             gate_chi2: 13.8,
-            freeze_mature: true,
+            freeze_mature: false,
             anchor_sigma: 0.01,
         }
     }
@@ -162,6 +165,8 @@ struct Landmark {
     rejected: u32,
     bound: bool,
     alive: bool,
+    /// From a known map: never refined.
+    known: bool,
     last_seen: Timestamp,
 }
 
@@ -294,8 +299,8 @@ impl LandmarkMap {
     }
 
     /// Adds a known landmark (localisation against a known map): mature from the start, at
-    /// `world` with isotropic standard deviation `sigma` (m), never refined when
-    /// `freeze_mature`. New tracks are bound to it by re-identification. `None` if the store
+    /// `world` with isotropic standard deviation `sigma` (m), never refined (whatever
+    /// `freeze_mature`). New tracks are bound to it by re-identification. `None` if the store
     /// is full.
     pub fn insert_known(&mut self, world: Vector3<f64>, sigma: f64) -> Option<usize> {
         if self.landmarks.len() >= self.params.capacity {
@@ -319,6 +324,7 @@ impl LandmarkMap {
             rejected: 0,
             bound: false,
             alive: true,
+            known: true,
             last_seen: Timestamp::MIN,
         });
         Some(self.landmarks.len() - 1)
@@ -397,6 +403,7 @@ impl LandmarkMap {
             rejected: 0,
             bound: false,
             alive: true,
+            known: false,
             last_seen: t,
         };
         lm.refresh_world(p.anchor_sigma);
@@ -461,7 +468,7 @@ impl LandmarkMap {
         if d2.is_nan() || d2 > params.gate_chi2 {
             return self.reject(index);
         }
-        if l.view.mature && params.freeze_mature {
+        if l.view.mature && (params.freeze_mature || l.known) {
             l.view.observations += 1;
             return true;
         }
@@ -595,6 +602,24 @@ mod tests {
         // An observation far off is rejected by the gate.
         let (u, v) = obs(&r, &p, &x);
         assert!(!map.refine(i, Timestamp(10_000_002), (u + 0.2, v), &r, &p, 200.0));
+    }
+
+    #[test]
+    fn known_landmarks_are_never_refined() {
+        let mut map = LandmarkMap::new(MapParams::default()).unwrap();
+        assert!(!map.params().freeze_mature);
+        let x = Vector3::new(0.5, 4.0, 1.2);
+        let i = map.insert_known(x, 0.002).unwrap();
+        let (r, p) = look(Vector3::new(0.1, 0.0, 1.0));
+        let (u, v) = obs(&r, &p, &x);
+        // Re-identified from a new track, then observed 1 px off (inside the gate) many times.
+        assert_eq!(map.bind(3, Timestamp(0), (u, v), &r, &p, 200.0), Some(i));
+        for k in 1..20 {
+            assert!(map.refine(i, Timestamp(k), (u + 1.0 / 200.0, v), &r, &p, 200.0));
+        }
+        let l = map.landmark(i).unwrap();
+        assert_eq!(l.world, x);
+        assert_eq!(l.observations, map.params().min_observations + 19);
     }
 
     #[test]

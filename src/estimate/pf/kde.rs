@@ -20,6 +20,13 @@
 //! tracker is more likely to jump to a neighbour, and where neighbouring residuals are
 //! correlated) get narrower kernels; isolated ones wider kernels. Cost O(M²) once per update,
 //! not per particle.
+//!
+//! **Landmark uncertainty** (an addition to the paper, on by default): each kernel is widened by
+//! the landmark's own position covariance across the line of sight, projected to pixels at the
+//! mean pose, `h_j² ← h_j² + f² σ²_⊥,j / z_j²` ([`Kernel::widened`]), i.e. the residual's
+//! likelihood with the landmark marginalised. Against a known map this changes nothing (σ of a
+//! few mm); on a map built from tracks it is what keeps the weights from trusting immature
+//! geometry. Switch it off with [`KdeParams::landmark_uncertainty`] for the paper's literal form.
 
 use crate::params::ParamError;
 
@@ -36,6 +43,9 @@ pub struct KdeParams {
     pub min_bandwidth_px: f64,
     /// Largest bandwidth, pixels. Default 3.
     pub max_bandwidth_px: f64,
+    /// Widen each kernel by the landmark's own projected uncertainty,
+    /// `h_j² ← h_j² + f² σ²_⊥,j / z_j²` ([`Kernel::widened`]). Default `true`.
+    pub landmark_uncertainty: bool,
 }
 
 impl Default for KdeParams {
@@ -45,6 +55,7 @@ impl Default for KdeParams {
             density_radius_px: 24.0,
             min_bandwidth_px: 0.4,
             max_bandwidth_px: 3.0,
+            landmark_uncertainty: true,
         }
     }
 }
@@ -90,6 +101,19 @@ impl Kernel {
             inv2h2: 0.5 / (h * h),
             log_norm: -libm::log(core::f64::consts::TAU * h * h),
         }
+    }
+
+    /// This kernel convolved with an isotropic Gaussian of variance `var_px2` (px²): the
+    /// likelihood of a residual when the landmark itself is uncertain. The paper's kernel treats
+    /// the map as exact, which it is in localisation; a landmark built from tracks carries the
+    /// error of its depth and of the poses that placed it, several pixels at maturity
+    /// (3 % of a 4 m depth is 12 cm, 6 px at f = 200 px), and a kernel of 0.75 px then
+    /// prefers whichever particle happens to agree with a wrong landmark. Marginalising the
+    /// landmark (`h² + σ²`, exact for Gaussians) gives those features the weight their
+    /// uncertainty deserves — the same `R_j = σ² I + J Σ_w Jᵀ` the EKF uses.
+    pub fn widened(&self, var_px2: f64) -> Self {
+        let h2 = 0.5 / self.inv2h2 + var_px2.max(0.0);
+        Kernel::new(libm::sqrt(h2))
     }
 }
 
@@ -168,6 +192,18 @@ mod tests {
         one_bad[3] = 1e4;
         let bad = log_likelihood(&one_bad, &ks, &mut t);
         assert!(clean - bad < libm::log(10.0 / 9.0) + 1e-9);
+    }
+
+    #[test]
+    fn widening_is_the_convolution_with_the_landmark_uncertainty() {
+        let k = Kernel::new(1.0);
+        assert_eq!(k.widened(0.0), k);
+        assert_eq!(k.widened(-1.0), k);
+        // 𝒩(0, 1) ∗ 𝒩(0, 3) = 𝒩(0, 4): bandwidth 2, and the normaliser follows.
+        let w = k.widened(3.0);
+        let two = Kernel::new(2.0);
+        assert!((w.inv2h2 - two.inv2h2).abs() < 1e-15);
+        assert!((w.log_norm - two.log_norm).abs() < 1e-12);
     }
 
     #[test]

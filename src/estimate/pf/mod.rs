@@ -472,7 +472,19 @@ impl ParticleFilter {
             *pt = o.px;
         }
         kde::adaptive_kernels(&self.points[..m], &self.params.kde, &mut self.kernels[..m]);
-        for (c, k) in self.coef.iter_mut().zip(&self.kernels[..m]) {
+        let r_bar_t = r_bar.transpose();
+        let widen = self.params.kde.landmark_uncertainty;
+        for ((c, k), o) in self.coef.iter_mut().zip(&self.kernels[..m]).zip(obs) {
+            let k = if widen {
+                // Landmark covariance across the line of sight, projected at the mean pose.
+                let w = o.world - self.mean.p;
+                let z = o.camera_point(&r_bar_t, &self.mean.p).z.max(0.05);
+                let along = (w.transpose() * o.world_cov * w)[0] / w.norm_squared().max(1e-12);
+                let perp = 0.5 * (o.world_cov.trace() - along);
+                k.widened(perp * focal * focal / (z * z))
+            } else {
+                *k
+            };
             *c = (k.inv2h2 * focal * focal, k.log_norm);
         }
         for i in 0..self.particles.len() {
