@@ -3,9 +3,11 @@
 //!
 //! Visual-inertial pose (paper 000): [`imu`] propagation, the [`camera`] model, feature
 //! [`track`] inputs, the shared landmark [`map`], the [`vio`] front end, the particle filter
-//! [`pf`] and its EKF baseline [`ekf`]; [`rotation`] estimates a pure rotation from tracks.
+//! [`pf`] and its EKF baseline [`ekf`]; [`rotation`] estimates a pure rotation from tracks,
+//! [`cmax`] the angular velocity from events by contrast maximisation.
 
 pub mod camera;
+pub mod cmax;
 pub mod ekf;
 pub mod imu;
 pub mod map;
