@@ -102,9 +102,9 @@ pub fn render_log(
             }
             (
                 lo.0.max(0.0) as usize,
-                (hi.0.ceil().min((w - 1) as f64)) as usize,
+                (libm::ceil(hi.0).min((w - 1) as f64)) as usize,
                 lo.1.max(0.0) as usize,
-                (hi.1.ceil().min((h - 1) as f64)) as usize,
+                (libm::ceil(hi.1).min((h - 1) as f64)) as usize,
             )
         };
         for y in y0..=y1 {

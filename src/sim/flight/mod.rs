@@ -142,7 +142,7 @@ impl Flight {
     /// The true state at `t` (velocity from the trajectory, biases of the nearest sample).
     pub fn state_at(&self, t: Timestamp) -> NavState {
         let s = (t - Timestamp(0)).as_secs_f64();
-        let k = ((s * self.config.imu.rate_hz).round().max(0.0) as usize)
+        let k = (libm::round(s * self.config.imu.rate_hz).max(0.0) as usize)
             .min(self.biases.len().saturating_sub(1));
         let b = self.biases.get(k).copied().unwrap_or(Biases {
             accel: nalgebra::Vector3::zeros(),
