@@ -11,7 +11,7 @@ use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use evstream::estimate::camera::PinholeCamera;
 use evstream::estimate::ekf::{EkfParams, Eskf};
-use evstream::estimate::imu::NavState;
+use evstream::estimate::imu::{NavState, gravity_world};
 use evstream::estimate::pf::{ParticleFilter, PfParams, pf_stage};
 use evstream::estimate::track::merge_inputs;
 use evstream::estimate::vio::{MatchedObservation, VioFilter, VioParams};
@@ -50,12 +50,16 @@ fn observations(state: &NavState, m: usize, seed: u64) -> Vec<MatchedObservation
 }
 
 fn updates(c: &mut Criterion) {
+    // Hovering: zero velocity and the specific force of gravity, so that however many
+    // iterations criterion runs, the filter stays where the observations were taken (a
+    // filter that drifted off them would time a degenerate update).
     let state = NavState {
         p: Vector3::new(5.0, 5.0, 1.5),
-        v: Vector3::new(1.0, 0.0, 0.0),
+        v: Vector3::zeros(),
         q: nalgebra::UnitQuaternion::from_euler_angles(-1.5, 0.1, 0.3),
         ..NavState::default()
     };
+    let hover = -(state.q.inverse() * gravity_world());
     let obs = observations(&state, 50, 7);
     let mut g = c.benchmark_group("vio_update_50_features");
     g.throughput(Throughput::Elements(1));
@@ -72,21 +76,36 @@ fn updates(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::new("pf", n), &n, |b, _| {
             b.iter(|| {
                 // One frame: the IMU steps since the last update, then the update.
-                pf.propagate(&Vector3::new(0.0, 9.8, 0.0), &Vector3::zeros(), 0.005);
-                pf.propagate(&Vector3::new(0.0, 9.8, 0.0), &Vector3::zeros(), 0.005);
+                pf.propagate(&hover, &Vector3::zeros(), 0.005);
+                pf.propagate(&hover, &Vector3::zeros(), 0.005);
                 pf.update(&obs, 0.01);
             })
         });
+        let (est, _) = pf.estimate();
+        let off = (est.p - state.p).norm();
+        assert!(
+            off < 0.05,
+            "PF{n} drifted {off} m off the observed pose: not a real update"
+        );
+        assert!(
+            pf.stats().feature_poses > 0,
+            "the feature pose was never computed"
+        );
     }
     let mut ekf = Eskf::new(EkfParams::default(), PinholeCamera::DVS240).unwrap();
     ekf.reset(&state);
     g.bench_function("ekf", |b| {
         b.iter(|| {
-            ekf.propagate(&Vector3::new(0.0, 9.8, 0.0), &Vector3::zeros(), 0.005);
-            ekf.propagate(&Vector3::new(0.0, 9.8, 0.0), &Vector3::zeros(), 0.005);
+            ekf.propagate(&hover, &Vector3::zeros(), 0.005);
+            ekf.propagate(&hover, &Vector3::zeros(), 0.005);
             ekf.update(&obs, 0.01);
         })
     });
+    let (est, _) = ekf.estimate();
+    assert!(
+        (est.p - state.p).norm() < 0.05,
+        "EKF drifted off the observed pose"
+    );
     g.finish();
 }
 
