@@ -136,6 +136,17 @@ fn vio_without_tracks_names_what_is_missing() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("features::tracker"), "{}", stderr(&o));
+    // The IMU-only estimator needs no tracks.
+    let o = evstream(&[
+        "run",
+        d,
+        "--pipeline",
+        "vio(estimator=imu)",
+        "--trajectory",
+        traj.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(poses(&traj).len() >= 5, "a pose every 10 ms over 0.1 s");
     // The bundled real slices have no IMU: said first.
     let slice = format!("{}/data/ecd/shapes_rotation", env!("CARGO_MANIFEST_DIR"));
     let o = evstream(&[

@@ -4,7 +4,8 @@
 //! The `vio` preset is `event → corners → tracks → estimator`. The corner and tracker stages
 //! (`features::`) are not part of this build, so the preset runs on the feature tracks in the
 //! directory's `tracks.txt` (`t[s] id x y`, written by `evstream sim flight`) and fails with an
-//! error naming what is missing when there is none. Parameters: `vio(estimator=pf|ekf|imu,
+//! error naming what is missing when there is none (except `estimator=imu`, dead reckoning,
+//! which reads no tracks and so runs on any directory with `imu.txt`). Parameters: `vio(estimator=pf|ekf|imu,
 //! particles=64, seed=1, resampling=systematic)`.
 
 use std::fs::File;
@@ -81,12 +82,14 @@ pub(crate) fn run(
         )));
     };
     let tracks_path = dir.root().join(TRACKS);
-    if !tracks_path.is_file() {
+    let need_tracks = estimator != "imu";
+    if need_tracks && !tracks_path.is_file() {
         return Err(CliError::usage(format!(
             "{}: no {TRACKS}. The vio preset needs feature tracks: this build has no corner detector \
              and feature tracker stages (features::fa_harris / arc_star and features::tracker) to \
              make them from events.txt. Provide {TRACKS} (`t[s] id x y` per line, as `evstream sim \
-             flight` writes it) or use a build with the tracker.",
+             flight` writes it), use a build with the tracker, or run the IMU-only estimator \
+             (`--pipeline 'vio(estimator=imu)'`, dead reckoning, needs no tracks).",
             dir_path.display()
         )));
     }
@@ -115,10 +118,15 @@ pub(crate) fn run(
         &imu_path,
         ImuReader::open(&imu_path).map_err(|e| CliError::input(&imu_path, e))?,
     )?;
-    let tracks: Vec<TrackUpdate> = read_all(
-        &tracks_path,
-        TrackReader::open(&tracks_path).map_err(|e| CliError::input(&tracks_path, e))?,
-    )?;
+    // The IMU-only estimator ignores tracks: they are not read, and need not exist.
+    let tracks: Vec<TrackUpdate> = if need_tracks {
+        read_all(
+            &tracks_path,
+            TrackReader::open(&tracks_path).map_err(|e| CliError::input(&tracks_path, e))?,
+        )?
+    } else {
+        Vec::new()
+    };
     if imu.is_empty() {
         return Err(CliError::data(format!(
             "{}: no IMU samples",
