@@ -31,6 +31,7 @@ mod format;
 mod packet;
 pub mod prophesee;
 pub mod text;
+pub mod tracks;
 
 use std::fmt;
 

@@ -4,3 +4,4 @@
 pub mod chi_square;
 pub mod denoise;
 pub mod trajectory;
+pub mod trajectory3d;

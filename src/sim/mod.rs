@@ -6,3 +6,4 @@ pub mod noise;
 pub mod planar;
 
 pub use edges::MovingEdges;
+pub mod flight;

@@ -14,10 +14,12 @@ mod render;
 mod render_attention;
 mod run;
 mod sim;
+mod sim_flight;
 mod slam;
 mod source;
 mod stats;
 mod threaded;
+mod vio;
 
 use std::fmt;
 use std::path::Path;

@@ -1,5 +1,7 @@
-//! `evstream render`: draw what a stage does on a recording, to PNG. One mode per subcommand,
-//! each in its own file.
+//! `evstream render`: draw what a stage does, or what an estimator found, to PNG. One mode per
+//! subcommand, each in its own file; all write through the dependency-free `crate::png`.
+
+mod trajectory;
 
 use clap::Subcommand;
 
@@ -14,11 +16,14 @@ pub(crate) enum RenderCommand {
     Apm(ApmArgs),
     /// The recent events beside those a sampling pipeline (default `saliency`) keeps.
     Saliency(SaliencyArgs),
+    /// An estimated trajectory against the ground truth (TUM or ECD groundtruth files).
+    Trajectory(trajectory::TrajectoryArgs),
 }
 
 pub(crate) fn render(command: RenderCommand) -> Result<(), CliError> {
     match command {
         RenderCommand::Apm(args) => render_attention::apm(args),
         RenderCommand::Saliency(args) => render_attention::saliency(args),
+        RenderCommand::Trajectory(args) => trajectory::render(args),
     }
 }
