@@ -53,6 +53,7 @@ extern crate alloc;
 
 pub mod estimate;
 pub mod event;
+pub mod features;
 pub mod filter;
 #[cfg(feature = "std")]
 pub mod io;

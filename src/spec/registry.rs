@@ -173,6 +173,7 @@ impl Registry {
                 Ok(Box::new(stage))
             },
         });
+        crate::features::register_stages(&mut r);
         r
     }
 

@@ -1,0 +1,307 @@
+//! The Arc* circle test (Alzugaray & Chli, RA-L 2018, §III), shared by [`arc_star`](super::arc_star)
+//! and [`fa_harris`](super::fa_harris)'s candidate selection, exactly as both public references
+//! (`arc_star_detector.cc`, `fa_harris_detector.cc`) compute it.
+//!
+//! Around the event, two Bresenham circles of the same-polarity SAE are read: radius 3 (16 pixels)
+//! and radius 4 (20 pixels), in the references' order (clockwise from `(0, +3)` / `(0, +4)` in
+//! `(dx, dy)`). On each circle:
+//!
+//! 1. the arc starts at the newest element (the first strict maximum in circle order), its
+//!    neighbours on both sides are read;
+//! 2. the arc grows one element at a time toward the side whose next element is newer (ties go
+//!    to the left, counter-clockwise side); for the first `min − 1` steps the arc's minimum is
+//!    folded into the newest segment's minimum unconditionally;
+//! 3. for the remaining steps up to the whole circle, an element newer than or as new as the
+//!    segment's minimum extends the newest segment to the current iteration count, folding in the
+//!    minimum of the arc on that side (the running minimum of every element read on that side);
+//! 4. the circle passes if the newest segment's length is in `[min, max]` (it is at least `min`
+//!    by construction) or in `[N − max, N − min]`: `[3, 6] ∪ [10, 13]` for r = 3 and
+//!    `[4, 8] ∪ [12, 16]` for r = 4.
+//!
+//! An event is a candidate if both circles pass (the large one is only read if the small passes).
+//! The expansion is written without data-dependent branches (selects), so the cost does not
+//! depend on how predictable the SAE is.
+
+/// `(dx, dy)` of the radius-3 circle, in the references' order.
+pub const SMALL_CIRCLE: [(i32, i32); 16] = [
+    (0, 3),
+    (1, 3),
+    (2, 2),
+    (3, 1),
+    (3, 0),
+    (3, -1),
+    (2, -2),
+    (1, -3),
+    (0, -3),
+    (-1, -3),
+    (-2, -2),
+    (-3, -1),
+    (-3, 0),
+    (-3, 1),
+    (-2, 2),
+    (-1, 3),
+];
+
+/// `(dx, dy)` of the radius-4 circle, in the references' order.
+pub const LARGE_CIRCLE: [(i32, i32); 20] = [
+    (0, 4),
+    (1, 4),
+    (2, 3),
+    (3, 2),
+    (4, 1),
+    (4, 0),
+    (4, -1),
+    (3, -2),
+    (2, -3),
+    (1, -4),
+    (0, -4),
+    (-1, -4),
+    (-2, -3),
+    (-3, -2),
+    (-4, -1),
+    (-4, 0),
+    (-4, 1),
+    (-3, 2),
+    (-2, 3),
+    (-1, 4),
+];
+
+/// Row-major offsets of both circles for one plane stride.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CircleOffsets {
+    small: [isize; 16],
+    large: [isize; 20],
+}
+
+impl CircleOffsets {
+    /// Offsets for planes whose rows are `stride` long.
+    pub fn new(stride: usize) -> Self {
+        let off = |(dx, dy): (i32, i32)| dy as isize * stride as isize + dx as isize;
+        CircleOffsets {
+            small: SMALL_CIRCLE.map(off),
+            large: LARGE_CIRCLE.map(off),
+        }
+    }
+
+    /// The Arc* test on `plane` around row-major index `centre`, which must be at least 4 pixels
+    /// from every border of a plane with this stride.
+    #[inline]
+    pub fn is_candidate(&self, plane: &[i64], centre: usize) -> bool {
+        let small = gather::<16, 32>(plane, centre, &self.small);
+        if !circle_passes::<16, 32>(&small, 3, 6) {
+            return false;
+        }
+        let large = gather::<20, 40>(plane, centre, &self.large);
+        circle_passes::<20, 40>(&large, 4, 8)
+    }
+}
+
+/// The circle's values, twice over (so the arc indices need no modulo).
+#[inline(always)]
+fn gather<const N: usize, const N2: usize>(
+    plane: &[i64],
+    centre: usize,
+    offsets: &[isize; N],
+) -> [i64; N2] {
+    let mut v = [0i64; N2];
+    for (k, &o) in offsets.iter().enumerate() {
+        let t = plane[centre.wrapping_add_signed(o)];
+        v[k] = t;
+        v[k + N] = t;
+    }
+    v
+}
+
+#[inline(always)]
+fn select<T>(c: bool, a: T, b: T) -> T {
+    if c { a } else { b }
+}
+
+/// Length of the newest segment on one circle, exactly as the references count it.
+#[inline(always)]
+pub fn newest_segment_len<const N: usize, const N2: usize>(v: &[i64; N2], min: usize) -> usize {
+    // 1. The newest element: the first strict maximum.
+    let mut seg_min = v[0];
+    let mut newest = 0;
+    for (i, &t) in v.iter().enumerate().take(N).skip(1) {
+        let newer = t > seg_min;
+        seg_min = select(newer, t, seg_min);
+        newest = select(newer, i, newest);
+    }
+    // Indices into the doubled array: left moves down from newest − 1 + N, right up from
+    // newest + 1; after N − 1 steps neither leaves 0 ..< 2N.
+    let mut left = newest + N - 1;
+    let mut right = newest + 1;
+    let mut lv = v[left];
+    let mut rv = v[right];
+    let mut lmin = lv;
+    let mut rmin = rv;
+    let mut size = min;
+    for it in 1..N {
+        let go_right = rv > lv;
+        let mn = select(go_right, rmin, lmin);
+        if it < min {
+            // 2. Initial expansion: no check.
+            seg_min = seg_min.min(mn);
+        } else {
+            // 3. Extend the newest segment if the element is at least its minimum.
+            let val = select(go_right, rv, lv);
+            let include = val >= seg_min;
+            size = select(include, it + 1, size);
+            seg_min = select(include, seg_min.min(mn), seg_min);
+        }
+        right += usize::from(go_right);
+        left -= usize::from(!go_right);
+        let next = v[select(go_right, right, left)];
+        rv = select(go_right, next, rv);
+        rmin = select(go_right, rmin.min(next), rmin);
+        lv = select(go_right, lv, next);
+        lmin = select(go_right, lmin, lmin.min(next));
+    }
+    size
+}
+
+/// Whether one circle passes: newest segment in `[min, max]` or `[N − max, N − min]`.
+#[inline(always)]
+fn circle_passes<const N: usize, const N2: usize>(v: &[i64; N2], min: usize, max: usize) -> bool {
+    let size = newest_segment_len::<N, N2>(v, min);
+    size <= max || (size >= N - max && size <= N - min)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A direct transcription of the references' loop (with `%` and branches), to check the
+    /// branch-free version against.
+    fn reference_len(v: &[i64], min: usize) -> usize {
+        let n = v.len();
+        let mut seg_min = v[0];
+        let mut right = 0;
+        for (i, &t) in v.iter().enumerate().skip(1) {
+            if t > seg_min {
+                seg_min = t;
+                right = i;
+            }
+        }
+        let mut left = (right + n - 1) % n;
+        right = (right + 1) % n;
+        let (mut lv, mut rv) = (v[left], v[right]);
+        let (mut lmin, mut rmin) = (lv, rv);
+        let mut it = 1;
+        while it < min {
+            if rv > lv {
+                if rmin < seg_min {
+                    seg_min = rmin;
+                }
+                right = (right + 1) % n;
+                rv = v[right];
+                if rv < rmin {
+                    rmin = rv;
+                }
+            } else {
+                if lmin < seg_min {
+                    seg_min = lmin;
+                }
+                left = (left + n - 1) % n;
+                lv = v[left];
+                if lv < lmin {
+                    lmin = lv;
+                }
+            }
+            it += 1;
+        }
+        let mut size = min;
+        while it < n {
+            if rv > lv {
+                if rv >= seg_min {
+                    size = it + 1;
+                    if rmin < seg_min {
+                        seg_min = rmin;
+                    }
+                }
+                right = (right + 1) % n;
+                rv = v[right];
+                if rv < rmin {
+                    rmin = rv;
+                }
+            } else {
+                if lv >= seg_min {
+                    size = it + 1;
+                    if lmin < seg_min {
+                        seg_min = lmin;
+                    }
+                }
+                left = (left + n - 1) % n;
+                lv = v[left];
+                if lv < lmin {
+                    lmin = lv;
+                }
+            }
+            it += 1;
+        }
+        size
+    }
+
+    fn doubled<const N: usize, const N2: usize>(v: &[i64; N]) -> [i64; N2] {
+        let mut d = [0; N2];
+        d[..N].copy_from_slice(v);
+        d[N..].copy_from_slice(v);
+        d
+    }
+
+    #[test]
+    fn branch_free_expansion_equals_the_reference_loop() {
+        let mut rng = crate::rng::SeededRng::new(11);
+        for case in 0..20_000 {
+            // Few distinct values make ties (the delicate part) common.
+            let levels = 1 + (case % 6) as u64;
+            let mut a = [0i64; 16];
+            for x in &mut a {
+                *x = rng.below(levels) as i64;
+            }
+            let mut b = [0i64; 20];
+            for x in &mut b {
+                *x = rng.below(levels * 3) as i64;
+            }
+            assert_eq!(
+                newest_segment_len::<16, 32>(&doubled(&a), 3),
+                reference_len(&a, 3),
+                "{a:?}"
+            );
+            assert_eq!(
+                newest_segment_len::<20, 40>(&doubled(&b), 4),
+                reference_len(&b, 4),
+                "{b:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn circles_are_bresenham_rings() {
+        for (dx, dy) in SMALL_CIRCLE {
+            let r2 = dx * dx + dy * dy;
+            assert!((8..=10).contains(&r2), "({dx}, {dy})");
+        }
+        for (dx, dy) in LARGE_CIRCLE {
+            let r2 = dx * dx + dy * dy;
+            assert!((13..=17).contains(&r2), "({dx}, {dy})");
+        }
+        let offs = CircleOffsets::new(100);
+        assert_eq!(offs.small[0], 300);
+        assert_eq!(offs.large[5], 4);
+    }
+
+    #[test]
+    fn a_newest_arc_of_a_quarter_circle_is_a_candidate_and_a_half_is_not() {
+        // Quarter (4 of 16 newest; 5 of 20) → corner-like; half (8 of 16) → edge.
+        let mut quarter = [0i64; 16];
+        quarter[..4].fill(10);
+        assert_eq!(newest_segment_len::<16, 32>(&doubled(&quarter), 3), 4);
+        let mut half = [0i64; 16];
+        half[..8].fill(10);
+        let len = newest_segment_len::<16, 32>(&doubled(&half), 3);
+        assert_eq!(len, 8);
+        assert!(!(len <= 6 || (10..=13).contains(&len)));
+    }
+}
