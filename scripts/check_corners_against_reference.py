@@ -31,10 +31,12 @@ Recordings: the bundled ECD slices (DAVIS240C), the AEDAT4 recordings of ../shar
 dv-processing; skipped with a message when absent), and `evstream sim edges` streams on 346x260
 and 97x61 sensors (sensor size from configuration).
 
-Timing: the C++ detector loop alone (events already in memory, fresh detector per repeat, median
-of --repeats) against evstream's stage busy time (`busy_ns` of the CLI stats: `process` over
-4096-event packets), median of --repeats runs, both on the recording repeated with shifted
-timestamps to at least --min-events events. Report: shares of corners, ns/event, ratio.
+Timing: the detector loop alone, events already in memory, fresh detector per repeat, median of
+--repeats, in thread CPU time (the machine is shared: wall time would count other processes'
+slices) — the C++ loop in the harness, evstream's in `examples/corner_timing.rs` (the same
+`is_corner` the stages call) — both on the recording repeated with shifted timestamps to at
+least --min-events events. Report: shares of corners, ns/event, ratio. The corner sets compared
+above come from `evstream run --pipeline fa_harris|arc_star --output` (the CLI path).
 """
 
 from __future__ import annotations
@@ -108,16 +110,29 @@ def run_reference(binary: Path, which: str, events: np.ndarray, tmp: Path, repea
     return np.fromfile(flags, dtype=np.uint8).astype(bool), ns
 
 
-def run_evstream(stage: str, events: np.ndarray, size: tuple[int, int], tmp: Path,
-                 repeats: int) -> tuple[np.ndarray, float]:
+def run_evstream(stage: str, events: np.ndarray, size: tuple[int, int], tmp: Path) -> np.ndarray:
+    """The corners `evstream run --pipeline STAGE --output` writes (the CLI path)."""
     path, out = tmp / "events.txt", tmp / "corners.txt"
     ev.write_ecd(path, events)
-    ns = []
-    for _ in range(repeats):
-        stats = ev.run_evstream(path, size, stage, out)
-        s = stats["stages"][0]
-        ns.append(s["busy_ns"] / max(1, s["in"]))
-    return ev.read_ecd(out), statistics.median(ns)
+    ev.run_evstream(path, size, stage, out)
+    return ev.read_ecd(out)
+
+
+TIMING = ev.ROOT / "target" / "release" / "examples" / "corner_timing"
+
+
+def time_evstream(stage: str, events: np.ndarray, size: tuple[int, int], tmp: Path,
+                  repeats: int) -> tuple[np.ndarray, float]:
+    """evstream's detector loop alone, in thread CPU time (examples/corner_timing.rs)."""
+    rec = np.zeros(len(events), dtype=REC)
+    for k in ("t", "x", "y", "p"):
+        rec[k] = events[k]
+    src, flags = tmp / "events.bin", tmp / "flags_rs.bin"
+    rec.tofile(src)
+    out = subprocess.run([str(TIMING), stage, str(src), str(flags), f"{size[0]}x{size[1]}",
+                          str(repeats)], check=True, capture_output=True, text=True).stdout
+    ns = float(re.search(r"ns_per_event_median (\S+)", out).group(1))
+    return np.fromfile(flags, dtype=np.uint8).astype(bool), ns
 
 
 def repeated(base: np.ndarray, min_events: int) -> np.ndarray:
@@ -186,6 +201,8 @@ def main() -> None:
         if not d.is_dir():
             sys.exit(f"{d}: reference checkout not found (see the docstring)")
     ev.build_release()
+    subprocess.run(["cargo", "build", "--release", "--quiet", "--example", "corner_timing"],
+                   cwd=ev.ROOT, check=True)
     failures = 0
     rows = []
     with tempfile.TemporaryDirectory() as t:
@@ -199,7 +216,7 @@ def main() -> None:
         for name, events, size in recordings(tmp):
             print(f"{name}: {len(events)} events, {size[0]}x{size[1]}")
             for stage in ("fa_harris", "arc_star"):
-                ours, _ = run_evstream(stage, events, size, tmp, 1)
+                ours = run_evstream(stage, events, size, tmp)
                 for variant in ("spec", "published"):
                     binary = build(args.fa_harris_src, args.arc_star_src, size, variant, cache)
                     flags, _ = run_reference(binary, stage, events, tmp, 1, variant == "spec")
@@ -212,9 +229,11 @@ def main() -> None:
                     long = repeated(events, args.min_events)
                     binary = build(args.fa_harris_src, args.arc_star_src, size, "published", cache)
                     flags, ref_ns = run_reference(binary, stage, long, tmp, args.repeats, False)
-                    ours_long, our_ns = run_evstream(stage, long, size, tmp, args.repeats)
-                    rows.append((name, stage, len(long), 100 * len(ours_long) / len(long),
-                                 our_ns, ref_ns))
+                    our_flags, our_ns = time_evstream(stage, long, size, tmp, args.repeats)
+                    if not np.array_equal(flags, our_flags):
+                        print(f"  note: {int((flags != our_flags).sum())} flags differ on the "
+                              "timing stream (published build)")
+                    rows.append((name, stage, len(long), 100 * our_flags.mean(), our_ns, ref_ns))
                     print(f"  {stage:9} timing on {len(long)} events: evstream {our_ns:.1f} "
                           f"ns/ev, reference {ref_ns:.1f} ns/ev ({ref_ns / our_ns:.2f}x)")
     if rows:

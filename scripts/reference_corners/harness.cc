@@ -7,7 +7,7 @@
 // Input: little-endian records {int64 t_us; uint16 x; uint16 y; uint8 p; 3 bytes pad}.
 // Usage: harness fa_harris|arc_star EVENTS FLAGS_OUT [REPEATS] [--micros] [--print-kernels]
 // Prints "ns_per_event_median <v>" (detector loop only, fresh detector per repeat) and
-// "corners <n>".
+// "corners <n>". Times are thread CPU time (CLOCK_THREAD_CPUTIME_ID).
 #include <algorithm>
 #include <chrono>
 #include <cinttypes>
@@ -19,8 +19,17 @@
 #include <string>
 #include <vector>
 
+#include <time.h>
+
 #include "acd/arc_star_detector.h"
 #include "fa_harris_detector.h"
+
+// Thread CPU time: the machine is shared, and wall time counts other processes' slices.
+static double cpu_ns() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return double(ts.tv_sec) * 1e9 + double(ts.tv_nsec);
+}
 
 struct Rec {
   int64_t t;
@@ -79,26 +88,26 @@ int main(int argc, char** argv) {
     corners = 0;
     if (which == "fa_harris") {
       auto d = std::make_unique<fa_harris::FAHarrisDetector>();
-      auto t0 = std::chrono::steady_clock::now();
+      const double t0 = cpu_ns();
       for (size_t i = 0; i < n; i++) {
         if (d->isCorner(fa[i])) {
           flags[i] = 1;
           corners++;
         }
       }
-      auto t1 = std::chrono::steady_clock::now();
-      ns.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count() / double(n));
+      const double t1 = cpu_ns();
+      ns.push_back((t1 - t0) / double(n));
     } else {
       auto d = std::make_unique<acd::ArcStarDetector>();
-      auto t0 = std::chrono::steady_clock::now();
+      const double t0 = cpu_ns();
       for (size_t i = 0; i < n; i++) {
         if (d->isCorner(ts[i], recs[i].x, recs[i].y, recs[i].p != 0)) {
           flags[i] = 1;
           corners++;
         }
       }
-      auto t1 = std::chrono::steady_clock::now();
-      ns.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count() / double(n));
+      const double t1 = cpu_ns();
+      ns.push_back((t1 - t0) / double(n));
     }
   }
   std::sort(ns.begin(), ns.end());

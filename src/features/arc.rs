@@ -118,12 +118,86 @@ fn select<T>(c: bool, a: T, b: T) -> T {
 }
 
 /// Length of the newest segment on one circle, exactly as the references count it.
+///
+/// The references walk the circle with two pointers, always advancing toward the newer head
+/// (ties to the left). That walk is a greedy merge of the right sequence `A` (`a_i`, i-th element
+/// clockwise from the newest) and the left sequence `B`, and a greedy merge takes `a_i` before
+/// `b_j` exactly when `min(a_1..a_i) > min(b_1..b_j)`: the elements come out sorted by the prefix
+/// minimum of their side (descending; ties to the left) — the same prefix minima the references
+/// fold into the segment's minimum (`arc_*_min_t`). So the k-th element taken is found by
+/// counting, without a serial chain of dependent loads, and since those minima are then
+/// non-increasing, the segment's minimum is simply the minimum folded at the last included step:
+/// the remaining serial work is one compare and two selects per element.
+///
+/// Times are compared relative to the newest element as `i32`; circles spanning more than
+/// 2³¹ − 1 µs (35 minutes) take the direct walk ([`walk_newest_segment_len`]) instead.
 #[inline(always)]
 pub fn newest_segment_len<const N: usize, const N2: usize>(v: &[i64; N2], min: usize) -> usize {
-    // 1. The newest element: the first strict maximum.
+    // The newest element: the first strict maximum; and the oldest, to see if i32 suffices.
+    let mut newest_t = v[0];
+    let mut newest = 0;
+    let mut oldest_t = v[0];
+    for i in 1..N {
+        let t = v[i];
+        let newer = t > newest_t;
+        newest_t = select(newer, t, newest_t);
+        newest = select(newer, i, newest);
+        oldest_t = oldest_t.min(t);
+    }
+    if newest_t.wrapping_sub(oldest_t) as u64 > i32::MAX as u64 {
+        return walk_newest_segment_len::<N, N2>(v, min);
+    }
+    // Sides as ages ≤ 0 relative to the newest; prefix minima padded with i32::MIN (which no
+    // age equals, so padding is never counted).
+    let mut a = [0i32; 24];
+    let mut b = [0i32; 24];
+    let mut pa = [i32::MIN; 24];
+    let mut pb = [i32::MIN; 24];
+    let (mut ma, mut mb) = (0i32, 0i32);
+    for i in 1..N {
+        let x = (v[newest + i] - newest_t) as i32;
+        let y = (v[newest + N - i] - newest_t) as i32;
+        ma = ma.min(x);
+        mb = mb.min(y);
+        a[i - 1] = x;
+        b[i - 1] = y;
+        pa[i - 1] = ma;
+        pb[i - 1] = mb;
+    }
+    // Merged position (0-based) of each element: its index on its side plus the number of
+    // elements of the other side that come before it.
+    let lanes = if N <= 16 { 16 } else { 24 };
+    let mut xs = [0i32; 48];
+    let mut ms = [0i32; 48];
+    for i in 0..N - 1 {
+        let (qa, qb) = (pa[i], pb[i]);
+        let before_a: i32 = pb[..lanes].iter().map(|&y| i32::from(y >= qa)).sum();
+        let before_b: i32 = pa[..lanes].iter().map(|&y| i32::from(y > qb)).sum();
+        let (ia, ib) = (i + before_a as usize, i + before_b as usize);
+        xs[ia] = a[i];
+        ms[ia] = qa;
+        xs[ib] = b[i];
+        ms[ib] = qb;
+    }
+    // Iteration it (1-based) takes merged element it − 1. Initial expansion: the minimum is that
+    // of the first min − 1 elements (non-increasing, so the last of them).
+    let mut seg_min = ms[min - 2];
+    let mut size = min;
+    for it in min..N {
+        let include = xs[it - 1] >= seg_min;
+        size = select(include, it + 1, size);
+        seg_min = select(include, ms[it - 1], seg_min);
+    }
+    size
+}
+
+/// The references' two-pointer walk, written with selects: the fallback of
+/// [`newest_segment_len`] for circles spanning more than 2³¹ − 1 µs.
+pub fn walk_newest_segment_len<const N: usize, const N2: usize>(v: &[i64; N2], min: usize) -> usize {
     let mut seg_min = v[0];
     let mut newest = 0;
-    for (i, &t) in v.iter().enumerate().take(N).skip(1) {
+    for i in 1..N {
+        let t = v[i];
         let newer = t > seg_min;
         seg_min = select(newer, t, seg_min);
         newest = select(newer, i, newest);
@@ -141,10 +215,8 @@ pub fn newest_segment_len<const N: usize, const N2: usize>(v: &[i64; N2], min: u
         let go_right = rv > lv;
         let mn = select(go_right, rmin, lmin);
         if it < min {
-            // 2. Initial expansion: no check.
             seg_min = seg_min.min(mn);
         } else {
-            // 3. Extend the newest segment if the element is at least its minimum.
             let val = select(go_right, rv, lv);
             let include = val >= seg_min;
             size = select(include, it + 1, size);
@@ -161,10 +233,56 @@ pub fn newest_segment_len<const N: usize, const N2: usize>(v: &[i64; N2], min: u
     size
 }
 
+/// The references' walk with branches, over the gathered circle (the CPU predicts the walk's
+/// direction and runs ahead; a misprediction costs a pipeline flush).
+#[inline(always)]
+pub fn branchy_newest_segment_len<const N: usize, const N2: usize>(
+    v: &[i64; N2],
+    min: usize,
+) -> usize {
+    let mut seg_min = v[0];
+    let mut newest = 0;
+    for i in 1..N {
+        if v[i] > seg_min {
+            seg_min = v[i];
+            newest = i;
+        }
+    }
+    let mut left = newest + N - 1;
+    let mut right = newest + 1;
+    let (mut lv, mut rv) = (v[left], v[right]);
+    let (mut lmin, mut rmin) = (lv, rv);
+    let mut size = min;
+    for it in 1..N {
+        if rv > lv {
+            if it < min || rv >= seg_min {
+                if it >= min {
+                    size = it + 1;
+                }
+                seg_min = seg_min.min(rmin);
+            }
+            right += 1;
+            rv = v[right];
+            rmin = rmin.min(rv);
+        } else {
+            if it < min || lv >= seg_min {
+                if it >= min {
+                    size = it + 1;
+                }
+                seg_min = seg_min.min(lmin);
+            }
+            left -= 1;
+            lv = v[left];
+            lmin = lmin.min(lv);
+        }
+    }
+    size
+}
+
 /// Whether one circle passes: newest segment in `[min, max]` or `[N − max, N − min]`.
 #[inline(always)]
 fn circle_passes<const N: usize, const N2: usize>(v: &[i64; N2], min: usize, max: usize) -> bool {
-    let size = newest_segment_len::<N, N2>(v, min);
+    let size = branchy_newest_segment_len::<N, N2>(v, min);
     size <= max || (size >= N - max && size <= N - min)
 }
 
@@ -253,7 +371,7 @@ mod tests {
     #[test]
     fn branch_free_expansion_equals_the_reference_loop() {
         let mut rng = crate::rng::SeededRng::new(11);
-        for case in 0..20_000 {
+        for case in 0..100_000 {
             // Few distinct values make ties (the delicate part) common.
             let levels = 1 + (case % 6) as u64;
             let mut a = [0i64; 16];
@@ -273,6 +391,23 @@ mod tests {
                 newest_segment_len::<20, 40>(&doubled(&b), 4),
                 reference_len(&b, 4),
                 "{b:?}"
+            );
+            assert_eq!(
+                walk_newest_segment_len::<16, 32>(&doubled(&a), 3),
+                reference_len(&a, 3),
+                "{a:?}"
+            );
+            assert_eq!(
+                branchy_newest_segment_len::<20, 40>(&doubled(&b), 4),
+                reference_len(&b, 4),
+                "{b:?}"
+            );
+            // Spans beyond i32 take the walk: same answer.
+            let wide = b.map(|t| t * (1 << 33));
+            assert_eq!(
+                newest_segment_len::<20, 40>(&doubled(&wide), 4),
+                reference_len(&wide, 4),
+                "{wide:?}"
             );
         }
     }

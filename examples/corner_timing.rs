@@ -1,0 +1,100 @@
+//! Times the corner detectors' loop alone on a binary event file, in thread CPU time, as
+//! `scripts/check_corners_against_reference.py` times the C++ references (same file format:
+//! little-endian `{i64 t_us, u16 x, u16 y, u8 p, 3 pad}` records), and writes one flag per event.
+//!
+//! ```sh
+//! cargo run --release --example corner_timing -- fa_harris|arc_star EVENTS FLAGS WxH [REPEATS]
+//! ```
+//!
+//! Prints `ns_per_event_median <v>` (fresh detector per repeat) and `corners <n>`. Linux only
+//! (thread CPU time through `clock_gettime`); elsewhere it falls back to wall time.
+
+use std::time::Instant;
+
+use evstream::event::{Event, SensorSize, Timestamp};
+use evstream::features::arc_star::{ArcStar, ArcStarParams};
+use evstream::features::fa_harris::{FaHarris, FaHarrisParams};
+
+#[cfg(target_os = "linux")]
+fn cpu_ns() -> f64 {
+    #[repr(C)]
+    struct Timespec {
+        tv_sec: i64,
+        tv_nsec: i64,
+    }
+    unsafe extern "C" {
+        fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
+    }
+    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+    let mut ts = Timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec (two i64 on 64-bit Linux); clock_gettime only
+    // writes it. The result is checked.
+    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime");
+    ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64
+}
+
+#[cfg(not(target_os = "linux"))]
+fn cpu_ns() -> f64 {
+    use std::sync::OnceLock;
+    static START: OnceLock<Instant> = OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_nanos() as f64
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() < 5 {
+        eprintln!("usage: corner_timing fa_harris|arc_star EVENTS FLAGS WxH [REPEATS]");
+        std::process::exit(2);
+    }
+    let sensor: SensorSize = args[4].parse().expect("WxH");
+    let repeats: usize = args.get(5).map_or(1, |r| r.parse().expect("REPEATS"));
+    let bytes = std::fs::read(&args[2]).expect("events file");
+    let events: Vec<Event> = bytes
+        .chunks_exact(16)
+        .map(|r| {
+            Event::new(
+                Timestamp(i64::from_le_bytes(r[0..8].try_into().unwrap())),
+                u16::from_le_bytes([r[8], r[9]]),
+                u16::from_le_bytes([r[10], r[11]]),
+                r[12] != 0,
+            )
+        })
+        .collect();
+    let mut flags = vec![0u8; events.len()];
+    let mut ns = Vec::new();
+    let _ = Instant::now();
+    for _ in 0..repeats.max(1) {
+        flags.fill(0);
+        let start;
+        match args[1].as_str() {
+            "fa_harris" => {
+                let mut d = FaHarris::new(sensor, FaHarrisParams::default()).unwrap();
+                start = cpu_ns();
+                for (e, f) in events.iter().zip(flags.iter_mut()) {
+                    *f = u8::from(d.is_corner(e));
+                }
+            }
+            "arc_star" => {
+                let mut d = ArcStar::new(sensor, ArcStarParams::default()).unwrap();
+                start = cpu_ns();
+                for (e, f) in events.iter().zip(flags.iter_mut()) {
+                    *f = u8::from(d.is_corner(e));
+                }
+            }
+            other => panic!("unknown detector {other}"),
+        }
+        ns.push((cpu_ns() - start) / events.len().max(1) as f64);
+    }
+    ns.sort_by(f64::total_cmp);
+    std::fs::write(&args[3], &flags).expect("flags file");
+    let corners = flags.iter().filter(|&&f| f == 1).count();
+    println!(
+        "events {}\ncorners {corners}\nns_per_event_median {:.3}",
+        events.len(),
+        ns[ns.len() / 2]
+    );
+}
