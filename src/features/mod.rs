@@ -16,6 +16,7 @@ pub mod arc;
 pub mod arc_star;
 pub mod fa_harris;
 pub mod sae;
+pub mod tracker;
 mod spec;
 
 pub use spec::register_stages;

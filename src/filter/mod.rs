@@ -4,3 +4,4 @@
 //! (`items_in == items_out + filtered`).
 
 pub mod baf;
+pub mod apm;
