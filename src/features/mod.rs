@@ -14,6 +14,7 @@
 
 pub mod arc;
 pub mod arc_star;
+pub mod cluster;
 pub mod fa_harris;
 pub mod sae;
 pub mod tracker;
