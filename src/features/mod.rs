@@ -14,8 +14,10 @@
 
 pub mod arc;
 pub mod arc_star;
+pub mod centroid;
 pub mod cluster;
 pub mod fa_harris;
+pub mod intrusion;
 pub mod sae;
 pub mod tracker;
 mod spec;

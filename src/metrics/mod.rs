@@ -1,2 +1,4 @@
 //! Judging outputs against ground truth: denoising quality, detection confusion, trajectory
 //! error. Pure functions over counts and sequences, `no_std`.
+
+pub mod detection;

@@ -1,0 +1,259 @@
+//! Cluster-centroid tracking and the intruder decision (paper 002 §IV: "only the clusters with
+//! sufficient number of events and corners are considered to be caused by an intruder … the
+//! bounding boxes and centroids of the resulting clusters μ_c are extracted and tracked";
+//! Algorithm 1, line 8).
+//!
+//! An **intruder candidate** is a live cluster with at least `λ` events ([`CentroidParams::
+//! min_events`], Table 2) and at least `min_tracks` live feature tracks (Algorithm 2) inside its
+//! bounding box grown by `margin` pixels — "enough corners": corners with consistent motion, as
+//! the tracker keeps them. Centroid tracking gives candidates identities that outlive a cluster:
+//! each time an event joins a cluster ([`CentroidTracker::update`]), a cluster already bound to
+//! an intruder track moves that track to its centroid; an unbound cluster that has reached `λ`
+//! events takes over the nearest unbound track within `gate` pixels of its centroid that was
+//! seen within `max_age`, or else starts a new track. Tracks not seen for `max_age` are dropped.
+//!
+//! The paper gives no numbers for these: the defaults here (`λ = 30` within Table 2's [0, 100],
+//! one track, 3 px margin, 25 px gate, 300 ms) are this implementation's, to be tuned (issue 9).
+
+use alloc::vec::Vec;
+
+use super::cluster::Clusterer;
+use super::tracker::Track;
+use crate::event::{TimeDelta, Timestamp};
+pub use crate::metrics::detection::Intruder;
+use crate::params::ParamError;
+
+/// Parameters of [`CentroidTracker`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CentroidParams {
+    /// `λ`: events a cluster needs to be an intruder. Spec name `lambda`; default 30;
+    /// Table 2 [0, 100].
+    pub min_events: usize,
+    /// Live feature tracks a cluster's box must hold. Spec name `min_tracks`; default 1.
+    pub min_tracks: usize,
+    /// Pixels added around the box when counting tracks. Spec name `margin`; default 3.
+    pub margin: f64,
+    /// Largest centroid jump for a cluster to take over a track, pixels. Spec name `gate`;
+    /// default 25. Must be ≥ 0.
+    pub gate: f64,
+    /// How long an unseen track is kept. Spec name `max_age_us`; default 300 000 µs. Must be
+    /// ≥ 0.
+    pub max_age: TimeDelta,
+}
+
+impl Default for CentroidParams {
+    fn default() -> Self {
+        CentroidParams {
+            min_events: 30,
+            min_tracks: 1,
+            margin: 3.0,
+            gate: 25.0,
+            max_age: TimeDelta::from_millis(300),
+        }
+    }
+}
+
+impl CentroidParams {
+    /// Checks the ranges documented on each field.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if !(self.gate >= 0.0 && self.gate.is_finite()) {
+            return Err(ParamError::new("intrusion", "gate", self.gate, ">= 0"));
+        }
+        if !(self.margin >= 0.0 && self.margin.is_finite()) {
+            return Err(ParamError::new("intrusion", "margin", self.margin, ">= 0"));
+        }
+        if self.max_age.as_micros() < 0 {
+            return Err(ParamError::new(
+                "intrusion",
+                "max_age_us",
+                self.max_age.as_micros(),
+                ">= 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A tracked intruder centroid.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CentroidTrack {
+    /// Its identity (the `track_id` of the detections).
+    pub id: u32,
+    /// The cluster slot it follows, with that cluster's id (`None` when its cluster is gone).
+    pub cluster: Option<(usize, u32)>,
+    /// Last centroid, pixels.
+    pub cx: f64,
+    /// Last centroid, pixels.
+    pub cy: f64,
+    /// Last time it was seen.
+    pub t: Timestamp,
+}
+
+/// Centroid tracking and the intruder decision. See the [module docs](self).
+#[derive(Clone, Debug)]
+pub struct CentroidTracker {
+    params: CentroidParams,
+    tracks: Vec<CentroidTrack>,
+    next_id: u32,
+}
+
+impl CentroidTracker {
+    /// A tracker; fails if `params` are out of range.
+    pub fn new(params: CentroidParams) -> Result<Self, ParamError> {
+        params.validate()?;
+        Ok(CentroidTracker {
+            params,
+            tracks: Vec::new(),
+            next_id: 0,
+        })
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> CentroidParams {
+        self.params
+    }
+
+    /// The centroid tracks.
+    pub fn tracks(&self) -> &[CentroidTrack] {
+        &self.tracks
+    }
+
+    /// Algorithm 1, line 8: the cluster in `slot` of `clusters` has just taken an event at `t`.
+    pub fn update(&mut self, clusters: &Clusterer, slot: usize, t: Timestamp) {
+        // Unbind tracks whose cluster died or was reused for another cluster.
+        for tr in &mut self.tracks {
+            if let Some((s, id)) = tr.cluster
+                && clusters.get(s).is_none_or(|c| c.id() != id)
+            {
+                tr.cluster = None;
+            }
+        }
+        let max_age = self.params.max_age;
+        self.tracks
+            .retain(|tr| tr.cluster.is_some() || t.saturating_since(tr.t) <= max_age);
+        let Some(c) = clusters.get(slot) else {
+            return;
+        };
+        let (cx, cy) = c.centroid();
+        let key = (slot, c.id());
+        if let Some(tr) = self.tracks.iter_mut().find(|tr| tr.cluster == Some(key)) {
+            (tr.cx, tr.cy, tr.t) = (cx, cy, t);
+            return;
+        }
+        if c.len() < self.params.min_events {
+            return;
+        }
+        let gate2 = self.params.gate * self.params.gate;
+        let nearest = self
+            .tracks
+            .iter_mut()
+            .filter(|tr| tr.cluster.is_none())
+            .map(|tr| {
+                let d2 = (tr.cx - cx) * (tr.cx - cx) + (tr.cy - cy) * (tr.cy - cy);
+                (d2, tr)
+            })
+            .filter(|(d2, _)| *d2 <= gate2)
+            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.id.cmp(&b.1.id)));
+        match nearest {
+            Some((_, tr)) => {
+                (tr.cluster, tr.cx, tr.cy, tr.t) = (Some(key), cx, cy, t);
+            }
+            None => {
+                let id = self.next_id;
+                self.next_id = self.next_id.wrapping_add(1);
+                self.tracks.push(CentroidTrack {
+                    id,
+                    cluster: Some(key),
+                    cx,
+                    cy,
+                    t,
+                });
+            }
+        }
+    }
+
+    /// The intruders now: every bound track whose cluster has at least `λ` events and at least
+    /// `min_tracks` of `features` inside its grown box, in track-id order.
+    pub fn intruders(&self, clusters: &Clusterer, features: &[Track], out: &mut Vec<Intruder>) {
+        let before = out.len();
+        for tr in &self.tracks {
+            let Some((slot, id)) = tr.cluster else {
+                continue;
+            };
+            let Some(c) = clusters.get(slot).filter(|c| c.id() == id) else {
+                continue;
+            };
+            if c.len() < self.params.min_events {
+                continue;
+            }
+            let (x0, y0, x1, y1) = c.bbox();
+            let m = self.params.margin;
+            let (x0, y0, x1, y1) = (
+                f64::from(x0) - m,
+                f64::from(y0) - m,
+                f64::from(x1) + m,
+                f64::from(y1) + m,
+            );
+            let inside = features
+                .iter()
+                .filter(|f| f.x >= x0 && f.x <= x1 && f.y >= y0 && f.y <= y1)
+                .take(self.params.min_tracks)
+                .count();
+            if inside < self.params.min_tracks {
+                continue;
+            }
+            let (bx0, by0, bx1, by1) = c.bbox();
+            let (cx, cy) = c.centroid();
+            out.push(Intruder {
+                track_id: tr.id,
+                cx,
+                cy,
+                w: f64::from(bx1 - bx0) + 1.0,
+                h: f64::from(by1 - by0) + 1.0,
+            });
+        }
+        out[before..].sort_by_key(|i| i.track_id);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::event::Event;
+    use crate::features::cluster::ClusterParams;
+
+    #[test]
+    fn a_big_cluster_with_a_track_inside_is_an_intruder_and_keeps_its_id() {
+        let mut clusters = Clusterer::new(ClusterParams {
+            buffer: 200,
+            ..ClusterParams::default()
+        })
+        .unwrap();
+        let mut ct = CentroidTracker::new(CentroidParams {
+            min_events: 10,
+            ..CentroidParams::default()
+        })
+        .unwrap();
+        let mut out = Vec::new();
+        for k in 0..20i64 {
+            let e = Event::new(Timestamp(k), 50 + (k % 4) as u16, 40 + (k % 5) as u16, true);
+            let slot = clusters.add(&e);
+            ct.update(&clusters, slot, e.t);
+        }
+        // No feature track inside: not an intruder.
+        ct.intruders(&clusters, &[], &mut out);
+        assert!(out.is_empty());
+        let feature = Track {
+            id: 0,
+            born: Timestamp(0),
+            t: Timestamp(19),
+            x: 51.0,
+            y: 42.0,
+        };
+        ct.intruders(&clusters, &[feature], &mut out);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].track_id, 0);
+        assert_eq!((out[0].w, out[0].h), (4.0, 5.0));
+        assert_eq!(ct.tracks().len(), 1);
+    }
+}
