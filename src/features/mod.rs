@@ -22,4 +22,4 @@ pub mod sae;
 pub mod tracker;
 mod spec;
 
-pub use spec::register_stages;
+pub use spec::{intrusion_docs, intrusion_params, register_stages};

@@ -3,16 +3,142 @@
 use alloc::boxed::Box;
 use alloc::string::ToString;
 
+use alloc::vec::Vec;
+
 use super::arc_star::{ArcStar, ArcStarParams};
+use super::centroid::CentroidParams;
+use super::cluster::{ClusterFilter, ClusterParams};
 use super::fa_harris::{FaHarris, FaHarrisParams};
+use super::intrusion::{IntrusionFilter, IntrusionParams};
+use super::tracker::{TrackerFilter, TrackerParams};
+use crate::filter::apm::{Apm, ApmParams};
 use crate::params::ParamError;
-use crate::spec::{ParamDoc, Registry, SpecError, StageInfo};
+use crate::spec::{ParamDoc, ParamReader, Registry, SpecError, StageInfo};
+
+fn apm_docs() -> Vec<ParamDoc> {
+    let d = ApmParams::default();
+    alloc::vec![
+        ParamDoc::new("l", d.window, "APM window size l, pixels (1..=255)"),
+        ParamDoc::new("n", d.buffer, "APM buffer n^A, events (>= 1)"),
+        ParamDoc::new("omega", d.threshold, "APM attention threshold ω on the normalised map, [0, 1]"),
+    ]
+}
+
+fn apm_params(p: &mut ParamReader<'_>, pre: &str) -> Result<ApmParams, SpecError> {
+    let d = ApmParams::default();
+    Ok(ApmParams {
+        window: p.get(&alloc::format!("{pre}l"), d.window)?,
+        buffer: p.get(&alloc::format!("{pre}n"), d.buffer)?,
+        threshold: p.get(&alloc::format!("{pre}omega"), d.threshold)?,
+    })
+}
+
+fn tracker_docs() -> Vec<ParamDoc> {
+    let d = TrackerParams::default();
+    alloc::vec![
+        ParamDoc::new("n", d.buffer, "SAeF buffer n^T, features (>= 1)"),
+        ParamDoc::new("nu", d.nu, "candidate if more than nu neighbouring features"),
+        ParamDoc::new("radius", d.radius, "half-size of the neighbourhood counted for nu, pixels"),
+        ParamDoc::new("d", d.max_distance, "feature-track association distance, pixels (> 0)"),
+    ]
+}
+
+fn tracker_params(p: &mut ParamReader<'_>, pre: &str) -> Result<TrackerParams, SpecError> {
+    let d = TrackerParams::default();
+    Ok(TrackerParams {
+        buffer: p.get(&alloc::format!("{pre}n"), d.buffer)?,
+        nu: p.get(&alloc::format!("{pre}nu"), d.nu)?,
+        radius: p.get(&alloc::format!("{pre}radius"), d.radius)?,
+        max_distance: p.get(&alloc::format!("{pre}d"), d.max_distance)?,
+    })
+}
+
+fn cluster_docs() -> Vec<ParamDoc> {
+    let d = ClusterParams::default();
+    alloc::vec![
+        ParamDoc::new("n", d.buffer, "clustering buffer n^C, events (>= 1)"),
+        ParamDoc::new("r", d.radius, "Manhattan proximity radius r, pixels (>= 1)"),
+        ParamDoc::new("kappa", d.samples, "members sampled per cluster κ"),
+        ParamDoc::new("alpha", d.alpha, "moving-average weight α of the new event, [0, 1]"),
+        ParamDoc::new("seed", d.seed, "seed of the member sampling"),
+    ]
+}
+
+fn cluster_params(p: &mut ParamReader<'_>, pre: &str) -> Result<ClusterParams, SpecError> {
+    let d = ClusterParams::default();
+    Ok(ClusterParams {
+        buffer: p.get(&alloc::format!("{pre}n"), d.buffer)?,
+        radius: p.get(&alloc::format!("{pre}r"), d.radius)?,
+        samples: p.get(&alloc::format!("{pre}kappa"), d.samples)?,
+        alpha: p.get(&alloc::format!("{pre}alpha"), d.alpha)?,
+        seed: p.get(&alloc::format!("{pre}seed"), d.seed)?,
+    })
+}
+
+/// Every parameter of the `intrusion` preset, prefixed by module (`apm_l`, `cluster_r`, …).
+pub fn intrusion_docs() -> Vec<ParamDoc> {
+    let c = CentroidParams::default();
+    let f = FaHarrisParams::default();
+    let mut v = alloc::vec![
+        ParamDoc::new("filter_us", f.filter.as_micros(), "FA-Harris filter window, microseconds"),
+        ParamDoc::new("threshold", f.threshold, "FA-Harris score threshold"),
+    ];
+    // The module parameters under their prefixed names (names are `&'static str`).
+    let names: [(&str, &[&'static str]); 3] = [
+        ("tracker", &["tracker_n", "tracker_nu", "tracker_radius", "tracker_d"]),
+        ("apm", &["apm_l", "apm_n", "apm_omega"]),
+        ("cluster", &["cluster_n", "cluster_r", "cluster_kappa", "cluster_alpha", "cluster_seed"]),
+    ];
+    for (module, prefixed) in names {
+        let docs = match module {
+            "tracker" => tracker_docs(),
+            "apm" => apm_docs(),
+            _ => cluster_docs(),
+        };
+        for (mut d, name) in docs.into_iter().zip(prefixed.iter()) {
+            d.name = name;
+            v.push(d);
+        }
+    }
+    v.extend([
+        ParamDoc::new("lambda", c.min_events, "λ: events a cluster needs to be an intruder"),
+        ParamDoc::new("min_tracks", c.min_tracks, "feature tracks an intruder's box must hold"),
+        ParamDoc::new("margin", c.margin, "pixels around the box when counting tracks"),
+        ParamDoc::new("gate", c.gate, "centroid-track gate, pixels"),
+        ParamDoc::new("max_age_us", c.max_age.as_micros(), "unseen centroid tracks kept, µs"),
+        ParamDoc::new("period_us", 100_000, "report period, microseconds"),
+    ]);
+    v
+}
+
+/// Reads the `intrusion` preset's parameters (see [`intrusion_docs`]).
+pub fn intrusion_params(p: &mut ParamReader<'_>) -> Result<IntrusionParams, SpecError> {
+    let f = FaHarrisParams::default();
+    let c = CentroidParams::default();
+    Ok(IntrusionParams {
+        corners: FaHarrisParams {
+            filter: p.micros("filter_us", f.filter)?,
+            threshold: p.get("threshold", f.threshold)?,
+        },
+        tracker: tracker_params(p, "tracker_")?,
+        apm: apm_params(p, "apm_")?,
+        cluster: cluster_params(p, "cluster_")?,
+        centroid: CentroidParams {
+            min_events: p.get("lambda", c.min_events)?,
+            min_tracks: p.get("min_tracks", c.min_tracks)?,
+            margin: p.get("margin", c.margin)?,
+            gate: p.get("gate", c.gate)?,
+            max_age: p.micros("max_age_us", c.max_age)?,
+        },
+        period: p.micros("period_us", crate::event::TimeDelta::from_millis(100))?,
+    })
+}
 
 fn spec_err(p: &crate::spec::ParamReader<'_>, e: ParamError) -> SpecError {
     SpecError::new(p.spec().position, e.to_string())
 }
 
-/// Registers `fa_harris` and `arc_star` (and the other feature stages) in `r`.
+/// Registers `fa_harris`, `arc_star`, `tracker`, `apm`, `cluster` and `intrusion` in `r`.
 pub fn register_stages(r: &mut Registry) {
     r.register(StageInfo {
         name: "fa_harris",
@@ -57,6 +183,56 @@ pub fn register_stages(r: &mut Registry) {
                 filter: p.micros("filter_us", d.filter)?,
             };
             let stage = ArcStar::new(ctx.sensor, params).map_err(|e| spec_err(p, e))?;
+            Ok(Box::new(stage))
+        },
+    });
+    r.register(StageInfo {
+        name: "tracker",
+        summary: "feature tracking (paper 002 Algorithm 2) after a corner detector: keeps the \
+                  features that created or updated a track",
+        params: tracker_docs,
+        build: |p, ctx| {
+            let params = tracker_params(p, "")?;
+            let stage = TrackerFilter::new(ctx.sensor, params).map_err(|e| spec_err(p, e))?;
+            Ok(Box::new(stage))
+        },
+    });
+    r.register(StageInfo {
+        name: "apm",
+        summary: "attention priority map (paper 002 Eq. 1): keeps events where the normalised \
+                  map is at least omega",
+        params: apm_docs,
+        build: |p, ctx| {
+            let params = apm_params(p, "")?;
+            let stage = Apm::new(ctx.sensor, params).map_err(|e| spec_err(p, e))?;
+            Ok(Box::new(stage))
+        },
+    });
+    r.register(StageInfo {
+        name: "cluster",
+        summary: "asynchronous clustering (paper 002 Algorithm 3): keeps events whose cluster \
+                  holds at least min_events events",
+        params: || {
+            let mut v = cluster_docs();
+            v.push(ParamDoc::new("min_events", 30, "events a cluster needs for its events to pass"));
+            v
+        },
+        build: |p, _ctx| {
+            let params = cluster_params(p, "")?;
+            let min_events = p.get("min_events", 30usize)?;
+            let stage = ClusterFilter::new(params, min_events).map_err(|e| spec_err(p, e))?;
+            Ok(Box::new(stage))
+        },
+    });
+    r.register(StageInfo {
+        name: "intrusion",
+        summary: "the whole intrusion-monitoring pipeline of paper 002 (Algorithm 1: FA-Harris \
+                  -> tracking, APM -> clustering -> centroid tracking): keeps the events of \
+                  reported intruders; reports every period_us (`run --detections`)",
+        params: intrusion_docs,
+        build: |p, ctx| {
+            let params = intrusion_params(p)?;
+            let stage = IntrusionFilter::new(ctx.sensor, params).map_err(|e| spec_err(p, e))?;
             Ok(Box::new(stage))
         },
     });

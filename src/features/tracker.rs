@@ -331,3 +331,52 @@ mod tests {
         assert!(tr.horizon().unwrap() > Timestamp(2));
     }
 }
+
+/// Feature tracking as a filter stage (spec name `tracker`): keeps the features (corner events)
+/// that created or updated a track. Put it after a corner detector: `fa_harris -> tracker`.
+#[derive(Clone, Debug)]
+pub struct TrackerFilter {
+    tracker: FeatureTracker,
+    stats: StageStats,
+}
+
+impl TrackerFilter {
+    /// The filter for features on `sensor`.
+    pub fn new(sensor: SensorSize, params: TrackerParams) -> Result<Self, ParamError> {
+        Ok(TrackerFilter {
+            tracker: FeatureTracker::new(sensor, params)?,
+            stats: StageStats::default(),
+        })
+    }
+
+    /// The tracker inside.
+    pub fn tracker(&self) -> &FeatureTracker {
+        &self.tracker
+    }
+}
+
+impl Stage for TrackerFilter {
+    type In = Event;
+    type Out = Event;
+
+    fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
+        let before = out.len();
+        for f in input {
+            if self.tracker.track(f).is_some() {
+                out.push(*f);
+            }
+        }
+        let kept = (out.len() - before) as u64;
+        self.stats.items_in += input.len() as u64;
+        self.stats.items_out += kept;
+        self.stats.filtered += input.len() as u64 - kept;
+    }
+
+    fn stats(&self) -> StageStats {
+        self.stats
+    }
+
+    fn name(&self) -> &str {
+        "tracker"
+    }
+}

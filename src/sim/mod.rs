@@ -5,3 +5,6 @@ mod edges;
 pub mod noise;
 
 pub use edges::MovingEdges;
+pub mod scene;
+
+pub use scene::{Episode, SceneParams};

@@ -218,6 +218,23 @@ impl Registry {
         Ok(stage)
     }
 
+    /// Reads the parameters of `spec` with `read`, as [`build_stage`](Self::build_stage) does
+    /// (unknown stage and unread keys are errors): for hosts that build a registered stage's
+    /// concrete type themselves (the CLI's `intrusion` with `--detections`).
+    pub fn read_params<T>(
+        &self,
+        spec: &StageSpec,
+        read: impl FnOnce(&mut ParamReader<'_>) -> Result<T, SpecError>,
+    ) -> Result<T, SpecError> {
+        let info = self.get(&spec.name).ok_or_else(|| {
+            SpecError::new(spec.position, alloc::format!("unknown stage `{}`", spec.name))
+        })?;
+        let mut reader = ParamReader::new(spec);
+        let value = read(&mut reader)?;
+        reader.check_all_used(&(info.params)())?;
+        Ok(value)
+    }
+
     /// Builds a whole pipeline as a timed [`Chain`], each stage named as in the spec.
     pub fn build(
         &self,

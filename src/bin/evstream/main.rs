@@ -5,10 +5,12 @@
 //! events before it were processed and the outputs written); 2 usage errors (bad flags, unknown
 //! stages, unsupported formats); 3 I/O errors.
 
+mod detections;
 mod info;
 mod input;
 mod run;
 mod sim;
+mod sim_scene;
 mod source;
 mod stats;
 mod threaded;

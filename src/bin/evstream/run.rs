@@ -10,10 +10,11 @@ use evstream::io::ecd::EcdWriter;
 use evstream::runtime::{
     BatchMode, BatcherStats, LatencyHistogram, LatencySummary, QueueConfig, QueueStats,
 };
-use evstream::spec::{self, BuildContext, DEFAULT_PIPELINE, Registry};
+use evstream::spec::{self, DEFAULT_PIPELINE, Registry};
 use evstream::stage::{Chain, LinkReport, Stage};
 
 use crate::CliError;
+use crate::detections;
 use crate::input::Input;
 use crate::source::ValidatedSource;
 use crate::stats::{BatcherReport, LatencyReport, QueueReport, RunStats, Skipped, StageReport};
@@ -61,6 +62,10 @@ pub(crate) struct RunArgs {
     /// thread, like --queue.
     #[arg(long, value_name = "MODE")]
     pub(crate) batcher: Option<BatchMode>,
+    /// Write the intruder decisions of a pipeline ending in `intrusion` as text: every 100 ms
+    /// of event time one line `t[s] track_id cx cy w h` per reported intruder, or `t none`.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) detections: Option<PathBuf>,
 }
 
 /// Where the events leaving the pipeline are written.
@@ -107,9 +112,13 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         spec::parse(spec_text).map_err(|e| CliError::usage(spec_error(spec_text, &e)))?;
     let (sensor, sensor_source) = input.sensor(args.sensor)?;
     let registry = Registry::standard();
-    let chain = registry
-        .build(&pipeline_spec, &BuildContext { sensor })
-        .map_err(|e| CliError::usage(spec_error(spec_text, &e)))?;
+    let (chain, detection_log) = detections::build(
+        &pipeline_spec,
+        &registry,
+        sensor,
+        args.detections.as_deref(),
+        spec_text,
+    )?;
     let output = args.output.as_deref().map(Output::create).transpose()?;
     let output_path = args.output.clone().unwrap_or_default();
 
@@ -167,7 +176,18 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         latency_us: LatencyReport::from(outcome.latency),
         realtime_speed: args.realtime,
         batcher: outcome.batcher.as_ref().map(BatcherReport::from),
-        error: counts.failure.clone().or(outcome.failure.clone()),
+        detections: detection_log
+            .as_ref()
+            .map(|l| detections::DetectionsReport::from(&*l.lock().unwrap_or_else(|e| e.into_inner()))),
+        error: counts
+            .failure
+            .clone()
+            .or(outcome.failure.clone())
+            .or_else(|| {
+                detection_log
+                    .as_ref()
+                    .and_then(|l| l.lock().unwrap_or_else(|e| e.into_inner()).error.clone())
+            }),
         evstream_version: env!("CARGO_PKG_VERSION"),
     };
     write_stats(args.stats_json.as_deref(), &stats)?;

@@ -16,6 +16,10 @@ use crate::CliError;
 pub(crate) enum SimCommand {
     /// Straight edges sweeping the sensor plus background-activity noise, as ECD text.
     Edges(EdgesArgs),
+    /// An intrusion-monitoring episode (paper 002): hovering camera over a textured scene,
+    /// intruders crossing, noise. Writes DIR/events.txt (ECD text) and DIR/labels.txt (ground
+    /// truth, the `run --detections` format).
+    Scene(crate::sim_scene::SceneArgs),
 }
 
 /// Options of `sim edges`.
@@ -40,6 +44,7 @@ pub(crate) struct EdgesArgs {
 
 pub(crate) fn sim(command: SimCommand) -> Result<(), CliError> {
     match command {
+        SimCommand::Scene(a) => crate::sim_scene::scene(a),
         SimCommand::Edges(a) => {
             if a.duration_ms <= 0 || !(a.noise_hz >= 0.0 && a.noise_hz.is_finite()) {
                 return Err(CliError::usage(

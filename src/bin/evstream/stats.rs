@@ -57,6 +57,9 @@ pub(crate) struct RunStats {
     /// The `--batcher`'s packets, thinning and keep probability over time (absent without one).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub(crate) batcher: Option<BatcherReport>,
+    /// What the `intrusion` stage reported (absent unless the pipeline ends in `intrusion`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) detections: Option<crate::detections::DetectionsReport>,
     /// The error that stopped the run early, if any (everything before it was processed).
     pub(crate) error: Option<String>,
     pub(crate) evstream_version: &'static str,
