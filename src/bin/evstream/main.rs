@@ -7,6 +7,8 @@
 
 mod detections;
 mod info;
+mod png;
+mod render;
 mod input;
 mod run;
 mod sim;
@@ -40,6 +42,9 @@ enum Command {
     /// Write synthetic recordings with known content.
     #[command(subcommand)]
     Sim(sim::SimCommand),
+    /// Draw what a pipeline sees to PNG.
+    #[command(subcommand)]
+    Render(render::RenderCommand),
 }
 
 /// An error and the exit code it maps to.
@@ -98,6 +103,7 @@ fn main() -> ExitCode {
         Command::Run(args) => run::run(args),
         Command::Info(args) => info::info(args),
         Command::Sim(command) => sim::sim(command),
+        Command::Render(command) => render::render(command),
         Command::Stages => {
             stages();
             Ok(())
