@@ -15,6 +15,8 @@ use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_mai
 use evstream::event::{Event, SensorSize};
 use evstream::features::arc_star::{ArcStar, ArcStarParams};
 use evstream::features::fa_harris::{FaHarris, FaHarrisParams};
+use evstream::features::intrusion::{IntrusionMonitor, IntrusionParams};
+use evstream::sim::SceneParams;
 use evstream::stage::Stage;
 
 const PACKET: usize = 4096;
@@ -54,5 +56,28 @@ fn corners(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, corners);
+fn intrusion(c: &mut Criterion) {
+    let mut group = c.benchmark_group("intrusion");
+    group.sample_size(10);
+    // `evstream sim scene --seed 1 --duration-ms 2000` (one intruder).
+    let episode = SceneParams {
+        duration: evstream::event::TimeDelta::from_secs(2),
+        ..SceneParams::episode(1)
+    }
+    .generate();
+    let sensor = episode.sensor;
+    let events = episode.events;
+    group.throughput(Throughput::Elements(events.len() as u64));
+    let mut out = Vec::new();
+    group.bench_function("scene_346x260", |b| {
+        b.iter_batched_ref(
+            || IntrusionMonitor::new(sensor, IntrusionParams::default()).unwrap(),
+            |m| run(&mut *m, &events, &mut out),
+            BatchSize::PerIteration,
+        )
+    });
+    group.finish();
+}
+
+criterion_group!(benches, corners, intrusion);
 criterion_main!(benches);

@@ -1,9 +1,10 @@
-//! Times the corner detectors' loop alone on a binary event file, in thread CPU time, as
+//! Times the corner detectors' loop alone (or the whole IM pipeline, `intrusion`) on a binary
+//! event file, in thread CPU time, as
 //! `scripts/check_corners_against_reference.py` times the C++ references (same file format:
 //! little-endian `{i64 t_us, u16 x, u16 y, u8 p, 3 pad}` records), and writes one flag per event.
 //!
 //! ```sh
-//! cargo run --release --example corner_timing -- fa_harris|arc_star EVENTS FLAGS WxH [REPEATS]
+//! cargo run --release --example corner_timing -- fa_harris|arc_star|intrusion EVENTS FLAGS WxH [REPEATS]
 //! ```
 //!
 //! Prints `ns_per_event_median <v>` (fresh detector per repeat) and `corners <n>`. Linux only
@@ -14,6 +15,7 @@ use std::time::Instant;
 use evstream::event::{Event, SensorSize, Timestamp};
 use evstream::features::arc_star::{ArcStar, ArcStarParams};
 use evstream::features::fa_harris::{FaHarris, FaHarrisParams};
+use evstream::features::intrusion::{IntrusionMonitor, IntrusionParams};
 
 #[cfg(target_os = "linux")]
 fn cpu_ns() -> f64 {
@@ -84,6 +86,16 @@ fn main() {
                 for (e, f) in events.iter().zip(flags.iter_mut()) {
                     *f = u8::from(d.is_corner(e));
                 }
+            }
+            "intrusion" => {
+                // The whole IM pipeline (Algorithm 1); a flag marks corners.
+                let mut m = IntrusionMonitor::new(sensor, IntrusionParams::default()).unwrap();
+                let mut reports = Vec::new();
+                start = cpu_ns();
+                for (e, f) in events.iter().zip(flags.iter_mut()) {
+                    *f = u8::from(m.step(e, &mut reports).corner);
+                }
+                std::hint::black_box(&reports);
             }
             other => panic!("unknown detector {other}"),
         }

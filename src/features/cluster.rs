@@ -98,6 +98,9 @@ pub struct Cluster {
     sum_x: u64,
     sum_y: u64,
     mavg: (f64, f64),
+    /// A box holding every member (it grows with joins and merges and never shrinks while the
+    /// cluster lives, so it may hold departed members too): a quick rejection test.
+    hull: (u16, u16, u16, u16),
     members: VecDeque<Member>,
 }
 
@@ -224,6 +227,13 @@ impl Clusterer {
         if libm::fabs(mx - fx) + libm::fabs(my - fy) < f64::from(r) {
             return true;
         }
+        // Manhattan distance to any member ≥ the distance to the box holding them all.
+        let (x0, y0, x1, y1) = c.hull;
+        let dx = u32::from(x0.saturating_sub(x)) + u32::from(x.saturating_sub(x1));
+        let dy = u32::from(y0.saturating_sub(y)) + u32::from(y.saturating_sub(y1));
+        if dx + dy >= r {
+            return false;
+        }
         let n = c.members.len();
         if n <= self.params.samples {
             let (a, b) = c.members.as_slices();
@@ -276,6 +286,12 @@ impl Clusterer {
         );
         a.sum_x += b.sum_x;
         a.sum_y += b.sum_y;
+        a.hull = (
+            a.hull.0.min(b.hull.0),
+            a.hull.1.min(b.hull.1),
+            a.hull.2.max(b.hull.2),
+            a.hull.3.max(b.hull.3),
+        );
         a.last = a.last.max(b.last);
         // Both lists are in buffer order; keep the merge in buffer order (eviction pops fronts).
         self.scratch.clear();
@@ -341,6 +357,7 @@ impl Clusterer {
             c.sum_y = 0;
             c.members.clear();
             c.mavg = (fx, fy);
+            c.hull = (e.x, e.y, e.x, e.y);
             slot
         } else {
             let mut close = core::mem::take(&mut self.close);
@@ -359,6 +376,12 @@ impl Clusterer {
             target
         };
         let c = &mut self.slots[slot];
+        c.hull = (
+            c.hull.0.min(e.x),
+            c.hull.1.min(e.y),
+            c.hull.2.max(e.x),
+            c.hull.3.max(e.y),
+        );
         c.members.push_back(member);
         c.sum_x += u64::from(e.x);
         c.sum_y += u64::from(e.y);

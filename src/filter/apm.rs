@@ -14,9 +14,12 @@
 //! [0, 1]`), and an event attracts attention if, after its own update and the eviction,
 //! `Ω(u, v) / max Ω ≥ ω`.
 //!
-//! Ω is kept in integers (exact); its maximum is maintained through a histogram of cell values,
-//! so no map scan is needed: each cell update moves one count between two bins, and the maximum
-//! only moves down past empty bins.
+//! Ω is kept in integers (exact); its maximum is maintained exactly through a histogram of the
+//! cell values at or above a floor `T`: a cell update moves one count between two bins only if
+//! either value is ≥ `T`, and the maximum only moves down past empty bins. Background cells, far
+//! below the maximum, cost no histogram work. `T` is raised to `max/2` whenever the maximum
+//! reaches `4·T` (dropping the bins below it); should every cell fall below `T`, the map is
+//! scanned once for its maximum `M` and the histogram rebuilt with `T = M/2`.
 
 use alloc::collections::VecDeque;
 use alloc::vec;
@@ -73,8 +76,12 @@ pub struct Apm {
     params: ApmParams,
     sensor: SensorSize,
     omega: Vec<u32>,
-    /// `hist[v]`: number of cells holding `v`.
+    /// `hist[v]`: number of cells holding `v`, for `v ≥ floor`.
     hist: Vec<u32>,
+    floor: u32,
+    /// Cells at or above `floor`.
+    tracked: u64,
+    rebuilds: u64,
     max: u32,
     buffer: VecDeque<(u16, u16)>,
     stats: StageStats,
@@ -85,13 +92,14 @@ impl Apm {
     pub fn new(sensor: SensorSize, params: ApmParams) -> Result<Self, ParamError> {
         params.validate()?;
         let peak = params.buffer * (usize::from(params.window) + 1);
-        let mut hist = vec![0u32; peak + 1];
-        hist[0] = sensor.pixel_count() as u32;
         Ok(Apm {
             params,
             sensor,
             omega: vec![0; sensor.pixel_count()],
-            hist,
+            hist: vec![0u32; peak + 1],
+            floor: 1,
+            tracked: 0,
+            rebuilds: 0,
             max: 0,
             buffer: VecDeque::with_capacity(params.buffer + 1),
             stats: StageStats::default(),
@@ -111,6 +119,12 @@ impl Apm {
         f64::from(self.omega[self.sensor.index(x, y)]) / f64::from(self.max)
     }
 
+    /// Times the whole map was scanned for its maximum (every cell had fallen below the
+    /// histogram's floor).
+    pub fn rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+
     /// The largest value of Ω (integer units of Eq. 1).
     pub fn max(&self) -> u32 {
         self.max
@@ -123,25 +137,85 @@ impl Apm {
         let (u, v) = (i32::from(x), i32::from(y));
         let (x0, x1) = ((u - half).max(0), (u + half).min(w - 1));
         let stride = w as usize;
+        // Row weights at dy = 0 for the clipped columns: l + 1 − |dx|.
+        let mut base = [0u32; 256];
+        let cols = (x1 - x0 + 1) as usize;
+        for (k, b) in base[..cols].iter_mut().enumerate() {
+            *b = (l + 1 - (x0 + k as i32 - u).abs()) as u32;
+        }
+        let (floor, mut max, mut tracked) = (self.floor, self.max, self.tracked);
         for j in (v - half).max(0)..=(v + half).min(h - 1) {
-            let dy = (j - v).abs();
-            let row = j as usize * stride;
-            for i in x0..=x1 {
-                let weight = (l - (i - u).abs() - dy + 1) as u32;
-                let cell = &mut self.omega[row + i as usize];
-                let old = *cell;
-                let new = if add { old + weight } else { old - weight };
-                *cell = new;
-                self.hist[old as usize] -= 1;
-                self.hist[new as usize] += 1;
-                if new > self.max {
-                    self.max = new;
+            let dy = (j - v).unsigned_abs();
+            let start = j as usize * stride + x0 as usize;
+            let cells = &mut self.omega[start..start + cols];
+            let weights = &base[..cols];
+            // Plain vectorisable update; the histogram only if a value is at or above the floor.
+            let mut hit = false;
+            let mut row_max = 0;
+            if add {
+                for (c, &b) in cells.iter_mut().zip(weights) {
+                    let old = *c;
+                    let new = old + (b - dy);
+                    *c = new;
+                    hit |= new >= floor;
+                    row_max = row_max.max(new);
+                }
+            } else {
+                for (c, &b) in cells.iter_mut().zip(weights) {
+                    let old = *c;
+                    *c = old - (b - dy);
+                    hit |= old >= floor;
+                }
+            }
+            max = max.max(row_max);
+            if hit {
+                for (c, &b) in cells.iter().zip(weights) {
+                    let new = *c;
+                    let old = if add { new - (b - dy) } else { new + (b - dy) };
+                    if old >= floor {
+                        self.hist[old as usize] -= 1;
+                        tracked -= 1;
+                    }
+                    if new >= floor {
+                        self.hist[new as usize] += 1;
+                        tracked += 1;
+                    }
                 }
             }
         }
-        if !add {
-            while self.max > 0 && self.hist[self.max as usize] == 0 {
+        self.tracked = tracked;
+        self.max = max;
+        if add {
+            // Keep the floor within a factor 4 of the maximum: dropping the bins below the new
+            // floor needs no map scan.
+            if self.max >= 4 * self.floor {
+                let new_floor = self.max / 2;
+                for b in &mut self.hist[self.floor as usize..new_floor as usize] {
+                    self.tracked -= u64::from(*b);
+                    *b = 0;
+                }
+                self.floor = new_floor;
+            }
+        } else if self.tracked == 0 {
+            self.rebuild();
+        } else {
+            while self.hist[self.max as usize] == 0 {
                 self.max -= 1;
+            }
+        }
+    }
+
+    /// Every cell fell below the floor: find the maximum and track from half of it.
+    fn rebuild(&mut self) {
+        self.rebuilds += 1;
+        self.hist.fill(0);
+        self.max = self.omega.iter().copied().max().unwrap_or(0);
+        self.floor = (self.max / 2).max(1);
+        self.tracked = 0;
+        for &v in &self.omega {
+            if v >= self.floor {
+                self.hist[v as usize] += 1;
+                self.tracked += 1;
             }
         }
     }
@@ -231,6 +305,28 @@ mod tests {
                 .sum();
             full + clipped
         });
+    }
+
+    #[test]
+    fn the_maximum_is_always_the_maps() {
+        let sensor = SensorSize::new(40, 30).unwrap();
+        let params = ApmParams {
+            window: 7,
+            buffer: 25,
+            threshold: 0.5,
+        };
+        let mut apm = Apm::new(sensor, params).unwrap();
+        let mut rng = crate::rng::SeededRng::new(2);
+        for k in 0..5_000 {
+            // Bursts in one place, then scattered: the maximum rises and collapses.
+            let (x, y) = if (k / 400) % 2 == 0 {
+                (20 + rng.below(3) as u16, 15 + rng.below(3) as u16)
+            } else {
+                (rng.below(40) as u16, rng.below(30) as u16)
+            };
+            apm.attend(&ev(k, x, y));
+            assert_eq!(apm.max(), *apm.omega.iter().max().unwrap(), "event {k}");
+        }
     }
 
     #[test]
