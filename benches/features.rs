@@ -34,7 +34,12 @@ fn corners(c: &mut Criterion) {
     let mut group = c.benchmark_group("corners");
     group.sample_size(10);
     let sensor = SensorSize::DAVIS240;
-    for slice in ["shapes_rotation", "dynamic_rotation", "boxes_rotation", "poster_rotation"] {
+    for slice in [
+        "shapes_rotation",
+        "dynamic_rotation",
+        "boxes_rotation",
+        "poster_rotation",
+    ] {
         let events = common::repeated(&common::bundled(slice), 2_000_000);
         group.throughput(Throughput::Elements(events.len() as u64));
         let mut out = Vec::with_capacity(events.len());

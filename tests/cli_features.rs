@@ -44,7 +44,10 @@ fn a_detector_as_last_stage_outputs_its_corners() {
         "-",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let written: Vec<_> = EcdReader::open(&out).unwrap().flat_map(Result::unwrap).collect();
+    let written: Vec<_> = EcdReader::open(&out)
+        .unwrap()
+        .flat_map(Result::unwrap)
+        .collect();
     let events = common::slice("shapes_rotation");
     let expected = run_to_end(
         &mut FaHarris::new(SensorSize::DAVIS240, FaHarrisParams::default()).unwrap(),
@@ -62,8 +65,16 @@ fn a_detector_as_last_stage_outputs_its_corners() {
 fn sim_scene_then_intrusion_with_detections() {
     let dir = tmp("scene");
     let o = evstream(&[
-        "sim", "scene", "--seed", "3", "--out", dir.to_str().unwrap(), "--sensor", "160x120",
-        "--duration-ms", "450",
+        "sim",
+        "scene",
+        "--seed",
+        "3",
+        "--out",
+        dir.to_str().unwrap(),
+        "--sensor",
+        "160x120",
+        "--duration-ms",
+        "450",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let labels_text = std::fs::read_to_string(dir.join("labels.txt")).unwrap();
@@ -76,7 +87,10 @@ fn sim_scene_then_intrusion_with_detections() {
         let f: Vec<&str> = line.split(' ').collect();
         assert!(f.len() == 2 && f[1] == "none" || f.len() == 6, "{line}");
     }
-    assert!(labels.iter().any(|d| d.intruder.is_some()), "seed 3 has an intruder");
+    assert!(
+        labels.iter().any(|d| d.intruder.is_some()),
+        "seed 3 has an intruder"
+    );
 
     let det = dir.join("det.txt");
     let events = dir.join("events.txt");
@@ -113,7 +127,14 @@ fn sim_scene_then_intrusion_with_detections() {
     );
     assert_eq!(stats["detections"]["file"], det.to_str().unwrap());
     // All the old fields are still there.
-    for key in ["input_events", "wall_s", "events_per_s", "stages", "output_events", "skipped"] {
+    for key in [
+        "input_events",
+        "wall_s",
+        "events_per_s",
+        "stages",
+        "output_events",
+        "skipped",
+    ] {
         assert!(stats.get(key).is_some(), "{key}");
     }
 
@@ -174,10 +195,22 @@ fn sim_scene_then_intrusion_with_detections() {
 
 #[test]
 fn detections_need_an_intrusion_pipeline_and_parameters_are_checked() {
-    let o = evstream(&["run", "--pipeline", "baf", "--detections", tmp("x.txt").to_str().unwrap()]);
+    let o = evstream(&[
+        "run",
+        "--pipeline",
+        "baf",
+        "--detections",
+        tmp("x.txt").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("intrusion"), "{}", stderr(&o));
-    let o = evstream(&["run", "--pipeline", "intrusion(apm_omega=2)", "--detections", tmp("y.txt").to_str().unwrap()]);
+    let o = evstream(&[
+        "run",
+        "--pipeline",
+        "intrusion(apm_omega=2)",
+        "--detections",
+        tmp("y.txt").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let o = evstream(&["run", "--pipeline", "intrusion(nonsense=1)"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
@@ -193,7 +226,15 @@ fn detections_need_an_intrusion_pipeline_and_parameters_are_checked() {
 fn stages_lists_the_feature_stages() {
     let o = evstream(&["stages"]);
     let text = String::from_utf8_lossy(&o.stdout);
-    for name in ["fa_harris", "arc_star", "tracker", "apm", "cluster", "intrusion", "apm_omega"] {
+    for name in [
+        "fa_harris",
+        "arc_star",
+        "tracker",
+        "apm",
+        "cluster",
+        "intrusion",
+        "apm_omega",
+    ] {
         assert!(text.contains(name), "{name}");
     }
 }

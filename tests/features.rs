@@ -22,7 +22,10 @@ fn real() -> Vec<Event> {
     let base = &base[..6000];
     let span = base.last().unwrap().t - base[0].t + TimeDelta::from_millis(60);
     let mut v = base.to_vec();
-    v.extend(base.iter().map(|e| Event { t: e.t + span, ..*e }));
+    v.extend(base.iter().map(|e| Event {
+        t: e.t + span,
+        ..*e
+    }));
     v
 }
 
@@ -60,12 +63,24 @@ fn corner_detectors_work_on_unusual_sensor_sizes() {
         let (sensor, events) = common::edges(w, h, 200, 3);
         let events: Vec<Event> = events
             .into_iter()
-            .map(|e| Event { t: e.t + TimeDelta::from_millis(60), ..e })
+            .map(|e| Event {
+                t: e.t + TimeDelta::from_millis(60),
+                ..e
+            })
             .collect();
-        let fa = run_to_end(&mut FaHarris::new(sensor, FaHarrisParams::default()).unwrap(), &events);
-        let arc = run_to_end(&mut ArcStar::new(sensor, ArcStarParams::default()).unwrap(), &events);
+        let fa = run_to_end(
+            &mut FaHarris::new(sensor, FaHarrisParams::default()).unwrap(),
+            &events,
+        );
+        let arc = run_to_end(
+            &mut ArcStar::new(sensor, ArcStarParams::default()).unwrap(),
+            &events,
+        );
         for c in fa.iter().chain(&arc) {
-            assert!(c.x >= 4 && c.x < w - 4 && c.y >= 4 && c.y < h - 4, "{w}x{h}: {c:?}");
+            assert!(
+                c.x >= 4 && c.x < w - 4 && c.y >= 4 && c.y < h - 4,
+                "{w}x{h}: {c:?}"
+            );
         }
         if w < 9 || h < 9 {
             assert!(fa.is_empty() && arc.is_empty());
@@ -120,7 +135,10 @@ fn reports_come_every_period_and_find_the_intruder() {
     // One report time per 100 ms from the first window to the last.
     let mut times: Vec<i64> = reports.iter().map(|d| d.t.0).collect();
     times.dedup();
-    assert!(times.windows(2).all(|w| w[1] - w[0] == 100_000), "{times:?}");
+    assert!(
+        times.windows(2).all(|w| w[1] - w[0] == 100_000),
+        "{times:?}"
+    );
     assert_eq!(times.first(), Some(&100_000));
     let c = evaluate(&with.labels, &reports, 30.0);
     assert!(c.tp > 0, "{c:?}");

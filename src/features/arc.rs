@@ -19,8 +19,15 @@
 //!    `[4, 8] ∪ [12, 16]` for r = 4.
 //!
 //! An event is a candidate if both circles pass (the large one is only read if the small passes).
-//! The expansion is written without data-dependent branches (selects), so the cost does not
-//! depend on how predictable the SAE is.
+//!
+//! The circle is first gathered (twice over, so the walk needs no modulo) and the walk runs on
+//! that copy. Three equivalent forms are here, all checked against a transcription of the
+//! references' loop: the branchy walk [`branchy_newest_segment_len`] (used: the fastest on real
+//! recordings, measured), a branch-free walk with selects [`walk_newest_segment_len`], and a
+//! walk-free formulation by counting [`newest_segment_len`].
+
+// Index loops over the circle read best here (the iterator form costs a call per element).
+#![allow(clippy::needless_range_loop)]
 
 /// `(dx, dy)` of the radius-3 circle, in the references' order.
 pub const SMALL_CIRCLE: [(i32, i32); 16] = [
@@ -193,7 +200,10 @@ pub fn newest_segment_len<const N: usize, const N2: usize>(v: &[i64; N2], min: u
 
 /// The references' two-pointer walk, written with selects: the fallback of
 /// [`newest_segment_len`] for circles spanning more than 2³¹ − 1 µs.
-pub fn walk_newest_segment_len<const N: usize, const N2: usize>(v: &[i64; N2], min: usize) -> usize {
+pub fn walk_newest_segment_len<const N: usize, const N2: usize>(
+    v: &[i64; N2],
+    min: usize,
+) -> usize {
     let mut seg_min = v[0];
     let mut newest = 0;
     for i in 1..N {
@@ -283,6 +293,7 @@ pub fn branchy_newest_segment_len<const N: usize, const N2: usize>(
 #[inline(always)]
 fn circle_passes<const N: usize, const N2: usize>(v: &[i64; N2], min: usize, max: usize) -> bool {
     let size = branchy_newest_segment_len::<N, N2>(v, min);
+    // (newest_segment_len and walk_newest_segment_len give the same size; see the tests.)
     size <= max || (size >= N - max && size <= N - min)
 }
 

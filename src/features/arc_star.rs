@@ -107,7 +107,10 @@ impl ArcStar {
     /// Processes one event: `true` if it is a corner.
     #[inline]
     pub fn is_corner(&mut self, e: &Event) -> bool {
-        let (w, h) = (i32::from(self.sensor.width()), i32::from(self.sensor.height()));
+        let (w, h) = (
+            i32::from(self.sensor.width()),
+            i32::from(self.sensor.height()),
+        );
         let (x, y) = (i32::from(e.x), i32::from(e.y));
         if x >= w || y >= h {
             self.counts.outside_sensor += 1;

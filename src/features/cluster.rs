@@ -237,10 +237,7 @@ impl Clusterer {
         let n = c.members.len();
         if n <= self.params.samples {
             let (a, b) = c.members.as_slices();
-            return a
-                .iter()
-                .chain(b)
-                .any(|m| manhattan(m.x, m.y, x, y) < r);
+            return a.iter().chain(b).any(|m| manhattan(m.x, m.y, x, y) < r);
         }
         // κ members at random (with replacement), seeded: deterministic per stream.
         for _ in 0..self.params.samples {
@@ -516,6 +513,9 @@ mod tests {
             slot = c.add(&ev(k, 100 + (k % 3) as u16, 80));
         }
         let (mx, my) = c.get(slot).unwrap().moving_average();
-        assert!((mx - 101.0).abs() < 1.5 && (my - 80.0).abs() < 1e-9, "({mx}, {my})");
+        assert!(
+            (mx - 101.0).abs() < 1.5 && (my - 80.0).abs() < 1e-9,
+            "({mx}, {my})"
+        );
     }
 }

@@ -318,7 +318,10 @@ impl FaHarris {
     /// Processes one event: `true` if it is a corner.
     #[inline]
     pub fn is_corner(&mut self, e: &Event) -> bool {
-        let (w, h) = (i32::from(self.sensor.width()), i32::from(self.sensor.height()));
+        let (w, h) = (
+            i32::from(self.sensor.width()),
+            i32::from(self.sensor.height()),
+        );
         let (x, y) = (i32::from(e.x), i32::from(e.y));
         if x >= w || y >= h {
             self.counts.outside_sensor += 1;
@@ -440,8 +443,16 @@ mod tests {
         assert!(k.gaussian[2][2] > k.gaussian[1][2] && k.gaussian[1][2] > k.gaussian[1][1]);
         // Bit patterns printed by the C++ reference built by
         // scripts/check_corners_against_reference.py (its `--print-kernels`).
-        assert_eq!(k.gaussian[2][2].to_bits(), 0x3fc4_bfc9_06c2_a8ec_u64, "centre");
-        assert_eq!(k.gaussian[0][0].to_bits(), 0x3f68_527a_ba21_2071_u64, "corner");
+        assert_eq!(
+            k.gaussian[2][2].to_bits(),
+            0x3fc4_bfc9_06c2_a8ec_u64,
+            "centre"
+        );
+        assert_eq!(
+            k.gaussian[0][0].to_bits(),
+            0x3f68_527a_ba21_2071_u64,
+            "corner"
+        );
     }
 
     fn random_patch(rng: &mut SeededRng) -> [[u8; SIDE]; SIDE] {
@@ -559,7 +570,8 @@ mod tests {
         let mut edge_corners = 0;
         for step in 0..30u16 {
             for y in 5..59 {
-                edge_corners += usize::from(d.is_corner(&Event::new(Timestamp(t), 10 + step, y, true)));
+                edge_corners +=
+                    usize::from(d.is_corner(&Event::new(Timestamp(t), 10 + step, y, true)));
                 t += 10;
             }
         }

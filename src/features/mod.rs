@@ -19,7 +19,7 @@ pub mod cluster;
 pub mod fa_harris;
 pub mod intrusion;
 pub mod sae;
-pub mod tracker;
 mod spec;
+pub mod tracker;
 
 pub use spec::{intrusion_docs, intrusion_params, register_stages};

@@ -150,7 +150,11 @@ mod tests {
         let mut f = RefractoryFilter::new(sensor, 50_000);
         // Fresh pixel: the map is 0, so t must exceed 50 ms.
         assert!(!f.pass(0, 50_000, true, &mut sae));
-        assert_eq!(sae.plane(true)[0], 0, "a blocked event does not write the SAE");
+        assert_eq!(
+            sae.plane(true)[0],
+            0,
+            "a blocked event does not write the SAE"
+        );
         // t_last is now 50 000: the next must be > 100 000.
         assert!(!f.pass(0, 100_000, true, &mut sae));
         assert!(f.pass(0, 150_001, true, &mut sae));

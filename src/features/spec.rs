@@ -20,7 +20,11 @@ fn apm_docs() -> Vec<ParamDoc> {
     alloc::vec![
         ParamDoc::new("l", d.window, "APM window size l, pixels (1..=255)"),
         ParamDoc::new("n", d.buffer, "APM buffer n^A, events (>= 1)"),
-        ParamDoc::new("omega", d.threshold, "APM attention threshold ω on the normalised map, [0, 1]"),
+        ParamDoc::new(
+            "omega",
+            d.threshold,
+            "APM attention threshold ω on the normalised map, [0, 1]"
+        ),
     ]
 }
 
@@ -37,9 +41,21 @@ fn tracker_docs() -> Vec<ParamDoc> {
     let d = TrackerParams::default();
     alloc::vec![
         ParamDoc::new("n", d.buffer, "SAeF buffer n^T, features (>= 1)"),
-        ParamDoc::new("nu", d.nu, "candidate if more than nu neighbouring features"),
-        ParamDoc::new("radius", d.radius, "half-size of the neighbourhood counted for nu, pixels"),
-        ParamDoc::new("d", d.max_distance, "feature-track association distance, pixels (> 0)"),
+        ParamDoc::new(
+            "nu",
+            d.nu,
+            "candidate if more than nu neighbouring features"
+        ),
+        ParamDoc::new(
+            "radius",
+            d.radius,
+            "half-size of the neighbourhood counted for nu, pixels"
+        ),
+        ParamDoc::new(
+            "d",
+            d.max_distance,
+            "feature-track association distance, pixels (> 0)"
+        ),
     ]
 }
 
@@ -59,7 +75,11 @@ fn cluster_docs() -> Vec<ParamDoc> {
         ParamDoc::new("n", d.buffer, "clustering buffer n^C, events (>= 1)"),
         ParamDoc::new("r", d.radius, "Manhattan proximity radius r, pixels (>= 1)"),
         ParamDoc::new("kappa", d.samples, "members sampled per cluster κ"),
-        ParamDoc::new("alpha", d.alpha, "moving-average weight α of the new event, [0, 1]"),
+        ParamDoc::new(
+            "alpha",
+            d.alpha,
+            "moving-average weight α of the new event, [0, 1]"
+        ),
         ParamDoc::new("seed", d.seed, "seed of the member sampling"),
     ]
 }
@@ -80,14 +100,30 @@ pub fn intrusion_docs() -> Vec<ParamDoc> {
     let c = CentroidParams::default();
     let f = FaHarrisParams::default();
     let mut v = alloc::vec![
-        ParamDoc::new("filter_us", f.filter.as_micros(), "FA-Harris filter window, microseconds"),
+        ParamDoc::new(
+            "filter_us",
+            f.filter.as_micros(),
+            "FA-Harris filter window, microseconds"
+        ),
         ParamDoc::new("threshold", f.threshold, "FA-Harris score threshold"),
     ];
     // The module parameters under their prefixed names (names are `&'static str`).
     let names: [(&str, &[&'static str]); 3] = [
-        ("tracker", &["tracker_n", "tracker_nu", "tracker_radius", "tracker_d"]),
+        (
+            "tracker",
+            &["tracker_n", "tracker_nu", "tracker_radius", "tracker_d"],
+        ),
         ("apm", &["apm_l", "apm_n", "apm_omega"]),
-        ("cluster", &["cluster_n", "cluster_r", "cluster_kappa", "cluster_alpha", "cluster_seed"]),
+        (
+            "cluster",
+            &[
+                "cluster_n",
+                "cluster_r",
+                "cluster_kappa",
+                "cluster_alpha",
+                "cluster_seed",
+            ],
+        ),
     ];
     for (module, prefixed) in names {
         let docs = match module {
@@ -101,11 +137,27 @@ pub fn intrusion_docs() -> Vec<ParamDoc> {
         }
     }
     v.extend([
-        ParamDoc::new("lambda", c.min_events, "λ: events a cluster needs to be an intruder"),
-        ParamDoc::new("min_tracks", c.min_tracks, "feature tracks an intruder's box must hold"),
-        ParamDoc::new("margin", c.margin, "pixels around the box when counting tracks"),
+        ParamDoc::new(
+            "lambda",
+            c.min_events,
+            "λ: events a cluster needs to be an intruder",
+        ),
+        ParamDoc::new(
+            "min_tracks",
+            c.min_tracks,
+            "feature tracks an intruder's box must hold",
+        ),
+        ParamDoc::new(
+            "margin",
+            c.margin,
+            "pixels around the box when counting tracks",
+        ),
         ParamDoc::new("gate", c.gate, "centroid-track gate, pixels"),
-        ParamDoc::new("max_age_us", c.max_age.as_micros(), "unseen centroid tracks kept, µs"),
+        ParamDoc::new(
+            "max_age_us",
+            c.max_age.as_micros(),
+            "unseen centroid tracks kept, µs",
+        ),
         ParamDoc::new("period_us", 100_000, "report period, microseconds"),
     ]);
     v
@@ -152,7 +204,11 @@ pub fn register_stages(r: &mut Registry) {
                     d.filter.as_micros(),
                     "same-polarity filter window, microseconds (>= 0)"
                 ),
-                ParamDoc::new("threshold", d.threshold, "Harris score threshold (R > threshold)"),
+                ParamDoc::new(
+                    "threshold",
+                    d.threshold,
+                    "Harris score threshold (R > threshold)"
+                ),
             ]
         },
         build: |p, ctx| {
@@ -214,7 +270,11 @@ pub fn register_stages(r: &mut Registry) {
                   holds at least min_events events",
         params: || {
             let mut v = cluster_docs();
-            v.push(ParamDoc::new("min_events", 30, "events a cluster needs for its events to pass"));
+            v.push(ParamDoc::new(
+                "min_events",
+                30,
+                "events a cluster needs for its events to pass",
+            ));
             v
         },
         build: |p, _ctx| {

@@ -153,7 +153,10 @@ impl FeatureTracker {
 
     fn neighbours(&self, x: u16, y: u16) -> u32 {
         let r = i32::from(self.params.radius);
-        let (w, h) = (i32::from(self.sensor.width()), i32::from(self.sensor.height()));
+        let (w, h) = (
+            i32::from(self.sensor.width()),
+            i32::from(self.sensor.height()),
+        );
         let (u, v) = (i32::from(x), i32::from(y));
         let mut n = 0u32;
         for j in (v - r).max(0)..=(v + r).min(h - 1) {

@@ -133,7 +133,10 @@ impl Apm {
     fn apply(&mut self, x: u16, y: u16, add: bool) {
         let l = i32::from(self.params.window);
         let half = (l - 1) / 2;
-        let (w, h) = (i32::from(self.sensor.width()), i32::from(self.sensor.height()));
+        let (w, h) = (
+            i32::from(self.sensor.width()),
+            i32::from(self.sensor.height()),
+        );
         let (u, v) = (i32::from(x), i32::from(y));
         let (x0, x1) = ((u - half).max(0), (u + half).min(w - 1));
         let stride = w as usize;

@@ -3,5 +3,5 @@
 //! Every filter passes events on unchanged and in order, and counts the rest as filtered
 //! (`items_in == items_out + filtered`).
 
-pub mod baf;
 pub mod apm;
+pub mod baf;

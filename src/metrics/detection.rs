@@ -308,19 +308,51 @@ mod tests {
     fn evaluation_over_time_and_equations() {
         let t = |k: i64| Timestamp(k * 100_000);
         let truth = [
-            Detection { t: t(1), intruder: None },
-            Detection { t: t(2), intruder: Some(at(0, 10.0)) },
-            Detection { t: t(3), intruder: Some(at(0, 20.0)) },
-            Detection { t: t(4), intruder: None },
+            Detection {
+                t: t(1),
+                intruder: None,
+            },
+            Detection {
+                t: t(2),
+                intruder: Some(at(0, 10.0)),
+            },
+            Detection {
+                t: t(3),
+                intruder: Some(at(0, 20.0)),
+            },
+            Detection {
+                t: t(4),
+                intruder: None,
+            },
         ];
         let reported = [
-            Detection { t: t(1), intruder: None },
-            Detection { t: t(2), intruder: Some(at(7, 12.0)) },
-            Detection { t: t(3), intruder: None },
-            Detection { t: t(4), intruder: Some(at(7, 50.0)) },
+            Detection {
+                t: t(1),
+                intruder: None,
+            },
+            Detection {
+                t: t(2),
+                intruder: Some(at(7, 12.0)),
+            },
+            Detection {
+                t: t(3),
+                intruder: None,
+            },
+            Detection {
+                t: t(4),
+                intruder: Some(at(7, 50.0)),
+            },
         ];
         let c = evaluate(&truth, &reported, 20.0);
-        assert_eq!(c, Confusion { tp: 1, fp: 1, tn: 1, fn_: 1 });
+        assert_eq!(
+            c,
+            Confusion {
+                tp: 1,
+                fp: 1,
+                tn: 1,
+                fn_: 1
+            }
+        );
         assert_eq!(c.accuracy(), Some(0.5));
         assert_eq!(c.precision(), Some(0.5));
         assert_eq!(c.tpr(), Some(0.5));

@@ -101,14 +101,22 @@ struct Walker {
 
 impl Walker {
     fn hip(&self, t: f64) -> (f64, f64) {
-        (self.x0 + self.vx * (t - self.t_enter), self.y_feet - 0.45 * self.height)
+        (
+            self.x0 + self.vx * (t - self.t_enter),
+            self.y_feet - 0.45 * self.height,
+        )
     }
 
     /// Axis-aligned box `(x0, y0, x1, y1)` holding the silhouette at time `t`.
     fn bbox(&self, t: f64) -> (f64, f64, f64, f64) {
         let (hx, _) = self.hip(t);
         let half = 0.32 * self.height;
-        (hx - half, self.y_feet - self.height, hx + half, self.y_feet + 1.0)
+        (
+            hx - half,
+            self.y_feet - self.height,
+            hx + half,
+            self.y_feet + 1.0,
+        )
     }
 
     /// Coverage (0..1) of pixel centre `(px, py)` by the silhouette at time `t`.
@@ -119,7 +127,8 @@ impl Walker {
         // Body ellipse from hip to shoulders.
         let (bx, by) = (hx, hy - 0.22 * h);
         let (rx, ry) = (0.11 * h, 0.2 * h);
-        let q = libm::sqrt(((px - bx) / rx).powi(2) + ((py - by) / ry).powi(2));
+        let (qx, qy) = ((px - bx) / rx, (py - by) / ry);
+        let q = libm::sqrt(qx * qx + qy * qy);
         let mut sd = (q - 1.0) * rx.min(ry);
         // Head.
         let (cx, cy) = (hx, hy - 0.5 * h);
@@ -228,13 +237,18 @@ impl SceneParams {
             .map(|_| {
                 let height = self.intruder_height * (0.85 + 0.3 * rng.unit());
                 let half = 0.32 * height;
-                let crossing = (sw as f64 + 2.0 * half + 4.0) / (duration_s * (0.55 + 0.3 * rng.unit()));
+                let crossing =
+                    (sw as f64 + 2.0 * half + 4.0) / (duration_s * (0.55 + 0.3 * rng.unit()));
                 let left_to_right = rng.chance(0.5);
                 let t_enter = rng.unit() * duration_s * 0.15;
                 let y_feet = height + rng.unit() * (sh as f64 - height).max(1.0);
                 Walker {
                     t_enter,
-                    x0: if left_to_right { -half - 2.0 } else { sw as f64 + half + 2.0 },
+                    x0: if left_to_right {
+                        -half - 2.0
+                    } else {
+                        sw as f64 + half + 2.0
+                    },
                     vx: if left_to_right { crossing } else { -crossing },
                     y_feet: y_feet.min(sh as f64 - 2.0),
                     height,
@@ -250,7 +264,12 @@ impl SceneParams {
             let (ox, oy) = offset(t);
             let (fx, fy) = (ox - libm::floor(ox), oy - libm::floor(oy));
             let (ix, iy) = (libm::floor(ox) as isize, libm::floor(oy) as isize);
-            let (w00, w10, w01, w11) = ((1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy);
+            let (w00, w10, w01, w11) = (
+                (1.0 - fx) * (1.0 - fy),
+                fx * (1.0 - fy),
+                (1.0 - fx) * fy,
+                fx * fy,
+            );
             for y in 0..sh {
                 let ty = (y as isize + MARGIN as isize + iy) as usize;
                 let row0 = &tex[ty * tw..];
@@ -303,7 +322,11 @@ impl SceneParams {
                 while l1 - r >= c || r - l1 >= c {
                     let on = l1 > r;
                     r += if on { c } else { -c };
-                    let frac = if span != 0.0 { ((r - l0) / span).clamp(0.0, 1.0) } else { 1.0 };
+                    let frac = if span != 0.0 {
+                        ((r - l0) / span).clamp(0.0, 1.0)
+                    } else {
+                        1.0
+                    };
                     let t = t0_us + (frac * step_us as f64) as i64;
                     batch.push(Event::new(
                         Timestamp(t),
@@ -409,11 +432,14 @@ mod tests {
             ep.events
                 .iter()
                 .filter(|e| {
-                    labels.iter().filter_map(|d| d.intruder.map(|i| (d.t, i))).any(|(t, i)| {
-                        (e.t.0 - t.0).abs() < 50_000
-                            && (f64::from(e.x) - i.cx).abs() <= i.w / 2.0
-                            && (f64::from(e.y) - i.cy).abs() <= i.h / 2.0
-                    })
+                    labels
+                        .iter()
+                        .filter_map(|d| d.intruder.map(|i| (d.t, i)))
+                        .any(|(t, i)| {
+                            (e.t.0 - t.0).abs() < 50_000
+                                && (f64::from(e.x) - i.cx).abs() <= i.w / 2.0
+                                && (f64::from(e.y) - i.cy).abs() <= i.h / 2.0
+                        })
                 })
                 .count()
         };

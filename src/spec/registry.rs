@@ -227,7 +227,10 @@ impl Registry {
         read: impl FnOnce(&mut ParamReader<'_>) -> Result<T, SpecError>,
     ) -> Result<T, SpecError> {
         let info = self.get(&spec.name).ok_or_else(|| {
-            SpecError::new(spec.position, alloc::format!("unknown stage `{}`", spec.name))
+            SpecError::new(
+                spec.position,
+                alloc::format!("unknown stage `{}`", spec.name),
+            )
         })?;
         let mut reader = ParamReader::new(spec);
         let value = read(&mut reader)?;

@@ -55,6 +55,9 @@ impl DetectionLog {
     }
 }
 
+/// The log, shared between the tapped stage (on whichever thread runs it) and the run.
+pub(crate) type SharedLog = Arc<Mutex<DetectionLog>>;
+
 /// The stats JSON's `detections` field.
 #[derive(Debug, Serialize)]
 pub(crate) struct DetectionsReport {
@@ -132,9 +135,10 @@ pub(crate) fn build(
     sensor: SensorSize,
     file: Option<&Path>,
     spec_text: &str,
-) -> Result<(Chain<Event>, Option<Arc<Mutex<DetectionLog>>>), CliError> {
+) -> Result<(Chain<Event>, Option<SharedLog>), CliError> {
     let ctx = BuildContext { sensor };
-    let spec_err = |e: evstream::spec::SpecError| CliError::usage(crate::run::spec_error(spec_text, &e));
+    let spec_err =
+        |e: evstream::spec::SpecError| CliError::usage(crate::run::spec_error(spec_text, &e));
     let Some(last) = spec.stages.last().filter(|s| s.name == "intrusion") else {
         if file.is_some() {
             return Err(CliError::usage(

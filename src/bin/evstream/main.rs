@@ -7,9 +7,9 @@
 
 mod detections;
 mod info;
+mod input;
 mod png;
 mod render;
-mod input;
 mod run;
 mod sim;
 mod sim_scene;

@@ -98,10 +98,15 @@ pub(crate) fn render(command: RenderCommand) -> Result<(), CliError> {
     let RenderCommand::Detections(a) = command;
     let input = Input::resolve(a.input.as_deref())?;
     let (sensor, _) = input.sensor(a.sensor)?;
-    let spec = parse(&a.pipeline).map_err(|e| CliError::usage(crate::run::spec_error(&a.pipeline, &e)))?;
+    let spec =
+        parse(&a.pipeline).map_err(|e| CliError::usage(crate::run::spec_error(&a.pipeline, &e)))?;
     let stage = match spec.stages.as_slice() {
         [s] if s.name == "intrusion" => s,
-        _ => return Err(CliError::usage("--pipeline must be the `intrusion` stage (with parameters)")),
+        _ => {
+            return Err(CliError::usage(
+                "--pipeline must be the `intrusion` stage (with parameters)",
+            ));
+        }
     };
     let params: IntrusionParams = Registry::standard()
         .read_params(stage, evstream::features::intrusion_params)
@@ -115,7 +120,11 @@ pub(crate) fn render(command: RenderCommand) -> Result<(), CliError> {
     };
     // Read everything (renders are of recordings that fit in memory).
     let reader = input.open(InvalidPolicy::Reject)?;
-    let source = ValidatedSource::new(reader, EventValidator::new(sensor, InvalidPolicy::Reject), input.name());
+    let source = ValidatedSource::new(
+        reader,
+        EventValidator::new(sensor, InvalidPolicy::Reject),
+        input.name(),
+    );
     let mut events = Vec::new();
     for packet in source {
         events.extend(packet.map_err(CliError::data)?);
@@ -131,7 +140,9 @@ pub(crate) fn render(command: RenderCommand) -> Result<(), CliError> {
         evstream::stage::Stage::flush(&mut m, &mut reports);
     }
     let at = match a.at {
-        Some(s) => Timestamp::from_secs_f64(s).ok_or_else(|| CliError::usage("--at: not a time"))?,
+        Some(s) => {
+            Timestamp::from_secs_f64(s).ok_or_else(|| CliError::usage("--at: not a time"))?
+        }
         None => reports
             .iter()
             .rev()
@@ -139,7 +150,11 @@ pub(crate) fn render(command: RenderCommand) -> Result<(), CliError> {
             .or(reports.last())
             .map_or(Timestamp(0), |d| d.t),
     };
-    let period = if params.period.as_micros() > 0 { params.period.as_micros() } else { 100_000 };
+    let period = if params.period.as_micros() > 0 {
+        params.period.as_micros()
+    } else {
+        100_000
+    };
     let from = Timestamp(at.0 - period);
     // Second pass up to `at`, collecting the window's events and track updates.
     let mut m = mk()?;
@@ -158,10 +173,26 @@ pub(crate) fn render(command: RenderCommand) -> Result<(), CliError> {
         }
     }
     let scale = a.scale.clamp(1, 16) as usize;
-    let (w, h) = (usize::from(sensor.width()) * scale, usize::from(sensor.height()) * scale);
-    let mut canvas = Canvas { w, h, scale, rgb: vec![40; w * h * 3] };
+    let (w, h) = (
+        usize::from(sensor.width()) * scale,
+        usize::from(sensor.height()) * scale,
+    );
+    let mut canvas = Canvas {
+        w,
+        h,
+        scale,
+        rgb: vec![40; w * h * 3],
+    };
     for e in &window {
-        canvas.pixel(e.x, e.y, if e.polarity { [230, 70, 60] } else { [70, 120, 240] });
+        canvas.pixel(
+            e.x,
+            e.y,
+            if e.polarity {
+                [230, 70, 60]
+            } else {
+                [70, 120, 240]
+            },
+        );
     }
     for points in tracks.values() {
         for p in points.windows(2) {
@@ -174,7 +205,13 @@ pub(crate) fn render(command: RenderCommand) -> Result<(), CliError> {
     for (_, c) in m.clusters().clusters() {
         let (x0, y0, x1, y1) = c.bbox();
         let (cw, ch) = (f64::from(x1 - x0) + 1.0, f64::from(y1 - y0) + 1.0);
-        canvas.rect(f64::from(x0) + cw / 2.0 - 0.5, f64::from(y0) + ch / 2.0 - 0.5, cw, ch, [220, 210, 60]);
+        canvas.rect(
+            f64::from(x0) + cw / 2.0 - 0.5,
+            f64::from(y0) + ch / 2.0 - 0.5,
+            cw,
+            ch,
+            [220, 210, 60],
+        );
     }
     for d in labels.iter().filter(|d| d.t == at) {
         if let Some(i) = d.intruder {

@@ -176,9 +176,9 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         latency_us: LatencyReport::from(outcome.latency),
         realtime_speed: args.realtime,
         batcher: outcome.batcher.as_ref().map(BatcherReport::from),
-        detections: detection_log
-            .as_ref()
-            .map(|l| detections::DetectionsReport::from(&*l.lock().unwrap_or_else(|e| e.into_inner()))),
+        detections: detection_log.as_ref().map(|l| {
+            detections::DetectionsReport::from(&*l.lock().unwrap_or_else(|e| e.into_inner()))
+        }),
         error: counts
             .failure
             .clone()

@@ -35,7 +35,9 @@ pub(crate) struct SceneArgs {
 
 pub(crate) fn scene(a: SceneArgs) -> Result<(), CliError> {
     if a.duration_ms <= 0 || !(a.noise_hz >= 0.0 && a.noise_hz.is_finite()) {
-        return Err(CliError::usage("--duration-ms must be > 0 and --noise-hz ≥ 0"));
+        return Err(CliError::usage(
+            "--duration-ms must be > 0 and --noise-hz ≥ 0",
+        ));
     }
     let base = SceneParams::episode(a.seed);
     let params = SceneParams {
@@ -61,7 +63,11 @@ pub(crate) fn scene(a: SceneArgs) -> Result<(), CliError> {
         text.push('\n');
     }
     std::fs::write(&labels_path, text).map_err(|e| CliError::output(&labels_path, e))?;
-    let with = episode.labels.iter().filter(|d| d.intruder.is_some()).count();
+    let with = episode
+        .labels
+        .iter()
+        .filter(|d| d.intruder.is_some())
+        .count();
     eprintln!(
         "{}: {} events on {}, {} ms, {} intruder(s); {} label lines ({} with an intruder)",
         a.out.display(),
