@@ -1,10 +1,11 @@
-//! Times the corner detectors' loop alone (or the whole IM pipeline, `intrusion`) on a binary
+//! Times the corner detectors' loop alone (or the APM alone, `apm`, or the whole IM pipeline,
+//! `intrusion`) on a binary
 //! event file, in thread CPU time, as
 //! `scripts/check_corners_against_reference.py` times the C++ references (same file format:
 //! little-endian `{i64 t_us, u16 x, u16 y, u8 p, 3 pad}` records), and writes one flag per event.
 //!
 //! ```sh
-//! cargo run --release --example corner_timing -- fa_harris|arc_star|intrusion EVENTS FLAGS WxH [REPEATS]
+//! cargo run --release --example corner_timing -- fa_harris|arc_star|apm|intrusion EVENTS FLAGS WxH [REPEATS]
 //! ```
 //!
 //! Prints `ns_per_event_median <v>` (fresh detector per repeat) and `corners <n>`. Linux only
@@ -16,6 +17,7 @@ use evstream::event::{Event, SensorSize, Timestamp};
 use evstream::features::arc_star::{ArcStar, ArcStarParams};
 use evstream::features::fa_harris::{FaHarris, FaHarrisParams};
 use evstream::features::intrusion::{IntrusionMonitor, IntrusionParams};
+use evstream::filter::apm::{Apm, ApmParams};
 
 #[cfg(target_os = "linux")]
 fn cpu_ns() -> f64 {
@@ -49,7 +51,9 @@ fn cpu_ns() -> f64 {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 5 {
-        eprintln!("usage: corner_timing fa_harris|arc_star EVENTS FLAGS WxH [REPEATS]");
+        eprintln!(
+            "usage: corner_timing fa_harris|arc_star|apm|intrusion EVENTS FLAGS WxH [REPEATS]"
+        );
         std::process::exit(2);
     }
     let sensor: SensorSize = args[4].parse().expect("WxH");
@@ -85,6 +89,14 @@ fn main() {
                 start = cpu_ns();
                 for (e, f) in events.iter().zip(flags.iter_mut()) {
                     *f = u8::from(d.is_corner(e));
+                }
+            }
+            "apm" => {
+                // The attention priority map alone (default parameters); a flag marks attention.
+                let mut a = Apm::new(sensor, ApmParams::default()).unwrap();
+                start = cpu_ns();
+                for (e, f) in events.iter().zip(flags.iter_mut()) {
+                    *f = u8::from(a.attend(e));
                 }
             }
             "intrusion" => {

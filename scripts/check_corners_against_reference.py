@@ -25,7 +25,9 @@ print FA-Harris' kernels), and two build variants are made:
   CMake flags `-O3 -march=native`;
 - `spec`: the semantics evstream implements (issue 8): timestamps in integer microseconds held
   exactly in `double` with the filter threshold set to 50000 (so `t > t_last + 50 ms` is exact),
-  `std::stable_sort` (ties at the 25th newest pixel go to the first in scan order), `-O3`.
+  `std::stable_sort` (ties at the 25th newest pixel go to the first in scan order), `-O3`;
+- `seconds` (FA-Harris only, where `published` differs): as published but with
+  `std::stable_sort`, to tell the unstable sort's ties from the rounding of seconds.
 
 Recordings: the bundled ECD slices (DAVIS240C), the AEDAT4 recordings of ../shared/data (read with
 dv-processing; skipped with a message when absent), and `evstream sim edges` streams on 346x260
@@ -84,11 +86,11 @@ def build(fa_src: Path, arc_src: Path, size: tuple[int, int], variant: str, cach
     (work / "fa_harris_detector.h").write_text(patch_header(fa_h, *size, micros))
     (work / "acd" / "arc_star_detector.h").write_text(patch_header(arc_h, *size, micros))
     fa_cc = (fa_src / "include/fa_harris/src/fa_harris_detector.cc").read_text()
-    if variant == "spec":
+    if variant in ("spec", "seconds"):
         fa_cc = fa_cc.replace("sort(latest_event_.begin()", "stable_sort(latest_event_.begin()")
     (work / "fa_harris_detector.cc").write_text(fa_cc)
     shutil.copy(arc_src / "arc_star/src/arc_star_detector.cc", work / "arc_star_detector.cc")
-    flags = ["-O3", "-march=native"] if variant == "published" else ["-O3"]
+    flags = ["-O3"] if variant == "spec" else ["-O3", "-march=native"]
     cmd = ["g++", "-std=c++14", *flags, "-w",
            "-I", str(work), "-I", str(HERE / "shim"), "-I", "/usr/include/eigen3",
            str(HERE / "harness.cc"), str(work / "fa_harris_detector.cc"),
@@ -225,6 +227,12 @@ def main() -> None:
                           f"{100 * flags.mean():.2f}% corners")
                     if variant == "spec" and diff:
                         failures += 1
+                    if variant == "published" and diff and stage == "fa_harris":
+                        binary = build(args.fa_harris_src, args.arc_star_src, size, "seconds",
+                                       cache)
+                        flags, _ = run_reference(binary, stage, events, tmp, 1, False)
+                        _, text = compare(events, flags, ours)
+                        print(f"  {stage:9} vs reference (seconds  ): {text}")
                 if not args.no_timing:
                     long = repeated(events, args.min_events)
                     binary = build(args.fa_harris_src, args.arc_star_src, size, "published", cache)

@@ -14,12 +14,11 @@
 //! [0, 1]`), and an event attracts attention if, after its own update and the eviction,
 //! `Ω(u, v) / max Ω ≥ ω`.
 //!
-//! Ω is kept in integers (exact); its maximum is maintained exactly through a histogram of the
-//! cell values at or above a floor `T`: a cell update moves one count between two bins only if
-//! either value is ≥ `T`, and the maximum only moves down past empty bins. Background cells, far
-//! below the maximum, cost no histogram work. `T` is raised to `max/2` whenever the maximum
-//! reaches `4·T` (dropping the bins below it); should every cell fall below `T`, the map is
-//! scanned once for its maximum `M` and the histogram rebuilt with `T = M/2`.
+//! Ω is kept in integers (exact). Its maximum is maintained exactly without scanning the map: Ω
+//! is cut into 4×4 tiles, each with its maximum, and a histogram of the tile maxima gives the
+//! global one. An event's window touches at most 3×3 tiles (for `l ≤ 9`; `⌈(l + 3)/4⌉²` in
+//! general): only their maxima are recomputed (16 contiguous-by-row cells each) and moved
+//! between histogram bins, and the global maximum only moves down past empty bins.
 
 use alloc::collections::VecDeque;
 use alloc::vec;
@@ -75,13 +74,16 @@ impl ApmParams {
 pub struct Apm {
     params: ApmParams,
     sensor: SensorSize,
+    /// Ω, row-major with rows padded to a multiple of 4 cells (padding stays 0).
     omega: Vec<u32>,
-    /// `hist[v]`: number of cells holding `v`, for `v ≥ floor`.
+    /// Padded row length.
+    stride: usize,
+    /// Maximum of each 4×4 tile, row-major by tile.
+    tile_max: Vec<u32>,
+    /// Tiles per tile row.
+    tiles_x: usize,
+    /// `hist[v]`: number of tiles whose maximum is `v`.
     hist: Vec<u32>,
-    floor: u32,
-    /// Cells at or above `floor`.
-    tracked: u64,
-    rebuilds: u64,
     max: u32,
     buffer: VecDeque<(u16, u16)>,
     stats: StageStats,
@@ -92,14 +94,20 @@ impl Apm {
     pub fn new(sensor: SensorSize, params: ApmParams) -> Result<Self, ParamError> {
         params.validate()?;
         let peak = params.buffer * (usize::from(params.window) + 1);
+        let stride = usize::from(sensor.width()).div_ceil(4) * 4;
+        let rows = usize::from(sensor.height()).div_ceil(4) * 4;
+        let tiles_x = stride / 4;
+        let tiles = tiles_x * (rows / 4);
+        let mut hist = vec![0u32; peak + 1];
+        hist[0] = tiles as u32;
         Ok(Apm {
             params,
             sensor,
-            omega: vec![0; sensor.pixel_count()],
-            hist: vec![0u32; peak + 1],
-            floor: 1,
-            tracked: 0,
-            rebuilds: 0,
+            omega: vec![0; stride * rows],
+            stride,
+            tile_max: vec![0; tiles],
+            tiles_x,
+            hist,
             max: 0,
             buffer: VecDeque::with_capacity(params.buffer + 1),
             stats: StageStats::default(),
@@ -116,13 +124,12 @@ impl Apm {
         if !self.sensor.contains(x, y) || self.max == 0 {
             return 0.0;
         }
-        f64::from(self.omega[self.sensor.index(x, y)]) / f64::from(self.max)
+        f64::from(self.omega[self.cell(x, y)]) / f64::from(self.max)
     }
 
-    /// Times the whole map was scanned for its maximum (every cell had fallen below the
-    /// histogram's floor).
-    pub fn rebuilds(&self) -> u64 {
-        self.rebuilds
+    #[inline]
+    fn cell(&self, x: u16, y: u16) -> usize {
+        usize::from(y) * self.stride + usize::from(x)
     }
 
     /// The largest value of Ω (integer units of Eq. 1).
@@ -139,87 +146,52 @@ impl Apm {
         );
         let (u, v) = (i32::from(x), i32::from(y));
         let (x0, x1) = ((u - half).max(0), (u + half).min(w - 1));
-        let stride = w as usize;
+        let (y0, y1) = ((v - half).max(0), (v + half).min(h - 1));
         // Row weights at dy = 0 for the clipped columns: l + 1 − |dx|.
         let mut base = [0u32; 256];
         let cols = (x1 - x0 + 1) as usize;
         for (k, b) in base[..cols].iter_mut().enumerate() {
             *b = (l + 1 - (x0 + k as i32 - u).abs()) as u32;
         }
-        let (floor, mut max, mut tracked) = (self.floor, self.max, self.tracked);
-        for j in (v - half).max(0)..=(v + half).min(h - 1) {
+        let weights = &base[..cols];
+        for j in y0..=y1 {
             let dy = (j - v).unsigned_abs();
-            let start = j as usize * stride + x0 as usize;
+            let start = j as usize * self.stride + x0 as usize;
             let cells = &mut self.omega[start..start + cols];
-            let weights = &base[..cols];
-            // Plain vectorisable update; the histogram only if a value is at or above the floor.
-            let mut hit = false;
-            let mut row_max = 0;
             if add {
                 for (c, &b) in cells.iter_mut().zip(weights) {
-                    let old = *c;
-                    let new = old + (b - dy);
-                    *c = new;
-                    hit |= new >= floor;
-                    row_max = row_max.max(new);
+                    *c += b - dy;
                 }
             } else {
                 for (c, &b) in cells.iter_mut().zip(weights) {
-                    let old = *c;
-                    *c = old - (b - dy);
-                    hit |= old >= floor;
-                }
-            }
-            max = max.max(row_max);
-            if hit {
-                for (c, &b) in cells.iter().zip(weights) {
-                    let new = *c;
-                    let old = if add { new - (b - dy) } else { new + (b - dy) };
-                    if old >= floor {
-                        self.hist[old as usize] -= 1;
-                        tracked -= 1;
-                    }
-                    if new >= floor {
-                        self.hist[new as usize] += 1;
-                        tracked += 1;
-                    }
+                    *c -= b - dy;
                 }
             }
         }
-        self.tracked = tracked;
-        self.max = max;
-        if add {
-            // Keep the floor within a factor 4 of the maximum: dropping the bins below the new
-            // floor needs no map scan.
-            if self.max >= 4 * self.floor {
-                let new_floor = self.max / 2;
-                for b in &mut self.hist[self.floor as usize..new_floor as usize] {
-                    self.tracked -= u64::from(*b);
-                    *b = 0;
+        // The touched tiles' maxima, and the histogram of tile maxima.
+        for ty in (y0 / 4) as usize..=(y1 / 4) as usize {
+            for tx in (x0 / 4) as usize..=(x1 / 4) as usize {
+                let mut m = [0u32; 4];
+                for r in 0..4 {
+                    let start = (ty * 4 + r) * self.stride + tx * 4;
+                    let row: &[u32; 4] = self.omega[start..start + 4].try_into().expect("4");
+                    for (mk, &c) in m.iter_mut().zip(row) {
+                        *mk = (*mk).max(c);
+                    }
                 }
-                self.floor = new_floor;
-            }
-        } else if self.tracked == 0 {
-            self.rebuild();
-        } else {
-            while self.hist[self.max as usize] == 0 {
-                self.max -= 1;
+                let new = m[0].max(m[1]).max(m[2].max(m[3]));
+                let t = ty * self.tiles_x + tx;
+                let old = self.tile_max[t];
+                if new != old {
+                    self.tile_max[t] = new;
+                    self.hist[old as usize] -= 1;
+                    self.hist[new as usize] += 1;
+                    self.max = self.max.max(new);
+                }
             }
         }
-    }
-
-    /// Every cell fell below the floor: find the maximum and track from half of it.
-    fn rebuild(&mut self) {
-        self.rebuilds += 1;
-        self.hist.fill(0);
-        self.max = self.omega.iter().copied().max().unwrap_or(0);
-        self.floor = (self.max / 2).max(1);
-        self.tracked = 0;
-        for &v in &self.omega {
-            if v >= self.floor {
-                self.hist[v as usize] += 1;
-                self.tracked += 1;
-            }
+        while self.max > 0 && self.hist[self.max as usize] == 0 {
+            self.max -= 1;
         }
     }
 
@@ -236,7 +208,7 @@ impl Apm {
         {
             self.apply(ox, oy, false);
         }
-        let value = f64::from(self.omega[self.sensor.index(e.x, e.y)]);
+        let value = f64::from(self.omega[self.cell(e.x, e.y)]);
         value >= self.params.threshold * f64::from(self.max)
     }
 }
@@ -288,15 +260,15 @@ mod tests {
         apm.attend(&ev(0, 10, 10));
         // Centre: l − 0 + 1 = 6; (±1, 0): 5; (±2, ±2): 6 − 4 = 2; outside the window: 0.
         assert_eq!(apm.max(), 6);
-        assert_eq!(apm.omega[sensor.index(10, 10)], 6);
-        assert_eq!(apm.omega[sensor.index(11, 10)], 5);
-        assert_eq!(apm.omega[sensor.index(12, 12)], 2);
-        assert_eq!(apm.omega[sensor.index(13, 10)], 0);
+        assert_eq!(apm.omega[apm.cell(10, 10)], 6);
+        assert_eq!(apm.omega[apm.cell(11, 10)], 5);
+        assert_eq!(apm.omega[apm.cell(12, 12)], 2);
+        assert_eq!(apm.omega[apm.cell(13, 10)], 0);
         apm.attend(&ev(1, 11, 10));
         assert_eq!(apm.max(), 11);
         // A third event evicts the first: its contribution is gone.
         apm.attend(&ev(2, 0, 0));
-        assert_eq!(apm.omega[sensor.index(10, 10)], 5);
+        assert_eq!(apm.omega[apm.cell(10, 10)], 5);
         assert_eq!(apm.max(), 6);
         assert_eq!(apm.omega.iter().map(|&v| u64::from(v)).sum::<u64>(), {
             // Two windows' worth remain: (11,10) full, (0,0) clipped to its 3×3 quadrant.
