@@ -1,12 +1,9 @@
 //! `evstream run`: a pipeline over a recording.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use evstream::event::{Event, EventValidator, InvalidPolicy, SensorSize};
-use evstream::io::ecd::EcdWriter;
 use evstream::runtime::{
     BatchMode, BatcherStats, LatencyHistogram, LatencySummary, QueueConfig, QueueStats,
 };
@@ -16,6 +13,7 @@ use evstream::stage::{Chain, LinkReport, Stage};
 use crate::CliError;
 use crate::detections;
 use crate::input::Input;
+use crate::output::Output;
 use crate::source::ValidatedSource;
 use crate::stats::{BatcherReport, LatencyReport, QueueReport, RunStats, Skipped, StageReport};
 use crate::threaded;
@@ -23,18 +21,21 @@ use crate::threaded;
 /// Options of `run`.
 #[derive(Debug, clap::Args)]
 pub(crate) struct RunArgs {
-    /// Recording to process: an ECD `events.txt`, or a directory holding one. Without it, the
-    /// bundled sample (ECD shapes_rotation, 20 000 events) is processed.
+    /// Recording to process: AEDAT 4.0 (.aedat4), Prophesee EVT 2.0/3.0 (.raw) or DAT (.dat),
+    /// CSV (.csv), ECD text (.txt) or a directory holding an ECD `events.txt` (the format is
+    /// detected from the content). Without it, the bundled sample (ECD shapes_rotation, 20 000
+    /// events) is processed.
     pub(crate) input: Option<PathBuf>,
-    /// Sensor size as WxH, for formats that carry none (ECD text). Default: the smallest size
-    /// holding every event.
+    /// Sensor size as WxH. Default: the file's header (AEDAT4, RAW, DAT), else the smallest size
+    /// holding every event (CSV, ECD text).
     #[arg(long, value_name = "WxH")]
     pub(crate) sensor: Option<SensorSize>,
     /// Pipeline spec: stages joined by `->` or `,`, each `name` or `name(key=value, …)`
     /// (`evstream stages` lists them). Default: `baf`.
     #[arg(long, value_name = "SPEC")]
     pub(crate) pipeline: Option<String>,
-    /// Write the events leaving the pipeline: `.txt` = ECD text.
+    /// Write the events leaving the pipeline, in the format the extension names: `.txt` ECD
+    /// text, `.csv` CSV, `.raw` Prophesee EVT 2.0, `.aedat4` AEDAT 4.0.
     #[arg(long, value_name = "FILE")]
     pub(crate) output: Option<PathBuf>,
     /// Write run statistics as JSON to FILE, or to standard output with `-`.
@@ -68,38 +69,6 @@ pub(crate) struct RunArgs {
     pub(crate) detections: Option<PathBuf>,
 }
 
-/// Where the events leaving the pipeline are written.
-pub(crate) enum Output {
-    Ecd(EcdWriter<BufWriter<File>>),
-}
-
-impl Output {
-    fn create(path: &Path) -> Result<Output, CliError> {
-        match path.extension().and_then(|e| e.to_str()) {
-            Some("txt") => {
-                let file = File::create(path).map_err(|e| CliError::output(path, e))?;
-                Ok(Output::Ecd(EcdWriter::new(BufWriter::new(file))))
-            }
-            _ => Err(CliError::usage(format!(
-                "{}: unsupported output format (this build writes ECD text: use a .txt name)",
-                path.display()
-            ))),
-        }
-    }
-
-    pub(crate) fn write(&mut self, events: &[Event]) -> std::io::Result<()> {
-        match self {
-            Output::Ecd(w) => w.write_events(events),
-        }
-    }
-
-    pub(crate) fn finish(self) -> std::io::Result<()> {
-        match self {
-            Output::Ecd(w) => w.finish().and_then(|mut b| b.flush()),
-        }
-    }
-}
-
 pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
     let input = Input::resolve(args.input.as_deref())?;
     let policy = if args.skip_invalid {
@@ -119,7 +88,11 @@ pub(crate) fn run(args: RunArgs) -> Result<(), CliError> {
         args.detections.as_deref(),
         spec_text,
     )?;
-    let output = args.output.as_deref().map(Output::create).transpose()?;
+    let output = args
+        .output
+        .as_deref()
+        .map(|p| Output::create(p, sensor, false, Default::default()))
+        .transpose()?;
     let output_path = args.output.clone().unwrap_or_default();
 
     let started = Instant::now();

@@ -1,11 +1,10 @@
-//! The events a run reads: decoded, validated, counted — as an iterator of packets that can be
+//! The events a run reads (any format `io::open` knows): decoded, validated, counted — as an iterator of packets that can be
 //! consumed on this thread or fed to a pipeline's input queue.
 
-use std::io::Read;
 use std::sync::{Arc, Mutex};
 
 use evstream::event::{Event, EventValidator, SkipCounts, Timestamp};
-use evstream::io::ecd::EcdReader;
+use evstream::io::{Packet, Recording};
 
 /// What the source has read so far.
 #[derive(Clone, Debug, Default)]
@@ -44,27 +43,23 @@ impl Counters {
 /// events before it come first, then one `Err` with the message, which is also kept in the
 /// counts.
 pub(crate) struct ValidatedSource {
-    reader: EcdReader<Box<dyn Read + Send>>,
+    reader: Recording,
     validator: EventValidator,
     name: String,
     counts: Arc<Mutex<SourceCounts>>,
-    raw: Vec<Event>,
+    raw: Packet,
     pending_error: Option<String>,
     done: bool,
 }
 
 impl ValidatedSource {
-    pub(crate) fn new(
-        reader: EcdReader<Box<dyn Read + Send>>,
-        validator: EventValidator,
-        name: String,
-    ) -> Self {
+    pub(crate) fn new(reader: Recording, validator: EventValidator, name: String) -> Self {
         ValidatedSource {
             reader,
             validator,
             name,
             counts: Arc::new(Mutex::new(SourceCounts::default())),
-            raw: Vec::new(),
+            raw: Packet::new(),
             pending_error: None,
             done: false,
         }
@@ -106,16 +101,15 @@ impl Iterator for ValidatedSource {
         if self.done {
             return None;
         }
-        self.raw.clear();
         match self.reader.read_packet(&mut self.raw) {
-            Ok(0) => {
+            Ok(false) => {
                 self.done = true;
                 self.update(&[]);
                 None
             }
-            Ok(_) => {
-                let mut valid = Vec::with_capacity(self.raw.len());
-                let checked = self.validator.check(&self.raw, &mut valid);
+            Ok(true) => {
+                let mut valid = Vec::with_capacity(self.raw.events.len());
+                let checked = self.validator.check(&self.raw.events, &mut valid);
                 self.update(&valid);
                 if let Err(e) = checked {
                     let message = format!("{}: {e}", self.name);

@@ -9,7 +9,8 @@ use evstream::runtime::{BatchMode, Flow, PacedReplay, PacketSink, Pipeline, Queu
 use evstream::stage::{Chain, LinkReport, Stage, StageStats};
 
 use crate::CliError;
-use crate::run::{Outcome, Output};
+use crate::output::Output;
+use crate::run::Outcome;
 use crate::source::ValidatedSource;
 
 /// The run's chain, publishing its per-stage reports after every packet so that they survive
