@@ -95,6 +95,10 @@ pub struct CentroidTracker {
     params: CentroidParams,
     tracks: Vec<CentroidTrack>,
     next_id: u32,
+    /// [`Clusterer::deaths`] at the last unbinding pass (`None` before the first).
+    seen_deaths: Option<u64>,
+    /// Earliest time after which an unbound track expires (`None`: no unbound track).
+    next_expiry: Option<Timestamp>,
 }
 
 impl CentroidTracker {
@@ -105,6 +109,8 @@ impl CentroidTracker {
             params,
             tracks: Vec::new(),
             next_id: 0,
+            seen_deaths: None,
+            next_expiry: None,
         })
     }
 
@@ -119,18 +125,35 @@ impl CentroidTracker {
     }
 
     /// Algorithm 1, line 8: the cluster in `slot` of `clusters` has just taken an event at `t`.
+    /// `clusters` must be the same clusterer on every call.
     pub fn update(&mut self, clusters: &Clusterer, slot: usize, t: Timestamp) {
-        // Unbind tracks whose cluster died or was reused for another cluster.
-        for tr in &mut self.tracks {
-            if let Some((s, id)) = tr.cluster
-                && clusters.get(s).is_none_or(|c| c.id() != id)
-            {
-                tr.cluster = None;
+        // Unbind tracks whose cluster died or was reused for another cluster — which can only
+        // have happened if a cluster was removed since the last pass.
+        let mut unbound = false;
+        if self.seen_deaths != Some(clusters.deaths()) {
+            self.seen_deaths = Some(clusters.deaths());
+            for tr in &mut self.tracks {
+                if let Some((s, id)) = tr.cluster
+                    && clusters.get(s).is_none_or(|c| c.id() != id)
+                {
+                    tr.cluster = None;
+                    unbound = true;
+                }
             }
         }
+        // Drop unbound tracks not seen for `max_age`. An unbound track's time does not change,
+        // so unless one was just unbound, nothing expires before `next_expiry`.
         let max_age = self.params.max_age;
-        self.tracks
-            .retain(|tr| tr.cluster.is_some() || t.saturating_since(tr.t) <= max_age);
+        if unbound || self.next_expiry.is_some_and(|e| t > e) {
+            self.tracks
+                .retain(|tr| tr.cluster.is_some() || t.saturating_since(tr.t) <= max_age);
+            self.next_expiry = self
+                .tracks
+                .iter()
+                .filter(|tr| tr.cluster.is_none())
+                .map(|tr| tr.t.saturating_add(max_age))
+                .min();
+        }
         let Some(c) = clusters.get(slot) else {
             return;
         };

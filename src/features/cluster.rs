@@ -175,6 +175,7 @@ pub struct Clusterer {
     rng: SeededRng,
     seq: u64,
     next_id: u32,
+    deaths: u64,
 }
 
 fn manhattan(ax: u16, ay: u16, bx: u16, by: u16) -> u32 {
@@ -196,6 +197,7 @@ impl Clusterer {
             rng: SeededRng::new(params.seed),
             seq: 0,
             next_id: 0,
+            deaths: 0,
         })
     }
 
@@ -212,6 +214,13 @@ impl Clusterer {
     /// The cluster in `slot` (as returned by [`add`](Self::add)), if live.
     pub fn get(&self, slot: usize) -> Option<&Cluster> {
         self.slots.get(slot).filter(|c| c.live)
+    }
+
+    /// Clusters removed so far (emptied by `Forget` or merged into another). A slot is only
+    /// reused after its cluster was removed, so while this count stands still every live
+    /// cluster keeps its slot.
+    pub fn deaths(&self) -> u64 {
+        self.deaths
     }
 
     /// The live clusters with their slots (`Θ^C`).
@@ -236,8 +245,13 @@ impl Clusterer {
         }
         let n = c.members.len();
         if n <= self.params.samples {
+            // All of them; newest first, as recent events lie nearest (the answer is the same).
             let (a, b) = c.members.as_slices();
-            return a.iter().chain(b).any(|m| manhattan(m.x, m.y, x, y) < r);
+            return b
+                .iter()
+                .rev()
+                .chain(a.iter().rev())
+                .any(|m| manhattan(m.x, m.y, x, y) < r);
         }
         // κ members at random (with replacement), seeded: deterministic per stream.
         for _ in 0..self.params.samples {
@@ -264,6 +278,7 @@ impl Clusterer {
         }
         if c.members.is_empty() {
             c.live = false;
+            self.deaths += 1;
             self.free.push(old.slot);
         }
     }
@@ -304,6 +319,7 @@ impl Clusterer {
         self.scratch.extend(b.members.drain(..));
         core::mem::swap(&mut a.members, &mut self.scratch);
         b.live = false;
+        self.deaths += 1;
         b.sum_x = 0;
         b.sum_y = 0;
         self.free.push(other);
