@@ -156,6 +156,15 @@ impl Cluster {
     }
 }
 
+/// What the proximity test reads first of each slot, kept apart from [`Cluster`] so that the
+/// scan over `Θ^C` runs through one small contiguous array (mirrors the slot's cluster).
+#[derive(Clone, Copy, Debug, Default)]
+struct Probe {
+    mavg: (f64, f64),
+    hull: (u16, u16, u16, u16),
+    live: bool,
+}
+
 #[derive(Clone, Copy, Debug)]
 struct Entry {
     seq: u64,
@@ -169,6 +178,7 @@ pub struct Clusterer {
     buffer: VecDeque<Entry>,
     oldest_t: VecDeque<Timestamp>,
     slots: Vec<Cluster>,
+    probes: Vec<Probe>,
     free: Vec<usize>,
     close: Vec<usize>,
     scratch: VecDeque<Member>,
@@ -191,6 +201,7 @@ impl Clusterer {
             buffer: VecDeque::with_capacity(params.buffer + 1),
             oldest_t: VecDeque::with_capacity(params.buffer + 1),
             slots: Vec::new(),
+            probes: Vec::new(),
             free: Vec::new(),
             close: Vec::new(),
             scratch: VecDeque::new(),
@@ -230,19 +241,20 @@ impl Clusterer {
 
     fn is_close(&mut self, slot: usize, x: u16, y: u16) -> bool {
         let r = self.params.radius;
-        let c = &self.slots[slot];
-        let (mx, my) = c.mavg;
+        let p = self.probes[slot];
+        let (mx, my) = p.mavg;
         let (fx, fy) = (f64::from(x), f64::from(y));
         if libm::fabs(mx - fx) + libm::fabs(my - fy) < f64::from(r) {
             return true;
         }
         // Manhattan distance to any member ≥ the distance to the box holding them all.
-        let (x0, y0, x1, y1) = c.hull;
+        let (x0, y0, x1, y1) = p.hull;
         let dx = u32::from(x0.saturating_sub(x)) + u32::from(x.saturating_sub(x1));
         let dy = u32::from(y0.saturating_sub(y)) + u32::from(y.saturating_sub(y1));
         if dx + dy >= r {
             return false;
         }
+        let c = &self.slots[slot];
         let n = c.members.len();
         if n <= self.params.samples {
             // All of them; newest first, as recent events lie nearest (the answer is the same).
@@ -278,6 +290,7 @@ impl Clusterer {
         }
         if c.members.is_empty() {
             c.live = false;
+            self.probes[old.slot].live = false;
             self.deaths += 1;
             self.free.push(old.slot);
         }
@@ -319,6 +332,7 @@ impl Clusterer {
         self.scratch.extend(b.members.drain(..));
         core::mem::swap(&mut a.members, &mut self.scratch);
         b.live = false;
+        self.probes[other].live = false;
         self.deaths += 1;
         b.sum_x = 0;
         b.sum_y = 0;
@@ -340,8 +354,8 @@ impl Clusterer {
         }
         // 2. GetProximity over Θ^C.
         self.close.clear();
-        for slot in 0..self.slots.len() {
-            if self.slots[slot].live && self.is_close(slot, e.x, e.y) {
+        for slot in 0..self.probes.len() {
+            if self.probes[slot].live && self.is_close(slot, e.x, e.y) {
                 self.close.push(slot);
             }
         }
@@ -359,6 +373,7 @@ impl Clusterer {
                 Some(s) => s,
                 None => {
                     self.slots.push(Cluster::default());
+                    self.probes.push(Probe::default());
                     self.slots.len() - 1
                 }
             };
@@ -399,6 +414,11 @@ impl Clusterer {
         c.sum_x += u64::from(e.x);
         c.sum_y += u64::from(e.y);
         c.last = e.t;
+        self.probes[slot] = Probe {
+            mavg: c.mavg,
+            hull: c.hull,
+            live: true,
+        };
         self.buffer.push_back(Entry { seq, slot });
         self.oldest_t.push_back(e.t);
         slot
