@@ -181,6 +181,8 @@ pub struct Clusterer {
     probes: Vec<Probe>,
     free: Vec<usize>,
     close: Vec<usize>,
+    /// Slots whose members are to be checked (scratch of `add`).
+    maybe: Vec<usize>,
     scratch: VecDeque<Member>,
     rng: SeededRng,
     seq: u64,
@@ -204,6 +206,7 @@ impl Clusterer {
             probes: Vec::new(),
             free: Vec::new(),
             close: Vec::new(),
+            maybe: Vec::new(),
             scratch: VecDeque::new(),
             rng: SeededRng::new(params.seed),
             seq: 0,
@@ -239,21 +242,10 @@ impl Clusterer {
         self.slots.iter().enumerate().filter(|(_, c)| c.live)
     }
 
-    fn is_close(&mut self, slot: usize, x: u16, y: u16) -> bool {
+    /// The member part of `GetProximity` for a cluster whose moving average is not close to
+    /// `(x, y)` but whose hull is.
+    fn members_close(&mut self, slot: usize, x: u16, y: u16) -> bool {
         let r = self.params.radius;
-        let p = self.probes[slot];
-        let (mx, my) = p.mavg;
-        let (fx, fy) = (f64::from(x), f64::from(y));
-        if libm::fabs(mx - fx) + libm::fabs(my - fy) < f64::from(r) {
-            return true;
-        }
-        // Manhattan distance to any member ≥ the distance to the box holding them all.
-        let (x0, y0, x1, y1) = p.hull;
-        let dx = u32::from(x0.saturating_sub(x)) + u32::from(x.saturating_sub(x1));
-        let dy = u32::from(y0.saturating_sub(y)) + u32::from(y.saturating_sub(y1));
-        if dx + dy >= r {
-            return false;
-        }
         let c = &self.slots[slot];
         let n = c.members.len();
         if n <= self.params.samples {
@@ -353,13 +345,43 @@ impl Clusterer {
             self.evict_oldest();
         }
         // 2. GetProximity over Θ^C.
+        // First the cheap tests over the compact probes: close to the moving average, or the
+        // Manhattan distance to the box holding every member (a lower bound of the distance to
+        // any member) below r; then the members of the latter, in slot order (the order in which
+        // the member sampling draws from the seeded generator).
         self.close.clear();
-        for slot in 0..self.probes.len() {
-            if self.probes[slot].live && self.is_close(slot, e.x, e.y) {
+        self.maybe.clear();
+        let r = self.params.radius;
+        let (fx, fy) = (f64::from(e.x), f64::from(e.y));
+        let (x, y) = (e.x, e.y);
+        for (slot, p) in self.probes.iter().enumerate() {
+            if !p.live {
+                continue;
+            }
+            if libm::fabs(p.mavg.0 - fx) + libm::fabs(p.mavg.1 - fy) < f64::from(r) {
                 self.close.push(slot);
+                continue;
+            }
+            let (x0, y0, x1, y1) = p.hull;
+            let dx = u32::from(x0.saturating_sub(x)) + u32::from(x.saturating_sub(x1));
+            let dy = u32::from(y0.saturating_sub(y)) + u32::from(y.saturating_sub(y1));
+            if dx + dy < r {
+                self.maybe.push(slot);
             }
         }
-        let (fx, fy) = (f64::from(e.x), f64::from(e.y));
+        if !self.maybe.is_empty() {
+            let maybe = core::mem::take(&mut self.maybe);
+            let before = self.close.len();
+            for &slot in &maybe {
+                if self.members_close(slot, x, y) {
+                    self.close.push(slot);
+                }
+            }
+            if before > 0 && self.close.len() > before {
+                self.close.sort_unstable();
+            }
+            self.maybe = maybe;
+        }
         let member = Member {
             seq,
             x: e.x,
