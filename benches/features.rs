@@ -6,7 +6,7 @@
 //! - `intrusion/scene_346x260`: the whole IM pipeline of paper 002 (Algorithm 1: FA-Harris →
 //!   tracking, APM → clustering → centroid tracking, 100 ms reports) on a synthetic episode with
 //!   an intruder (`sim::scene`), ≈ 2 s of events.
-//! - `intrusion/apm_346x260`: the attention priority map alone (default parameters) on the same
+//! - `intrusion/apm_346x260`: the attention priority map alone (the IM pipeline's parameters) on the same
 //!   episode, the APM being the stage every event of Algorithm 1 goes through.
 //!
 //! Packets of 4096 events; a fresh stage per iteration.
@@ -18,7 +18,7 @@ use evstream::event::{Event, SensorSize};
 use evstream::features::arc_star::{ArcStar, ArcStarParams};
 use evstream::features::fa_harris::{FaHarris, FaHarrisParams};
 use evstream::features::intrusion::{IntrusionMonitor, IntrusionParams};
-use evstream::filter::apm::{Apm, ApmParams};
+use evstream::filter::apm::Apm;
 use evstream::sim::SceneParams;
 use evstream::stage::Stage;
 
@@ -87,7 +87,7 @@ fn intrusion(c: &mut Criterion) {
     let mut kept = Vec::new();
     group.bench_function("apm_346x260", |b| {
         b.iter_batched_ref(
-            || Apm::new(sensor, ApmParams::default()).unwrap(),
+            || Apm::new(sensor, IntrusionParams::default().apm).unwrap(),
             |m| run(&mut *m, &events, &mut kept),
             BatchSize::PerIteration,
         )

@@ -17,7 +17,7 @@ use evstream::event::{Event, SensorSize, Timestamp};
 use evstream::features::arc_star::{ArcStar, ArcStarParams};
 use evstream::features::fa_harris::{FaHarris, FaHarrisParams};
 use evstream::features::intrusion::{IntrusionMonitor, IntrusionParams};
-use evstream::filter::apm::{Apm, ApmParams};
+use evstream::filter::apm::Apm;
 
 #[cfg(target_os = "linux")]
 fn cpu_ns() -> f64 {
@@ -92,8 +92,8 @@ fn main() {
                 }
             }
             "apm" => {
-                // The attention priority map alone (default parameters); a flag marks attention.
-                let mut a = Apm::new(sensor, ApmParams::default()).unwrap();
+                // The attention priority map alone (the IM pipeline's parameters); a flag marks attention.
+                let mut a = Apm::new(sensor, IntrusionParams::default().apm).unwrap();
                 start = cpu_ns();
                 for (e, f) in events.iter().zip(flags.iter_mut()) {
                     *f = u8::from(a.attend(e));

@@ -37,13 +37,15 @@ use crate::params::ParamError;
 use crate::stage::{Stage, StageStats};
 
 /// Parameters of the whole IM pipeline.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IntrusionParams {
     /// The corner detector.
     pub corners: FaHarrisParams,
     /// Feature tracking.
     pub tracker: TrackerParams,
-    /// The attention priority map.
+    /// The attention priority map. The IM defaults are `l = 9`, `n^A = 300`, `ω = 0.35` (the
+    /// paper publishes only Table 2's search spaces; these were set on `sim::scene` seeds 1–6),
+    /// not the stand-alone stage's [`ApmParams::default`].
     pub apm: ApmParams,
     /// Clustering.
     pub cluster: ClusterParams,
@@ -52,6 +54,23 @@ pub struct IntrusionParams {
     /// Report period (spec name `period_us`); default 100 ms (the CLI's `--detections` format).
     /// Zero means the default.
     pub period: TimeDelta,
+}
+
+impl Default for IntrusionParams {
+    fn default() -> Self {
+        IntrusionParams {
+            corners: FaHarrisParams::default(),
+            tracker: TrackerParams::default(),
+            apm: ApmParams {
+                l: 9,
+                n_a: 300,
+                omega: 0.35,
+            },
+            cluster: ClusterParams::default(),
+            centroid: CentroidParams::default(),
+            period: TimeDelta::ZERO,
+        }
+    }
 }
 
 /// What one event did in the pipeline.

@@ -11,29 +11,32 @@ use super::cluster::{ClusterFilter, ClusterParams};
 use super::fa_harris::{FaHarris, FaHarrisParams};
 use super::intrusion::{IntrusionFilter, IntrusionParams};
 use super::tracker::{TrackerFilter, TrackerParams};
-use crate::filter::apm::{Apm, ApmParams};
+use crate::filter::apm::ApmParams;
 use crate::params::ParamError;
 use crate::spec::{ParamDoc, ParamReader, Registry, SpecError, StageInfo};
 
+/// The APM parameters of the `intrusion` preset (`apm_l`, `apm_n`, `apm_omega`), with the IM
+/// pipeline's defaults ([`IntrusionParams::default`]); the stand-alone `apm` stage is
+/// `filter::apm`'s own registry entry.
 fn apm_docs() -> Vec<ParamDoc> {
-    let d = ApmParams::default();
+    let d = IntrusionParams::default().apm;
     alloc::vec![
-        ParamDoc::new("l", d.window, "APM window size l, pixels (1..=255)"),
-        ParamDoc::new("n", d.buffer, "APM buffer n^A, events (>= 1)"),
+        ParamDoc::new("l", d.l, "APM window size l, pixels (5..=40)"),
+        ParamDoc::new("n", d.n_a, "APM buffer n^A, events (50..=500)"),
         ParamDoc::new(
             "omega",
-            d.threshold,
+            d.omega,
             "APM attention threshold ω on the normalised map, [0, 1]"
         ),
     ]
 }
 
 fn apm_params(p: &mut ParamReader<'_>, pre: &str) -> Result<ApmParams, SpecError> {
-    let d = ApmParams::default();
+    let d = IntrusionParams::default().apm;
     Ok(ApmParams {
-        window: p.get(&alloc::format!("{pre}l"), d.window)?,
-        buffer: p.get(&alloc::format!("{pre}n"), d.buffer)?,
-        threshold: p.get(&alloc::format!("{pre}omega"), d.threshold)?,
+        l: p.get(&alloc::format!("{pre}l"), d.l)?,
+        n_a: p.get(&alloc::format!("{pre}n"), d.n_a)?,
+        omega: p.get(&alloc::format!("{pre}omega"), d.omega)?,
     })
 }
 
@@ -250,17 +253,6 @@ pub fn register_stages(r: &mut Registry) {
         build: |p, ctx| {
             let params = tracker_params(p, "")?;
             let stage = TrackerFilter::new(ctx.sensor, params).map_err(|e| spec_err(p, e))?;
-            Ok(Box::new(stage))
-        },
-    });
-    r.register(StageInfo {
-        name: "apm",
-        summary: "attention priority map (paper 002 Eq. 1): keeps events where the normalised \
-                  map is at least omega",
-        params: apm_docs,
-        build: |p, ctx| {
-            let params = apm_params(p, "")?;
-            let stage = Apm::new(ctx.sensor, params).map_err(|e| spec_err(p, e))?;
             Ok(Box::new(stage))
         },
     });
