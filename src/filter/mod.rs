@@ -1,4 +1,4 @@
-//! Event → event stages that decide which events go on: denoising and attention.
+//! Event → event stages that decide which events go on: denoising, attention and sampling.
 //!
 //! Every filter passes events on unchanged and in order, and counts the rest as filtered
 //! (`items_in == items_out + filtered`).
@@ -22,4 +22,5 @@ pub mod hot_pixel;
 mod keep;
 pub mod knoise;
 pub mod refractory;
+pub mod saliency;
 pub mod stcf;

@@ -12,6 +12,8 @@ mod input;
 mod output;
 mod png;
 mod render;
+mod render_attention;
+mod render_detections;
 mod run;
 mod sim;
 mod sim_scene;
