@@ -533,6 +533,51 @@ mod tests {
         assert!((mx - 11.4).abs() < 1e-12 && (my - 10.7).abs() < 1e-12);
     }
 
+    /// A cluster of 150 events, 135 of them at x ∈ {0, 1} and a tail walking to x = 30 (so μ̂
+    /// is far from the block); then an event at (0, 1), within r of the block only.
+    fn block_and_tail(samples: usize, seed: u64) -> (Clusterer, usize, usize) {
+        let mut c = Clusterer::new(ClusterParams {
+            buffer: 200,
+            radius: 3,
+            samples,
+            seed,
+            ..ClusterParams::default()
+        })
+        .unwrap();
+        let mut t = 0;
+        let slot = c.add(&ev(t, 0, 0));
+        for k in 1..135 {
+            t += 1;
+            assert_eq!(c.add(&ev(t, k % 2, 0)), slot);
+        }
+        // Steps of 2 px: each event is within r of μ̂, which lags by ≈ 0.9 px.
+        for x in 1..=15 {
+            t += 1;
+            assert_eq!(c.add(&ev(t, 2 * x, 0)), slot);
+        }
+        assert_eq!(c.clusters().count(), 1);
+        assert_eq!(c.get(slot).unwrap().len(), 150);
+        assert!(c.get(slot).unwrap().moving_average().0 > 25.0);
+        let joined = c.add(&ev(t + 1, 0, 1));
+        (c, slot, joined)
+    }
+
+    #[test]
+    fn with_more_members_than_kappa_proximity_samples_them() {
+        // κ = 0: no member is looked at, μ̂ is far: a new cluster.
+        let (c, slot, joined) = block_and_tail(0, 1);
+        assert_ne!(joined, slot);
+        assert_eq!(c.clusters().count(), 2);
+        // κ = 5 of 150 members, 135 of them close: the draws find one (for every seed tried;
+        // missing would take five draws among the 15 far ones, p = 0.1⁵).
+        for seed in 1..20 {
+            let (c, slot, joined) = block_and_tail(5, seed);
+            assert_eq!(joined, slot, "seed {seed}");
+            assert_eq!(c.clusters().count(), 1);
+            assert_eq!(c.get(slot).unwrap().len(), 151);
+        }
+    }
+
     #[test]
     fn an_event_close_to_two_clusters_merges_them_into_the_oldest() {
         let mut c = clusterer(100, 4);
