@@ -3,5 +3,6 @@
 
 pub mod chi_square;
 pub mod denoise;
+pub mod detection;
 pub mod trajectory;
 pub mod trajectory3d;

@@ -2,8 +2,10 @@
 //! for judging algorithms against ground truth.
 
 mod edges;
+pub mod flight;
 pub mod noise;
 pub mod planar;
+pub mod scene;
 
 pub use edges::MovingEdges;
-pub mod flight;
+pub use scene::{Episode, SceneParams};

@@ -184,6 +184,7 @@ impl Registry {
         register_denoisers(&mut r);
         r.register(apm_info());
         r.register(saliency_info());
+        crate::features::register_stages(&mut r);
         r
     }
 
@@ -226,6 +227,26 @@ impl Registry {
         let stage = (info.build)(&mut reader, ctx)?;
         reader.check_all_used(&(info.params)())?;
         Ok(stage)
+    }
+
+    /// Reads the parameters of `spec` with `read`, as [`build_stage`](Self::build_stage) does
+    /// (unknown stage and unread keys are errors): for hosts that build a registered stage's
+    /// concrete type themselves (the CLI's `intrusion` with `--detections`).
+    pub fn read_params<T>(
+        &self,
+        spec: &StageSpec,
+        read: impl FnOnce(&mut ParamReader<'_>) -> Result<T, SpecError>,
+    ) -> Result<T, SpecError> {
+        let info = self.get(&spec.name).ok_or_else(|| {
+            SpecError::new(
+                spec.position,
+                alloc::format!("unknown stage `{}`", spec.name),
+            )
+        })?;
+        let mut reader = ParamReader::new(spec);
+        let value = read(&mut reader)?;
+        reader.check_all_used(&(info.params)())?;
+        Ok(value)
     }
 
     /// Builds a whole pipeline as a timed [`Chain`], each stage named as in the spec.

@@ -6,15 +6,18 @@
 //! stages, unsupported formats); 3 I/O errors.
 
 mod convert;
+mod detections;
 mod info;
 mod input;
 mod output;
 mod png;
 mod render;
 mod render_attention;
+mod render_detections;
 mod run;
 mod sim;
 mod sim_flight;
+mod sim_scene;
 mod slam;
 mod source;
 mod stats;

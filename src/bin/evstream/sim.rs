@@ -16,6 +16,10 @@ use crate::CliError;
 pub(crate) enum SimCommand {
     /// Straight edges sweeping the sensor plus background-activity noise, as ECD text.
     Edges(EdgesArgs),
+    /// An intrusion-monitoring episode (paper 002): hovering camera over a textured scene,
+    /// intruders crossing, noise. Writes DIR/events.txt (ECD text) and DIR/labels.txt (ground
+    /// truth, the `run --detections` format).
+    Scene(crate::sim_scene::SceneArgs),
     /// A drone flight through the simulated warehouse (paper 000 §4.1) as an ECD directory.
     Flight(crate::sim_flight::FlightArgs),
     /// A planar range–bearing SLAM log (paper 003's settings), as JSON for `evstream slam`.
@@ -115,6 +119,7 @@ pub(crate) fn sim(command: SimCommand) -> Result<(), CliError> {
     match command {
         SimCommand::Planar(a) => planar(a),
         SimCommand::Flight(a) => crate::sim_flight::flight(a),
+        SimCommand::Scene(a) => crate::sim_scene::scene(a),
         SimCommand::Edges(a) => {
             if a.duration_ms <= 0 || !(a.noise_hz >= 0.0 && a.noise_hz.is_finite()) {
                 return Err(CliError::usage(

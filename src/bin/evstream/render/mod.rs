@@ -7,6 +7,7 @@ use clap::Subcommand;
 
 use crate::CliError;
 use crate::render_attention::{self, ApmArgs, SaliencyArgs};
+use crate::render_detections::{self, DetectionsArgs};
 
 /// What to draw.
 #[derive(Debug, Subcommand)]
@@ -18,6 +19,10 @@ pub(crate) enum RenderCommand {
     Saliency(SaliencyArgs),
     /// An estimated trajectory against the ground truth (TUM or ECD groundtruth files).
     Trajectory(trajectory::TrajectoryArgs),
+    /// The IM pipeline's feature tracks (green), clusters (yellow), reported intruders
+    /// (magenta, with the centroid) and ground truth (`--labels`, cyan) over the events of one
+    /// 100 ms window (ON red, OFF blue).
+    Detections(DetectionsArgs),
 }
 
 pub(crate) fn render(command: RenderCommand) -> Result<(), CliError> {
@@ -25,5 +30,6 @@ pub(crate) fn render(command: RenderCommand) -> Result<(), CliError> {
         RenderCommand::Apm(args) => render_attention::apm(args),
         RenderCommand::Saliency(args) => render_attention::saliency(args),
         RenderCommand::Trajectory(args) => trajectory::render(args),
+        RenderCommand::Detections(args) => render_detections::detections(args),
     }
 }
