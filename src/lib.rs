@@ -38,6 +38,7 @@
 //! - [`metrics`]: judging outputs against ground truth.
 //! - [`sim`]: synthetic event streams with known content.
 //! - [`rng`]: the seeded random source everything random uses.
+//! - [`tune`]: offline parameter tuning by simulated annealing (paper 002 §V).
 //! - [`io`] (`std`): readers and writers of recording formats.
 //! - [`runtime`] (`runtime`): queues with declared backpressure, threaded and tokio pipelines.
 //! - `testing` (feature `testing`): the property harness every stage passes.
@@ -67,3 +68,4 @@ pub mod spec;
 pub mod stage;
 #[cfg(feature = "testing")]
 pub mod testing;
+pub mod tune;

@@ -16,6 +16,7 @@ mod sim_scene;
 mod source;
 mod stats;
 mod threaded;
+mod tune;
 
 use std::fmt;
 use std::path::Path;
@@ -45,6 +46,9 @@ enum Command {
     /// Draw what a pipeline sees to PNG.
     #[command(subcommand)]
     Render(render::RenderCommand),
+    /// Tune the `intrusion` pipeline's Table 2 parameters (paper 002) by simulated annealing on
+    /// labelled episodes; prints the tuned spec as the last line of standard output.
+    Tune(tune::TuneArgs),
 }
 
 /// An error and the exit code it maps to.
@@ -104,6 +108,7 @@ fn main() -> ExitCode {
         Command::Info(args) => info::info(args),
         Command::Sim(command) => sim::sim(command),
         Command::Render(command) => render::render(command),
+        Command::Tune(args) => tune::tune(args),
         Command::Stages => {
             stages();
             Ok(())

@@ -1,0 +1,215 @@
+//! The Table 2 tunable: vector ↔ parameters ↔ `intrusion` spec, the cost J = 1 − Accuracy over
+//! labelled episodes, loading the `sim scene` layout, and annealing it (few epochs, tiny
+//! episodes) with results independent of the thread count.
+
+use evstream::event::{SensorSize, TimeDelta};
+use evstream::features::intrusion::{IntrusionMonitor, IntrusionParams};
+use evstream::features::intrusion_params;
+use evstream::metrics::detection::{Confusion, evaluate};
+use evstream::sim::SceneParams;
+use evstream::spec::{Registry, parse};
+use evstream::stage::run_to_end;
+use evstream::tune::anneal::{AnnealParams, anneal_with};
+use evstream::tune::episodes::{ImCost, LoadError, load_episodes};
+use evstream::tune::im_params::{
+    DEFAULT_DISTANCE, ImTunable, LabelledEpisode, TABLE2_LEN, average, confusion_over, cost_of,
+    table2_space,
+};
+use proptest::prelude::*;
+use std::sync::OnceLock;
+
+fn tiny(seed: u64) -> LabelledEpisode {
+    let p = SceneParams {
+        sensor: SensorSize::new(80, 60).unwrap(),
+        duration: TimeDelta::from_millis(500),
+        intruder_height: 24.0,
+        step: TimeDelta::from_micros(1000),
+        ..SceneParams::episode(seed)
+    };
+    LabelledEpisode::from_scene(&format!("s{seed}"), p.generate())
+}
+
+/// Episodes 1..=3 (1 and 3 with an intruder), generated once for all tests.
+fn shared() -> &'static [LabelledEpisode] {
+    static EPISODES: OnceLock<Vec<LabelledEpisode>> = OnceLock::new();
+    EPISODES.get_or_init(|| (1..=3).map(tiny).collect())
+}
+
+fn spec_params(spec: &str) -> IntrusionParams {
+    let registry = Registry::standard();
+    let parsed = parse(spec).unwrap();
+    assert_eq!(parsed.stages.len(), 1);
+    registry
+        .read_params(&parsed.stages[0], intrusion_params)
+        .unwrap()
+}
+
+#[test]
+fn table2_space_is_the_papers() {
+    let s = table2_space();
+    assert_eq!(s.len(), TABLE2_LEN);
+    let b: Vec<(f64, f64, bool)> = s.iter().map(|p| (p.lo, p.hi, p.integer)).collect();
+    assert_eq!(
+        b,
+        [
+            (50.0, 200.0, true),
+            (0.0, 1.0, false),
+            (5.0, 40.0, true),
+            (50.0, 500.0, true),
+            (1.0, 50.0, true),
+            (20.0, 200.0, true),
+            (0.0, 100.0, true),
+        ]
+    );
+    // The defaults lie in the space.
+    let d = ImTunable::vector(&IntrusionParams::default());
+    assert!(d.iter().zip(&s).all(|(v, p)| *v >= p.lo && *v <= p.hi));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// The printed spec builds exactly the parameters of the vector.
+    #[test]
+    fn spec_round_trip(v in prop::collection::vec(-1.0f64..1.2, TABLE2_LEN)) {
+        let space = table2_space();
+        let x: Vec<f64> = v.iter().zip(&space).map(|(u, p)| p.lo + u * p.range()).collect();
+        let t = ImTunable::default();
+        let mut p = t.params(&x);
+        // The spec names the report period the default's 0 stands for.
+        p.period = TimeDelta::from_millis(100);
+        prop_assert_eq!(spec_params(&t.spec(&x)), p);
+        prop_assert!(IntrusionMonitor::new(SensorSize::DAVIS240, p).is_ok());
+        let back = ImTunable::vector(&p);
+        let projected: Vec<f64> = x.iter().zip(&space).map(|(u, q)| q.project(*u)).collect();
+        prop_assert_eq!(back, projected);
+    }
+}
+
+#[test]
+fn the_cost_is_one_minus_accuracy_over_the_episodes() {
+    let episodes = shared();
+    let p = IntrusionParams::default();
+    let mut by_hand = Confusion::default();
+    for e in episodes {
+        let mut im = IntrusionMonitor::new(e.sensor, p).unwrap();
+        let reports = run_to_end(&mut im, &e.events);
+        by_hand += evaluate(&e.labels, &reports, DEFAULT_DISTANCE);
+    }
+    assert!(by_hand.tp + by_hand.fp + by_hand.tn + by_hand.fn_ >= 15);
+    assert_eq!(confusion_over(episodes, p, DEFAULT_DISTANCE), Some(by_hand));
+    let v = ImTunable::vector(&p);
+    for threads in [1, 3] {
+        let cost = ImCost {
+            episodes,
+            tunable: ImTunable::default(),
+            distance: DEFAULT_DISTANCE,
+            threads,
+        };
+        assert_eq!(
+            cost.confusions(std::slice::from_ref(&v)),
+            vec![Some(by_hand)]
+        );
+    }
+    let j = cost_of(&by_hand);
+    assert_eq!(j, 1.0 - by_hand.accuracy().unwrap());
+    assert_eq!(cost_of(&Confusion::default()), 1.0);
+}
+
+#[test]
+fn annealing_the_im_is_independent_of_threads_and_never_worse_than_its_start() {
+    let episodes = &shared()[..2];
+    let settings = AnnealParams {
+        epochs: 3,
+        candidates: 2,
+        seed: 11,
+        ..AnnealParams::default()
+    };
+    let start = ImTunable::vector(&IntrusionParams::default());
+    let run = |threads| {
+        let mut cost = ImCost {
+            episodes,
+            tunable: ImTunable::default(),
+            distance: DEFAULT_DISTANCE,
+            threads,
+        };
+        anneal_with(&table2_space(), &settings, Some(&start), &mut cost).unwrap()
+    };
+    let a = run(1);
+    let b = run(2);
+    assert_eq!(a, b);
+    assert!(a.best_cost <= a.start_cost);
+    let again = confusion_over(
+        episodes,
+        ImTunable::default().params(&a.best),
+        DEFAULT_DISTANCE,
+    )
+    .unwrap();
+    assert_eq!(cost_of(&again), a.best_cost);
+}
+
+#[test]
+fn averaging_rounds_integers() {
+    let a = vec![50.0, 0.2, 5.0, 50.0, 1.0, 20.0, 0.0];
+    let b = vec![51.0, 0.5, 6.0, 100.0, 2.0, 21.0, 1.0];
+    assert_eq!(
+        average(&[a, b]),
+        vec![51.0, 0.35, 6.0, 75.0, 2.0, 21.0, 1.0]
+    );
+}
+
+#[test]
+fn loading_the_sim_scene_layout() {
+    let root = std::env::temp_dir().join(format!("evstream-tune-im-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    assert!(matches!(
+        load_episodes(&root, None),
+        Err(LoadError::NoEpisodes(_))
+    ));
+    let mut expected = Vec::new();
+    for seed in [2u64, 1] {
+        let e = shared()[seed as usize - 1].clone();
+        let dir = root.join(format!("ep{seed}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut text = String::new();
+        for ev in &e.events {
+            text.push_str(&format!(
+                "{} {} {} {}\n",
+                ev.t,
+                ev.x,
+                ev.y,
+                u8::from(ev.polarity)
+            ));
+        }
+        std::fs::write(dir.join("events.txt"), text).unwrap();
+        let labels: String = e.labels.iter().map(|d| format!("{d}\n")).collect();
+        std::fs::write(dir.join("labels.txt"), &labels).unwrap();
+        // Labels are written with one decimal.
+        let mut e = e;
+        e.labels = evstream::metrics::detection::parse_detections(&labels).unwrap();
+        expected.push(e);
+    }
+    std::fs::write(root.join("README"), "not an episode").unwrap();
+    let loaded = load_episodes(&root, Some(SensorSize::new(80, 60).unwrap())).unwrap();
+    assert_eq!(loaded.len(), 2);
+    assert_eq!(loaded[0].name, "ep1");
+    assert_eq!(loaded[0].events, expected[1].events);
+    assert_eq!(loaded[0].labels, expected[1].labels);
+    assert_eq!(loaded[1].events, expected[0].events);
+    // Without a sensor: the smallest holding the events.
+    let bounded = load_episodes(&root, None).unwrap();
+    let mx = expected[1].events.iter().map(|e| e.x).max().unwrap();
+    assert_eq!(bounded[0].sensor.width(), mx + 1);
+    // A malformed label line is an error naming the file and line.
+    std::fs::write(root.join("ep1").join("labels.txt"), "0.1 none\n0.2 oops\n").unwrap();
+    let err = load_episodes(&root, None).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("labels.txt") && msg.contains("line 2"),
+        "{msg}"
+    );
+    std::fs::remove_file(root.join("ep1").join("labels.txt")).unwrap();
+    assert!(matches!(load_episodes(&root, None), Err(LoadError::Io(..))));
+    let _ = std::fs::remove_dir_all(&root);
+}
