@@ -39,6 +39,7 @@
 //! - [`metrics`]: judging outputs against ground truth (trajectory RMSE, NEES, chi-square).
 //! - [`sim`]: synthetic event streams with known content; planar SLAM logs and scenarios.
 //! - [`rng`]: the seeded random source everything random uses.
+//! - [`tune`]: offline parameter tuning by simulated annealing (paper 002 §V).
 //! - [`io`] (`std`): readers and writers of recording formats (AEDAT4, EVT 2.0/3.0, DAT, CSV,
 //!   ECD text), [`io::open`] with format detection.
 //! - [`runtime`] (`runtime`): queues with declared backpressure, threaded and tokio pipelines.
@@ -69,3 +70,4 @@ pub mod spec;
 pub mod stage;
 #[cfg(feature = "testing")]
 pub mod testing;
+pub mod tune;

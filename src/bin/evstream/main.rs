@@ -22,6 +22,7 @@ mod slam;
 mod source;
 mod stats;
 mod threaded;
+mod tune;
 mod vio;
 
 use std::fmt;
@@ -56,6 +57,9 @@ enum Command {
     Render(render::RenderCommand),
     /// FastSLAM (1.0, 2.0, H∞, PSO & H∞) over a planar range–bearing log; prints one JSON line.
     Slam(slam::SlamArgs),
+    /// Tune the `intrusion` pipeline's Table 2 parameters (paper 002) by simulated annealing on
+    /// labelled episodes; prints the tuned spec as the last line of standard output.
+    Tune(tune::TuneArgs),
 }
 
 /// An error and the exit code it maps to.
@@ -117,6 +121,7 @@ fn main() -> ExitCode {
         Command::Sim(command) => sim::sim(command),
         Command::Render(command) => render::render(command),
         Command::Slam(args) => slam::slam(args),
+        Command::Tune(args) => tune::tune(args),
         Command::Stages => {
             stages();
             Ok(())
