@@ -7,7 +7,15 @@
 //! cargo run --release --example vio_eval -- --tuning     # tuning flights: seeds 1001–1005
 //! cargo run --release --example vio_eval -- --seeds 1-3 --duration 10
 //! cargo run --release --example vio_eval -- --known-map     # localisation against the true map
+//! cargo run --release --example vio_eval -- --from-events   # the whole event chain (see below)
 //! ```
+//!
+//! `--from-events` runs the whole chain of paper 000 instead of the simulator's feature-level
+//! tracks: the flight's DVS events (`Flight::events`, 240 × 180) → FA-Harris → the tracker of
+//! Algorithm 2 (`estimate::events`, default parameters) → the estimators. It also prints what
+//! the tracks look like: how many, how long, and how many updates lie within 1, 2 and 3 px of
+//! the true projection of some checker corner (all corners in front of the camera and on the
+//! image are candidates; occlusion is ignored, which can only raise the rate).
 //!
 //! Parameters were chosen on the tuning flights only; the evaluation seeds were not used for
 //! any choice. Prints one line per flight and estimator, then the summary table of the README
@@ -19,10 +27,11 @@
 use std::time::Instant;
 
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
+use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
 use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
-use evstream::estimate::track::merge_inputs;
+use evstream::estimate::track::{TrackUpdate, merge_inputs};
 use evstream::estimate::vio::{PoseEstimate, VioParams};
-use evstream::event::{Pose, TimeDelta};
+use evstream::event::{Pose, SensorSize, TimeDelta};
 use evstream::metrics::trajectory3d as m;
 use evstream::sim::flight::{Flight, FlightConfig};
 use evstream::stage::Stage;
@@ -53,8 +62,8 @@ struct Run {
     us_per_update: f64,
 }
 
-fn run(kind: Kind, flight: &Flight, seed: u64, known_map: bool) -> Run {
-    let inputs = merge_inputs(&flight.imu, &flight.tracks);
+fn run(kind: Kind, flight: &Flight, tracks: &[TrackUpdate], seed: u64, known_map: bool) -> Run {
+    let inputs = merge_inputs(&flight.imu, tracks);
     let cam = flight.config.camera;
     let init = flight.initial_state();
     let t0 = flight.imu[0].t;
@@ -130,6 +139,50 @@ fn run(kind: Kind, flight: &Flight, seed: u64, known_map: bool) -> Run {
     }
 }
 
+/// Track statistics of the event chain on one flight, printed and returned as
+/// `(updates, tracks, median updates per track, median duration s, within 1/2/3 px)`.
+fn track_quality(flight: &Flight, tracks: &[TrackUpdate]) -> [f64; 7] {
+    use std::collections::HashMap;
+    let mut per: HashMap<u32, (usize, i64, i64)> = HashMap::new();
+    let cam = flight.config.camera;
+    let mut within = [0usize; 3];
+    for u in tracks {
+        let e = per.entry(u.id).or_insert((0, u.t.0, u.t.0));
+        e.0 += 1;
+        e.2 = u.t.0;
+        let s = u.t.0 as f64 * 1e-6;
+        let o = flight.trajectory.position(s, 0);
+        let rt = flight.trajectory.rotation(s).inverse();
+        let mut best = f64::INFINITY;
+        for l in &flight.warehouse.landmarks {
+            if let Some((x, y)) = cam.project(&(rt * (l.position - o))) {
+                if cam.contains(x, y, 0.0) {
+                    best = best.min(((x - u.x).powi(2) + (y - u.y).powi(2)).sqrt());
+                }
+            }
+        }
+        for (k, d) in [1.0, 2.0, 3.0].iter().enumerate() {
+            if best <= *d {
+                within[k] += 1;
+            }
+        }
+    }
+    let mut lens: Vec<usize> = per.values().map(|v| v.0).collect();
+    let mut durs: Vec<f64> = per.values().map(|v| (v.2 - v.1) as f64 * 1e-6).collect();
+    lens.sort_unstable();
+    durs.sort_by(f64::total_cmp);
+    let n = tracks.len().max(1) as f64;
+    [
+        tracks.len() as f64,
+        per.len() as f64,
+        lens.get(lens.len() / 2).copied().unwrap_or(0) as f64,
+        durs.get(durs.len() / 2).copied().unwrap_or(0.0),
+        within[0] as f64 / n,
+        within[1] as f64 / n,
+        within[2] as f64 / n,
+    ]
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut seeds: Vec<u64> = (1..=10).collect();
@@ -143,10 +196,21 @@ fn main() {
         Kind::ImuOnly,
     ];
     let mut known_map = false;
+    let mut from_events = false;
+    let mut front = EventTrackerParams::default();
     let mut i = 0;
     while i < args.len() {
         match args[i].as_str() {
             "--known-map" => known_map = true,
+            "--from-events" => from_events = true,
+            "--tracker-n" => {
+                i += 1;
+                front.tracker.buffer = args[i].parse().expect("--tracker-n FEATURES");
+            }
+            "--tracker-d" => {
+                i += 1;
+                front.tracker.max_distance = args[i].parse().expect("--tracker-d PIXELS");
+            }
             "--tuning" => seeds = (1001..=1005).collect(),
             "--seeds" => {
                 i += 1;
@@ -181,14 +245,47 @@ fn main() {
             "SLAM (map built from the tracks)"
         }
     );
+    println!(
+        "tracks: {}",
+        if from_events {
+            format!(
+                "from the DVS events: fa_harris -> tracker ({:?}, {:?})",
+                front.corners, front.tracker
+            )
+        } else {
+            "feature-level simulation (Flight::tracks)".to_string()
+        }
+    );
+    let mut quality: Vec<[f64; 7]> = Vec::new();
     let mut table: Vec<Vec<Run>> = kinds.iter().map(|_| Vec::new()).collect();
     for &seed in &seeds {
         let flight = Flight::generate(&FlightConfig {
             duration: TimeDelta::from_secs(duration),
             ..FlightConfig::new(seed)
         });
+        let tracks = if from_events {
+            let events = flight.events();
+            let tracks = tracks_from_events(&events, SensorSize::DAVIS240, &front).unwrap();
+            let q = track_quality(&flight, &tracks);
+            println!(
+                "seed {seed:>4} events {} -> track updates {} ({:.0}/s), tracks {}, median {} updates and {:.3} s per track; updates within 1/2/3 px of a true corner: {:.1} / {:.1} / {:.1} %",
+                events.len(),
+                q[0],
+                q[0] / duration as f64,
+                q[1],
+                q[2],
+                q[3],
+                q[4] * 100.0,
+                q[5] * 100.0,
+                q[6] * 100.0
+            );
+            quality.push(q);
+            tracks
+        } else {
+            flight.tracks.clone()
+        };
         for (k, kind) in kinds.iter().enumerate() {
-            let r = run(*kind, &flight, seed, known_map);
+            let r = run(*kind, &flight, &tracks, seed, known_map);
             println!(
                 "seed {seed:>4} {:<20} rmse {:>8.2} cm  rot {:>6.3}°  ate {:>8.2} cm  nees {:>9.2}  {:>7.1} µs/update",
                 kind.label(),
@@ -200,6 +297,19 @@ fn main() {
             );
             table[k].push(r);
         }
+    }
+    if !quality.is_empty() {
+        let avg = |k: usize| quality.iter().map(|q| q[k]).sum::<f64>() / quality.len() as f64;
+        println!(
+            "\ntracks (mean over flights): {:.0} updates/s, {:.0} tracks, median {:.1} updates and {:.3} s per track, within 1/2/3 px of a true corner {:.1} / {:.1} / {:.1} %",
+            avg(0) / duration as f64,
+            avg(1),
+            avg(2),
+            avg(3),
+            avg(4) * 100.0,
+            avg(5) * 100.0,
+            avg(6) * 100.0
+        );
     }
     // The 95 % interval of one 3-dof NEES sample is χ²₃(0.025, 0.975) = 0.216–9.35; a
     // consistent filter's mean NEES is 3.

@@ -109,6 +109,52 @@ fn a_simulated_flight_runs_through_vio_and_renders() {
 }
 
 #[test]
+fn vio_makes_tracks_from_events_with_tracks_events() {
+    let dir = tmp("from_events");
+    let d = dir.to_str().unwrap();
+    let o = evstream(&[
+        "sim",
+        "flight",
+        "--seed",
+        "8",
+        "--out",
+        d,
+        "--duration-s",
+        "0.3",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // tracks.txt is not read: the chain runs on events.txt alone.
+    std::fs::remove_file(dir.join("tracks.txt")).unwrap();
+    let traj = tmp("events_ekf.txt");
+    let o = evstream(&[
+        "run",
+        d,
+        "--pipeline",
+        "vio(estimator=ekf, tracks=events, tracker_n=150)",
+        "--trajectory",
+        traj.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("events -> fa_harris -> tracker ->"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(poses(&traj).len() >= 28, "a pose every 10 ms over 0.3 s");
+    // Front-end parameters without tracks=events are a usage error.
+    let o = evstream(&[
+        "run",
+        d,
+        "--pipeline",
+        "vio(tracker_n=150)",
+        "--trajectory",
+        traj.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("tracks=events"), "{}", stderr(&o));
+}
+
+#[test]
 fn vio_without_tracks_names_what_is_missing() {
     let dir = tmp("no_tracks");
     let d = dir.to_str().unwrap();

@@ -1,39 +1,14 @@
 //! The inputs of the visual-inertial estimators: feature-track updates and IMU samples, merged
 //! by time into one stream of [`VioInput`].
 //!
-//! # `TrackUpdate` is a stand-in
-//!
-//! The feature tracker (`features::tracker`, developed on another branch) emits exactly
-//! `pub struct TrackUpdate { pub id: u32, pub t: Timestamp, pub x: f64, pub y: f64 }` (pixel
-//! coordinates, `Timed`). Until it lands, this module defines a type with exactly those fields
-//! so that the estimators, the simulator and the CLI compile against the final shape.
-//! **When `features::tracker` is merged, replace the struct and its `Timed` impl below by
-//! `pub use crate::features::tracker::TrackUpdate;`** — nothing else changes.
+//! [`TrackUpdate`] is the feature tracker's output type (`features::tracker`, paper 002
+//! Algorithm 2), re-exported here: pixel coordinates as the sensor sees them (distorted); the
+//! [`vio`](super::vio) front end undistorts them with its camera model. The event → corner →
+//! track front end that produces them from events is [`events`](super::events).
 
 use crate::event::{ImuSample, Timed, Timestamp};
 
-// ---- stand-in for crate::features::tracker::TrackUpdate (swap on merge) -------------------
-/// One update of one feature track: where track `id` is at time `t`, in pixels (distorted image
-/// coordinates, as the tracker sees them).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TrackUpdate {
-    /// Track identity; a re-detected corner gets a new id.
-    pub id: u32,
-    /// Time of the update.
-    pub t: Timestamp,
-    /// Column, pixels.
-    pub x: f64,
-    /// Row, pixels.
-    pub y: f64,
-}
-
-impl Timed for TrackUpdate {
-    #[inline]
-    fn time(&self) -> Timestamp {
-        self.t
-    }
-}
-// ---- end of stand-in ------------------------------------------------------------------------
+pub use crate::features::tracker::TrackUpdate;
 
 /// One item of the time-merged estimator input.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -1,12 +1,20 @@
 //! `evstream run DIR --pipeline vio --trajectory FILE`: visual-inertial pose estimation over a
 //! recording directory in the ECD layout, written as a TUM trajectory (`t x y z qx qy qz qw`).
 //!
-//! The `vio` preset is `event → corners → tracks → estimator`. The corner and tracker stages
-//! (`features::`) are not part of this build, so the preset runs on the feature tracks in the
-//! directory's `tracks.txt` (`t[s] id x y`, written by `evstream sim flight`) and fails with an
-//! error naming what is missing when there is none (except `estimator=imu`, dead reckoning,
-//! which reads no tracks and so runs on any directory with `imu.txt`). Parameters: `vio(estimator=pf|ekf|imu,
-//! particles=64, seed=1, resampling=systematic)`.
+//! Parameters: `vio(estimator=pf|ekf|imu, particles=64, seed=1, resampling=systematic,
+//! tracks=file|events)`.
+//!
+//! - `tracks=file` (the default, what `--pipeline vio` has always done): the feature tracks are
+//!   read from the directory's `tracks.txt` (`t[s] id x y`, written by `evstream sim flight`);
+//!   without it the pf and ekf estimators fail with an error saying how to get tracks.
+//! - `tracks=events`: the whole chain `events.txt → fa_harris → tracker → estimator`: the
+//!   tracks are made from the events by FA-Harris and the tracker of Algorithm 2
+//!   ([`evstream::estimate::events`], `n^T = 200`), and `tracks.txt` is not read. Their
+//!   parameters can be set with `tracker_n`, `tracker_nu`, `tracker_radius`, `tracker_d`,
+//!   `filter_us` and `threshold` (only with `tracks=events`). Track ids are bound to landmarks
+//!   as that module documents (re-identification of mature landmarks, else a new landmark).
+//!
+//! `estimator=imu` (dead reckoning) uses no tracks, so it runs on any directory with `imu.txt`.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -14,13 +22,14 @@ use std::path::Path;
 
 use evstream::estimate::camera::PinholeCamera;
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
+use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
 use evstream::estimate::imu::{NavState, level_from_accel};
 use evstream::estimate::pf::resample::Resampling;
 use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
 use evstream::estimate::track::{TrackUpdate, merge_inputs};
 use evstream::estimate::vio::{PoseEstimate, VioParams};
-use evstream::event::{ImuSample, Pose, SensorSize, Timestamp};
-use evstream::io::ecd::{EcdDir, GroundTruthReader, ImuReader, write_poses};
+use evstream::event::{Event, ImuSample, Pose, SensorSize, TimeDelta, Timestamp};
+use evstream::io::ecd::{EcdDir, EcdReader, GroundTruthReader, ImuReader, write_poses};
 use evstream::io::tracks::TrackReader;
 use evstream::metrics::trajectory3d as metrics;
 use evstream::spec::StageSpec;
@@ -60,20 +69,45 @@ pub(crate) fn run(
     };
     let mut estimator = "pf".to_string();
     let mut pf = PfParams::default();
+    let mut from_events = false;
+    let mut front = EventTrackerParams::default();
+    let mut front_set = None;
     for (k, v) in &spec.params {
         let bad = || CliError::usage(format!("vio: `{k}={v}` is not valid"));
         match k.as_str() {
             "estimator" if ["pf", "ekf", "imu"].contains(&v.as_str()) => estimator = v.clone(),
+            "tracks" if ["file", "events"].contains(&v.as_str()) => from_events = v == "events",
+            "tracker_n" => front.tracker.buffer = v.parse().map_err(|_| bad())?,
+            "tracker_nu" => front.tracker.nu = v.parse().map_err(|_| bad())?,
+            "tracker_radius" => front.tracker.radius = v.parse().map_err(|_| bad())?,
+            "tracker_d" => front.tracker.max_distance = v.parse().map_err(|_| bad())?,
+            "filter_us" => {
+                front.corners.filter = TimeDelta(v.parse().map_err(|_| bad())?);
+            }
+            "threshold" => front.corners.threshold = v.parse().map_err(|_| bad())?,
             "particles" => pf.particles = v.parse().map_err(|_| bad())?,
             "seed" => pf.seed = v.parse().map_err(|_| bad())?,
             "resampling" => pf.resampling = v.parse::<Resampling>().map_err(|_| bad())?,
             _ => {
                 return Err(CliError::usage(format!(
-                    "vio has no parameter `{k}={v}` (it has: estimator=pf|ekf|imu, particles, seed, resampling)"
+                    "vio has no parameter `{k}={v}` (it has: estimator=pf|ekf|imu, particles, seed, \
+                     resampling, tracks=file|events, and with tracks=events: tracker_n, \
+                     tracker_nu, tracker_radius, tracker_d, filter_us, threshold)"
                 )));
             }
         }
+        if k.starts_with("tracker_") || k == "filter_us" || k == "threshold" {
+            front_set = Some(k.clone());
+        }
     }
+    if let (false, Some(k)) = (from_events, &front_set) {
+        return Err(CliError::usage(format!(
+            "vio: `{k}` sets the event front end, which only runs with tracks=events"
+        )));
+    }
+    front
+        .validate()
+        .map_err(|e| CliError::usage(e.to_string()))?;
     let dir = EcdDir::open(dir_path).map_err(|e| CliError::input(dir_path, e))?;
     let Some(imu_path) = dir.imu_path() else {
         return Err(CliError::usage(format!(
@@ -83,12 +117,13 @@ pub(crate) fn run(
     };
     let tracks_path = dir.root().join(TRACKS);
     let need_tracks = estimator != "imu";
-    if need_tracks && !tracks_path.is_file() {
+    if need_tracks && !from_events && !tracks_path.is_file() {
         return Err(CliError::usage(format!(
-            "{}: no {TRACKS}. The vio preset needs feature tracks: this build has no corner detector \
-             and feature tracker stages (features::fa_harris / arc_star and features::tracker) to \
-             make them from events.txt. Provide {TRACKS} (`t[s] id x y` per line, as `evstream sim \
-             flight` writes it), use a build with the tracker, or run the IMU-only estimator \
+            "{}: no {TRACKS}. The vio preset reads feature tracks from {TRACKS} by default \
+             (`t[s] id x y` per line, as `evstream sim flight` writes it). Provide it, make the \
+             tracks from events.txt with the corner detector and feature tracker stages \
+             (features::fa_harris -> features::tracker -> vio: `--pipeline 'vio(tracks=events)'`), \
+             or run the IMU-only estimator \
              (`--pipeline 'vio(estimator=imu)'`, dead reckoning, needs no tracks).",
             dir_path.display()
         )));
@@ -119,7 +154,16 @@ pub(crate) fn run(
         ImuReader::open(&imu_path).map_err(|e| CliError::input(&imu_path, e))?,
     )?;
     // The IMU-only estimator ignores tracks: they are not read, and need not exist.
-    let tracks: Vec<TrackUpdate> = if need_tracks {
+    let mut events_read = None;
+    let tracks: Vec<TrackUpdate> = if need_tracks && from_events {
+        let events_path = dir.events_path();
+        let events: Vec<Event> = read_all(
+            &events_path,
+            EcdReader::open(&events_path).map_err(|e| CliError::input(&events_path, e))?,
+        )?;
+        events_read = Some(events.len());
+        tracks_from_events(&events, sensor, &front).map_err(|e| CliError::usage(e.to_string()))?
+    } else if need_tracks {
         read_all(
             &tracks_path,
             TrackReader::open(&tracks_path).map_err(|e| CliError::input(&tracks_path, e))?,
@@ -172,12 +216,18 @@ pub(crate) fn run(
     let wall = started.elapsed().as_secs_f64();
     let poses: Vec<Pose> = out.iter().map(PoseEstimate::pose).collect();
     write_trajectory(trajectory, &poses)?;
+    let source = match events_read {
+        Some(n) => format!(
+            "{n} events -> fa_harris -> tracker -> {} track updates",
+            tracks.len()
+        ),
+        None => format!("{} track updates", tracks.len()),
+    };
     let mut summary = format!(
-        "{}: {} IMU samples, {} track updates -> vio({estimator}) -> {} poses ({updates} updates) \
+        "{}: {} IMU samples, {source} -> vio({estimator}) -> {} poses ({updates} updates) \
          in {wall:.3} s; start {init_source}; trajectory {}",
         dir_path.display(),
         imu.len(),
-        tracks.len(),
         poses.len(),
         trajectory.display()
     );
