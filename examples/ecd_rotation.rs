@@ -1,7 +1,7 @@
 //! Real-data check on the bundled Event Camera Dataset slices: the camera rotation over each
 //! slice estimated **from the events** by contrast maximisation (`estimate::cmax`, Gallego &
-//! Scaramuzza 2017) and, where track files exist, from feature tracks (`estimate::rotation`, Kabsch on the bearings of each
-//! track at its first and last update) against the IMU's mean angular velocity over the slice
+//! Scaramuzza 2017) and from feature tracks (`estimate::rotation`, Kabsch on the bearings of
+//! each track at its first and last update) against the IMU's mean angular velocity over the slice
 //! (`motion.txt` × duration) and, for `shapes_rotation`, the motion-capture ground truth
 //! (`mocap_2.0-2.3s.txt`, the 2.0–2.3 s lines of the MIT-licensed ground truth, see
 //! `data/README.md`).
@@ -12,10 +12,10 @@
 //! cargo run --release --example ecd_rotation [-- --tracks-dir DIR] [--ideal-lens]
 //! ```
 //!
-//! Tracks come from `<slice>/tracks.txt` or `DIR/<slice>.txt` (`t[s] id x y`, pixels). They
-//! must come from the event stream, through corners and a tracker (`features::tracker`), which
-//! this build does not have: without track files the example reports the track-based check as
-//! pending for each slice. It never fabricates tracks.
+//! Tracks come from `<slice>/tracks.txt` or `DIR/<slice>.txt` (`t[s] id x y`, pixels) when such
+//! files exist, and otherwise from the slice's own events through FA-Harris and the feature
+//! tracker (`estimate::events::tracks_from_events`, default parameters). Only tracks spanning
+//! at least half the slice enter the rotation estimate.
 //!
 //! The contrast-maximisation estimate is compared with `motion.txt` as a vector (angle between
 //! the two rates and relative magnitude error): the DAVIS's IMU and the camera share their
@@ -27,8 +27,10 @@ use std::path::PathBuf;
 
 use evstream::estimate::camera::PinholeCamera;
 use evstream::estimate::cmax::{CmaxParams, angular_velocity};
+use evstream::estimate::events::tracks_from_events;
 use evstream::estimate::rotation::rotation_from_bearings;
 use evstream::estimate::track::TrackUpdate;
+use evstream::event::SensorSize;
 use evstream::io::ecd::{Calibration, EcdReader, GroundTruthReader};
 use evstream::io::tracks::TrackReader;
 use evstream::metrics::trajectory3d::{interpolate, orientation_error};
@@ -127,17 +129,19 @@ fn main() {
             }
             None => println!("{name}: FAILED — too few events for contrast maximisation"),
         }
-        let Some(track_file) = track_file else {
-            println!(
-                "{name}: tracks PENDING — no feature tracks (needs the corner + tracker stages, \
-                 features::tracker, not in this build); reference: {reference}"
-            );
-            continue;
+        let (tracks, source): (Vec<TrackUpdate>, String) = match track_file {
+            Some(file) => (
+                TrackReader::open(&file)
+                    .unwrap()
+                    .flat_map(Result::unwrap)
+                    .collect(),
+                file.display().to_string(),
+            ),
+            None => (
+                tracks_from_events(&events, SensorSize::DAVIS240, &Default::default()).unwrap(),
+                "fa_harris -> tracker on the slice's events".to_string(),
+            ),
         };
-        let tracks: Vec<TrackUpdate> = TrackReader::open(&track_file)
-            .unwrap()
-            .flat_map(Result::unwrap)
-            .collect();
         let mut ids: Vec<u32> = tracks.iter().map(|u| u.id).collect();
         ids.sort_unstable();
         ids.dedup();
@@ -157,12 +161,18 @@ fn main() {
         let mut scratch = vec![0.0; pairs.len()];
         match rotation_from_bearings(&pairs, &mut scratch) {
             Some(r) => println!(
-                "{name}: {} tracks spanning the slice -> rotation {:.3}°; {reference}",
+                "{name}: {} tracks ({} updates, from {source}), {} spanning half the slice -> \
+                 rotation {:.3}°; {reference}",
+                ids.len(),
+                tracks.len(),
                 pairs.len(),
                 r.angle().to_degrees()
             ),
             None => println!(
-                "{name}: FAILED — only {} tracks span half the slice; {reference}",
+                "{name}: FAILED — of {} tracks ({} updates, from {source}) only {} span half \
+                 the slice; {reference}",
+                ids.len(),
+                tracks.len(),
                 pairs.len()
             ),
         }
