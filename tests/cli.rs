@@ -4,25 +4,16 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
+use common::{evstream, stderr};
 use evstream::event::{Event, SensorSize};
 use evstream::filter::baf::{BackgroundActivity, BafParams};
 use evstream::io::ecd::{EcdReader, EcdWriter};
 use evstream::stage::run_to_end;
 use serde_json::Value;
 
-fn evstream(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_evstream"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("evstream-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    common::tmp_dir("cli").join(name)
 }
 
 fn read_events(path: &Path) -> Vec<Event> {
@@ -30,10 +21,6 @@ fn read_events(path: &Path) -> Vec<Event> {
         .unwrap()
         .flat_map(Result::unwrap)
         .collect()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn baf_reference(events: &[Event], window: i64) -> Vec<Event> {

@@ -5,8 +5,8 @@
 mod common;
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
 
+use common::{evstream, stderr};
 use evstream::event::SensorSize;
 use evstream::features::fa_harris::{FaHarris, FaHarrisParams};
 use evstream::io::ecd::EcdReader;
@@ -14,21 +14,8 @@ use evstream::metrics::detection::parse_detections;
 use evstream::stage::run_to_end;
 use serde_json::Value;
 
-fn evstream(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_evstream"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("evstream-cli-features-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    common::tmp_dir("cli-features").join(name)
 }
 
 #[test]

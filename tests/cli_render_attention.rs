@@ -4,24 +4,15 @@
 mod common;
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
 
+use common::evstream;
 use evstream::event::SensorSize;
 use evstream::filter::apm::{Apm, ApmParams};
 use evstream::filter::saliency::{Saliency, SaliencyParams};
 use evstream::stage::run_to_end;
 
-fn evstream(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_evstream"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("evstream-render-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    common::tmp_dir("render").join(name)
 }
 
 /// Width and height from the PNG's IHDR chunk (after checking the signature).

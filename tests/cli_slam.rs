@@ -1,23 +1,17 @@
 //! `evstream slam` and `evstream sim planar` end to end. The slam command's flags and JSON
 //! fields are used by scripts outside the project: these tests pin them.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+mod common;
 
+use std::path::PathBuf;
+use std::process::Output;
+
+use common::evstream;
 use evstream::sim::planar::{PlanarLog, Scenario};
 use serde_json::Value;
 
-fn evstream(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_evstream"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("evstream-cli-slam-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    common::tmp_dir("cli-slam").join(name)
 }
 
 fn bundled() -> String {

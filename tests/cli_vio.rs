@@ -1,28 +1,17 @@
 //! `evstream sim flight`, `evstream run DIR --pipeline vio --trajectory FILE` and
 //! `evstream render trajectory`, end to end (interfaces used by scripts outside the project).
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+mod common;
 
+use std::path::PathBuf;
+
+use common::{evstream, stderr};
 use evstream::event::Pose;
 use evstream::io::ecd::{EcdReader, GroundTruthReader, ImuReader};
 use evstream::metrics::trajectory3d as metrics;
 
-fn evstream(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_evstream"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("evstream-cli-vio-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    common::tmp_dir("cli-vio").join(name)
 }
 
 fn poses(path: &std::path::Path) -> Vec<Pose> {

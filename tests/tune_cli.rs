@@ -2,26 +2,16 @@
 //! the project use (keep it): the last stdout line is an `intrusion` spec that `evstream run
 //! --pipeline … --detections` runs, and its detections score what tune says they score.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+use common::{evstream, stderr};
 use evstream::metrics::detection::{Confusion, evaluate, parse_detections};
 
-fn evstream(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_evstream"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
 fn root() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("evstream-tune-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    common::tmp_dir("tune-cli")
 }
 
 /// Two tiny episodes (one with an intruder) in the `sim scene` layout.

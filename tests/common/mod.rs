@@ -1,4 +1,5 @@
-//! Inputs shared by the integration tests: the bundled recordings and synthetic streams.
+//! Inputs shared by the integration tests: the bundled recordings and synthetic streams, and
+//! the helpers of the command-line tests.
 
 #![allow(dead_code)]
 
@@ -46,4 +47,25 @@ pub fn baf(sensor: SensorSize, window: i64) -> BackgroundActivity {
         },
     )
     .unwrap()
+}
+
+/// Runs this build's `evstream` binary with `args` and waits for it.
+pub fn evstream(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_evstream"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+/// The binary's standard error as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A per-process temporary folder for the test binary `tag` (created), so that test binaries
+/// running at the same time never share files.
+pub fn tmp_dir(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("evstream-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
 }
