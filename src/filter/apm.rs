@@ -80,11 +80,6 @@ pub const L_MAX: u16 = 40;
 pub const N_A_MIN: u32 = 50;
 /// Largest buffer size `n^A` (Table 2).
 pub const N_A_MAX: u32 = 500;
-/// Width of the tiles of the map whose maxima are kept, pixels (one 8-lane SIMD vector).
-pub const TILE_W: usize = 8;
-/// Height of the tiles of the map whose maxima are kept, pixels.
-pub const TILE_H: usize = 4;
-
 /// Parameters of [`Apm`] (paper 002, Table 2).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ApmParams {
@@ -155,20 +150,20 @@ pub struct Apm {
     kstride: usize,
     /// `side` rounded up to a multiple of 8: the width of the chunked row update.
     chunk: usize,
-    /// Tiles per row of tiles (`⌈width / TILE_W⌉`).
-    tiles_per_row: usize,
-    /// Row length of `map`: room for whole tiles and for a chunked row update starting at any
-    /// pixel. The padding (columns from `width`, rows from `height`) stays 0.
+    /// Row length of `map`: room for a chunked row update starting at any pixel, a multiple
+    /// of 8. The padding (columns from `width`) stays 0.
     stride: usize,
-    /// `Ω`, row-major, `stride × (⌈height / TILE_H⌉ · TILE_H)`; every value in
-    /// `0 ..= max_possible`.
+    /// `Ω`, row-major, `stride × height`; every value in `0 ..= max_possible`.
     map: Vec<i16>,
-    /// Maximum of each tile, row-major, `⌈width / TILE_W⌉ × ⌈height / TILE_H⌉`.
-    tile_max: Vec<i16>,
-    /// `hist[v]` = number of tiles whose maximum is `v`, `v ≤ max_possible`.
-    hist: Vec<u32>,
-    /// `max Ω`, exact.
-    max: u32,
+    /// Upper bound of `max Ω`: no cell exceeds it. Equal to `max Ω` whenever `at_hi > 0`.
+    hi: i16,
+    /// The number of cells equal to `hi`, or 0 when it is not known (then `hi` is only an
+    /// upper bound: `max Ω ≤ hi`).
+    at_hi: u32,
+    /// Index of a cell of `map`: `map[witness]` is a lower bound of `max Ω`.
+    witness: usize,
+    /// How many times the maximum was recomputed by a pass over the map.
+    rescans: u64,
     /// `B^A`: coordinates of the buffered events, a ring of capacity `n^A`.
     ring: Vec<(u16, u16)>,
     /// Next slot of `ring` to write (the oldest event once the ring is full).
@@ -194,9 +189,7 @@ impl Apm {
             }
         }
         let (width, height) = (usize::from(sensor.width()), usize::from(sensor.height()));
-        let tiles_per_row = width.div_ceil(TILE_W);
-        let tile_rows = height.div_ceil(TILE_H);
-        let stride = (width + chunk).div_ceil(TILE_W) * TILE_W;
+        let stride = (width + chunk).div_ceil(8) * 8;
         let mut apm = Apm {
             params,
             sensor,
@@ -206,12 +199,12 @@ impl Apm {
             kernel,
             kstride,
             chunk,
-            tiles_per_row,
             stride,
-            map: vec![0; stride * tile_rows * TILE_H],
-            tile_max: vec![0; tiles_per_row * tile_rows],
-            hist: vec![0; params.max_possible() as usize + 1],
-            max: 0,
+            map: vec![0; stride * height],
+            hi: 0,
+            at_hi: 0,
+            witness: 0,
+            rescans: 0,
             ring: Vec::with_capacity(params.n_a as usize),
             head: 0,
             stats: StageStats::default(),
@@ -224,10 +217,10 @@ impl Apm {
     /// Empties the buffer and the map (all zero) and forgets the counts.
     pub fn reset(&mut self) {
         self.map.fill(0);
-        self.tile_max.fill(0);
-        self.hist.fill(0);
-        self.hist[0] = self.tile_max.len() as u32;
-        self.max = 0;
+        self.hi = 0;
+        self.at_hi = 0;
+        self.witness = 0;
+        self.rescans = 0;
         self.ring.clear();
         self.head = 0;
         self.stats = StageStats::default();
@@ -249,6 +242,13 @@ impl Apm {
         self.outside_sensor
     }
 
+    /// How many times `max Ω` had to be recomputed by a pass over the map because a decision
+    /// needed it and the bounds kept per event did not settle it (see the
+    /// [module docs](self#cost)); for measurement.
+    pub fn rescans(&self) -> u64 {
+        self.rescans
+    }
+
     /// `Ω(x, y)`, the integer sum of Eq. (1) weights (0 off the sensor).
     pub fn omega(&self, x: u16, y: u16) -> u32 {
         if !self.sensor.contains(x, y) {
@@ -261,24 +261,39 @@ impl Apm {
     pub fn omega_map(&self) -> Vec<u32> {
         self.map
             .chunks_exact(self.stride)
-            .take(self.height)
             .flat_map(|row| &row[..self.width])
             .map(|&v| v as u32)
             .collect()
     }
 
-    /// `max Ω` over the sensor (0 while the buffer is empty).
+    /// `max Ω` over the sensor (0 while the buffer is empty), exact. O(1) after
+    /// [`Stage::process`]; after a direct [`Apm::attend`] that left only bounds of the maximum
+    /// it is found by a pass over the map (call [`Apm::settle`] first to pay that once).
     pub fn max_omega(&self) -> u32 {
-        self.max
+        if self.at_hi > 0 || self.hi == 0 {
+            self.hi as u32
+        } else {
+            lanes::max_of(&self.map) as u32
+        }
+    }
+
+    /// Makes `max Ω` known exactly (a pass over the map if only bounds of it are kept), so that
+    /// [`Apm::max_omega`] and [`Apm::priority`] are O(1). [`Stage::process`] does this at the
+    /// end of every packet.
+    pub fn settle(&mut self) {
+        if self.at_hi == 0 && self.hi > 0 {
+            self.rescan();
+        }
     }
 
     /// Normalised priority `Ω(x, y) / max Ω` in `[0, 1]` (0 while the map is empty or off the
     /// sensor).
     pub fn priority(&self, x: u16, y: u16) -> f64 {
-        if self.max == 0 {
+        let max = self.max_omega();
+        if max == 0 {
             return 0.0;
         }
-        f64::from(self.omega(x, y)) / f64::from(self.max)
+        f64::from(self.omega(x, y)) / f64::from(max)
     }
 
     /// The events of `B^A`, oldest first, as pixel coordinates.
@@ -294,40 +309,136 @@ impl Apm {
         self.ring.len()
     }
 
-    /// Adds (`ADD = true`) or subtracts the window of an event at `(x, y)` and recomputes the
-    /// maxima of the tiles it touches, keeping `hist` exact. Returns the largest of those maxima.
+    /// The clipped window of an event at `(x, y)`: the map offset of its first cell, the
+    /// kernel offset of the weight that falls there, its rows and the width of the row update
+    /// (a whole chunk, whose cells past the window get `± 0`, unless the window is cut by the
+    /// right edge: then exactly the window's width).
     #[inline(always)]
-    fn apply<const ADD: bool>(&mut self, x: usize, y: usize) -> i16 {
+    fn window(&self, x: usize, y: usize) -> (usize, usize, usize, usize) {
         let r = self.r;
         let x0 = x.saturating_sub(r);
         let x1 = (x + r).min(self.width - 1);
         let y0 = y.saturating_sub(r);
         let y1 = (y + r).min(self.height - 1);
-        let len = x1 - x0 + 1;
-        // Column of the kernel that falls on x0: x0 − (x − r).
-        let kx = x0 + r - x;
-        // Unless the window is cut by the right edge, the kernel row from `kx` on is the
-        // window's weights followed by zeros: add a whole chunk (8-lane SIMD; the cells past the
-        // window, inside the map's padding if need be, get + 0). At the right edge, exactly `len`.
-        let span = if x + r < self.width { self.chunk } else { len };
-        let rows = y1 - y0 + 1;
-        update_window::<ADD>(
-            &mut self.map[y0 * self.stride + x0..],
-            self.stride,
-            &self.kernel[(y0 + r - y) * self.kstride + kx..],
-            self.kstride,
+        let span = if x + r < self.width {
+            self.chunk
+        } else {
+            x1 - x0 + 1
+        };
+        (
+            y0 * self.stride + x0,
+            (y0 + r - y) * self.kstride + (x0 + r - x),
+            y1 - y0 + 1,
+            span,
+        )
+    }
+
+    /// Subtracts the window of the event leaving `B^A`, keeping `hi` / `at_hi` true.
+    #[inline(always)]
+    fn remove(&mut self, x: usize, y: usize) {
+        let (m, k, rows, span) = self.window(x, y);
+        let (stride, kstride) = (self.stride, self.kstride);
+        if self.at_hi == 0 {
+            // Only an upper bound is kept: subtracting cannot break it.
+            sub_window::<false>(
+                &mut self.map[m..],
+                stride,
+                &self.kernel[k..],
+                kstride,
+                rows,
+                span,
+                0,
+            );
+            return;
+        }
+        let touched = sub_window::<true>(
+            &mut self.map[m..],
+            stride,
+            &self.kernel[k..],
+            kstride,
+            rows,
+            span,
+            self.hi,
+        );
+        if touched {
+            // Some cell of the chunks was at `hi` before: count the window's cells that were
+            // (their value is now `hi − w`, `w > 0` their weight).
+            let left = count_window(
+                &self.map[m..],
+                stride,
+                &self.kernel[k..],
+                kstride,
+                rows,
+                span,
+                self.hi,
+                Count::WasBeforeSub,
+            );
+            self.at_hi -= left;
+            if self.at_hi == 0 {
+                // No cell is at `hi` any more and none rose: the maximum is below it.
+                self.hi -= 1;
+            }
+        }
+    }
+
+    /// Adds the window of the incoming event, keeping `hi` / `at_hi` true. Returns the largest
+    /// value of the chunks it updated (a cell value: a lower bound of `max Ω`).
+    #[inline(always)]
+    fn add(&mut self, x: usize, y: usize) -> i16 {
+        let (m, k, rows, span) = self.window(x, y);
+        let (stride, kstride) = (self.stride, self.kstride);
+        let largest = add_window(
+            &mut self.map[m..],
+            stride,
+            &self.kernel[k..],
+            kstride,
             rows,
             span,
         );
-        refresh_tiles(
-            &self.map,
-            self.stride,
-            &mut self.tile_max,
-            self.tiles_per_row,
-            &mut self.hist,
-            (y0 / TILE_H, y1 / TILE_H),
-            (x0 / TILE_W, x1 / TILE_W),
-        )
+        if largest > self.hi {
+            // A new maximum: every other cell is at most the old `hi`, so the cells at
+            // `largest` are in this window.
+            self.hi = largest;
+            self.at_hi = count_window(
+                &self.map[m..],
+                stride,
+                &self.kernel[k..],
+                kstride,
+                rows,
+                span,
+                largest,
+                Count::All,
+            );
+        } else if largest == self.hi && self.at_hi > 0 {
+            // Cells of the window that reached `hi` (those already there before would now
+            // exceed it, so every window cell at `hi` is new).
+            self.at_hi += count_window(
+                &self.map[m..],
+                stride,
+                &self.kernel[k..],
+                kstride,
+                rows,
+                span,
+                largest,
+                Count::InWindow,
+            );
+        }
+        largest
+    }
+
+    /// Recomputes `max Ω` and the number of cells at it by a pass over the map.
+    #[cold]
+    fn rescan(&mut self) {
+        self.rescans += 1;
+        let max = lanes::max_of(&self.map);
+        self.hi = max;
+        if max == 0 {
+            self.at_hi = 0;
+            return;
+        }
+        let (count, first) = lanes::count_of(&self.map, max);
+        self.at_hi = count;
+        self.witness = first;
     }
 
     /// Adds `e` to the map (removing the oldest event if `B^A` is full) and tells whether it
@@ -343,7 +454,7 @@ impl Apm {
         let cap = self.params.n_a as usize;
         if self.ring.len() == cap {
             let (ox, oy) = self.ring[self.head];
-            self.apply::<false>(usize::from(ox), usize::from(oy));
+            self.remove(usize::from(ox), usize::from(oy));
             self.ring[self.head] = (e.x, e.y);
         } else {
             self.ring.push((e.x, e.y));
@@ -354,32 +465,61 @@ impl Apm {
             self.head + 1
         };
         let (x, y) = (usize::from(e.x), usize::from(e.y));
-        let largest = self.apply::<true>(x, y);
-        // After the removal the maximum can only have fallen; after the addition it is at most
-        // the largest tile maximum just recomputed: walk down from the larger bound to the first
-        // occupied value.
-        let mut max = self.max.max(largest as u32) as usize;
-        while self.hist[max] == 0 {
-            max -= 1;
+        let largest = self.add(x, y);
+        let at = y * self.stride + x;
+        let own = self.map[at];
+        if own > self.map[self.witness] {
+            self.witness = at;
         }
-        self.max = max as u32;
-        let own = f64::from(self.map[y * self.stride + x]);
-        own >= self.params.omega * f64::from(self.max)
+        let omega = self.params.omega;
+        let own = f64::from(own);
+        // `ω · m` rounded is non-decreasing in `m`, so a bound of `max Ω` on the right side
+        // settles the test whenever it settles it for the bound.
+        let upper = omega * f64::from(self.hi);
+        if self.at_hi > 0 || own >= upper {
+            // `hi` is the maximum, or `Ω(u, v) ≥ ω · hi ≥ ω · max Ω`.
+            return own >= upper;
+        }
+        let lower = largest.max(self.map[self.witness]);
+        if lower == self.hi {
+            return false;
+        }
+        if own < omega * f64::from(lower) {
+            // `Ω(u, v) < ω · lower ≤ ω · max Ω`.
+            return false;
+        }
+        self.rescan();
+        own >= omega * f64::from(self.hi)
     }
 }
 
-/// Adds (`ADD`) or subtracts `rows` kernel rows of `span` weights, `kernel` rows `kstride`
-/// apart, to / from the map cells starting at `map[0]`, rows `stride` apart: whole 8-lane
-/// chunks as SIMD adds, the rest (a window cut by the right edge) one cell at a time.
+/// What [`count_window`] counts.
+#[derive(Clone, Copy, PartialEq)]
+enum Count {
+    /// Cells of the chunks equal to the value.
+    All,
+    /// Window cells (weight > 0) equal to the value.
+    InWindow,
+    /// Window cells that were equal to the value before their weight was subtracted.
+    WasBeforeSub,
+}
+
+/// Subtracts `rows` kernel rows of `span` weights, `kernel` rows `kstride` apart, from the map
+/// cells starting at `map[0]`, rows `stride` apart: whole 8-lane chunks as SIMD, the rest (a
+/// window cut by the right edge) one cell at a time. With `TRACK`, tells whether any updated
+/// cell was equal to `hi` before (a superset test: cells past the window count too).
 #[inline(always)]
-fn update_window<const ADD: bool>(
+fn sub_window<const TRACK: bool>(
     map: &mut [i16],
     stride: usize,
     kernel: &[i16],
     kstride: usize,
     rows: usize,
     span: usize,
-) {
+    hi: i16,
+) -> bool {
+    let mut seen = lanes::Flag::default();
+    let mut any = false;
     for row in 0..rows {
         let cells = &mut map[row * stride..][..span];
         let k = &kernel[row * kstride..][..span];
@@ -388,114 +528,260 @@ fn update_window<const ADD: bool>(
         for (c, w) in (&mut chunks).zip(&mut weights) {
             // Never leaves 0 ..= max_possible: a subtracted window was added when its event
             // arrived, and at most n^A windows are in the map.
-            lanes::update::<ADD>(c, w);
+            lanes::sub::<TRACK>(c, w, hi, &mut seen);
         }
         for (c, &w) in chunks.into_remainder().iter_mut().zip(weights.remainder()) {
-            *c = if ADD { *c + w } else { *c - w };
+            any |= TRACK && *c == hi;
+            *c -= w;
         }
     }
+    any || (TRACK && seen.any())
 }
 
-/// Recomputes the maxima of the tiles `ty ∈ tiles_y`, `tx ∈ tiles_x` (inclusive ranges) and
-/// moves their counts in `hist`. Returns the largest of them.
+/// Adds `rows` kernel rows of `span` weights to the map cells (layout as [`sub_window`]).
+/// Returns the largest updated cell (cells past the window included).
 #[inline(always)]
-fn refresh_tiles(
+fn add_window(
+    map: &mut [i16],
+    stride: usize,
+    kernel: &[i16],
+    kstride: usize,
+    rows: usize,
+    span: usize,
+) -> i16 {
+    let mut acc = lanes::Max::default();
+    let mut largest = 0i16;
+    for row in 0..rows {
+        let cells = &mut map[row * stride..][..span];
+        let k = &kernel[row * kstride..][..span];
+        let mut chunks = cells.chunks_exact_mut(8);
+        let mut weights = k.chunks_exact(8);
+        for (c, w) in (&mut chunks).zip(&mut weights) {
+            lanes::add(c, w, &mut acc);
+        }
+        for (c, &w) in chunks.into_remainder().iter_mut().zip(weights.remainder()) {
+            *c += w;
+            largest = largest.max(*c);
+        }
+    }
+    largest.max(acc.reduce())
+}
+
+/// Counts cells of the block (layout as [`sub_window`]) as `what` says, against `value`.
+#[allow(clippy::too_many_arguments)]
+#[cold]
+fn count_window(
     map: &[i16],
     stride: usize,
-    tile_max: &mut [i16],
-    tiles_per_row: usize,
-    hist: &mut [u32],
-    tiles_y: (usize, usize),
-    tiles_x: (usize, usize),
-) -> i16 {
-    let mut largest = 0i16;
-    for ty in tiles_y.0..=tiles_y.1 {
-        for tx in tiles_x.0..=tiles_x.1 {
-            let start = ty * TILE_H * stride + tx * TILE_W;
-            let new = lanes::tile_max(&map[start..start + (TILE_H - 1) * stride + TILE_W], stride);
-            let slot = &mut tile_max[ty * tiles_per_row + tx];
-            if *slot != new {
-                hist[*slot as usize] -= 1;
-                hist[new as usize] += 1;
-                *slot = new;
-            }
-            largest = largest.max(new);
+    kernel: &[i16],
+    kstride: usize,
+    rows: usize,
+    span: usize,
+    value: i16,
+    what: Count,
+) -> u32 {
+    let mut n = 0;
+    for row in 0..rows {
+        let cells = &map[row * stride..][..span];
+        let k = &kernel[row * kstride..][..span];
+        for (&c, &w) in cells.iter().zip(k) {
+            n += u32::from(match what {
+                Count::All => c == value,
+                Count::InWindow => w > 0 && c == value,
+                Count::WasBeforeSub => w > 0 && c + w == value,
+            });
         }
     }
-    largest
+    n
 }
 
-/// The two 8-lane operations of the map: a chunk update and a tile maximum, in SSE2 (part of
-/// the x86-64 baseline, so present on every x86-64 target); plain loops elsewhere
-/// (`tests`: both give the same maps, see `tiles_histogram_and_maximum_stay_consistent`).
+/// The 8-lane operations of the map, in SSE2 (part of the x86-64 baseline, so present on every
+/// x86-64 target); plain loops elsewhere (`tests`: both give the same results, see
+/// `lanes_match_plain_loops`).
 #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 mod lanes {
-    use super::{TILE_H, TILE_W};
     use core::arch::x86_64::{
-        _mm_add_epi16, _mm_cvtsi128_si32, _mm_loadu_si128, _mm_max_epi16, _mm_shuffle_epi32,
+        __m128i, _mm_add_epi16, _mm_cmpeq_epi16, _mm_cvtsi128_si32, _mm_loadu_si128, _mm_max_epi16,
+        _mm_movemask_epi8, _mm_or_si128, _mm_set1_epi16, _mm_setzero_si128, _mm_shuffle_epi32,
         _mm_srli_epi32, _mm_storeu_si128, _mm_sub_epi16,
     };
 
-    /// `c[i] ± w[i]` for the first 8 lanes.
+    /// An 8-lane "some lane was equal" accumulator.
+    #[derive(Clone, Copy)]
+    pub(super) struct Flag(__m128i);
+
+    impl Default for Flag {
+        fn default() -> Self {
+            // SAFETY: SSE2 is enabled (the module's cfg).
+            Flag(unsafe { _mm_setzero_si128() })
+        }
+    }
+
+    impl Flag {
+        /// Whether any lane was set.
+        #[inline(always)]
+        pub(super) fn any(self) -> bool {
+            // SAFETY: SSE2 is enabled (the module's cfg).
+            unsafe { _mm_movemask_epi8(self.0) != 0 }
+        }
+    }
+
+    /// An 8-lane running maximum (of non-negative values).
+    #[derive(Clone, Copy)]
+    pub(super) struct Max(__m128i);
+
+    impl Default for Max {
+        fn default() -> Self {
+            // SAFETY: SSE2 is enabled (the module's cfg).
+            Max(unsafe { _mm_setzero_si128() })
+        }
+    }
+
+    impl Max {
+        /// The largest lane.
+        #[inline(always)]
+        pub(super) fn reduce(self) -> i16 {
+            // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
+            unsafe { hmax(self.0) }
+        }
+    }
+
+    /// The largest of the 8 lanes.
     #[inline(always)]
-    pub(super) fn update<const ADD: bool>(c: &mut [i16], w: &[i16]) {
+    unsafe fn hmax(m: __m128i) -> i16 {
+        // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
+        unsafe {
+            let m = _mm_max_epi16(m, _mm_shuffle_epi32::<0b01_00_11_10>(m));
+            let m = _mm_max_epi16(m, _mm_shuffle_epi32::<0b10_11_00_01>(m));
+            let m = _mm_max_epi16(m, _mm_srli_epi32::<16>(m));
+            _mm_cvtsi128_si32(m) as i16
+        }
+    }
+
+    /// `c[i] −= w[i]` for the first 8 lanes; with `TRACK`, flags lanes where `c[i]` was `hi`.
+    #[inline(always)]
+    pub(super) fn sub<const TRACK: bool>(c: &mut [i16], w: &[i16], hi: i16, seen: &mut Flag) {
         let (c, w) = (&mut c[..8], &w[..8]);
         // SAFETY: SSE2 is enabled (the module's cfg). `c` and `w` are 8 `i16` (16 bytes) each,
         // `c` borrowed mutably; the unaligned load/store intrinsics have no alignment
         // requirement.
         unsafe {
-            let (a, b) = (
-                _mm_loadu_si128(c.as_ptr().cast()),
-                _mm_loadu_si128(w.as_ptr().cast()),
-            );
-            let v = if ADD {
-                _mm_add_epi16(a, b)
-            } else {
-                _mm_sub_epi16(a, b)
-            };
+            let a = _mm_loadu_si128(c.as_ptr().cast());
+            let b = _mm_loadu_si128(w.as_ptr().cast());
+            if TRACK {
+                seen.0 = _mm_or_si128(seen.0, _mm_cmpeq_epi16(a, _mm_set1_epi16(hi)));
+            }
+            _mm_storeu_si128(c.as_mut_ptr().cast(), _mm_sub_epi16(a, b));
+        }
+    }
+
+    /// `c[i] += w[i]` for the first 8 lanes, folding the results into `acc`.
+    #[inline(always)]
+    pub(super) fn add(c: &mut [i16], w: &[i16], acc: &mut Max) {
+        let (c, w) = (&mut c[..8], &w[..8]);
+        // SAFETY: as in `sub`.
+        unsafe {
+            let a = _mm_loadu_si128(c.as_ptr().cast());
+            let b = _mm_loadu_si128(w.as_ptr().cast());
+            let v = _mm_add_epi16(a, b);
+            acc.0 = _mm_max_epi16(acc.0, v);
             _mm_storeu_si128(c.as_mut_ptr().cast(), v);
         }
     }
 
-    /// The maximum of the `TILE_W × TILE_H` tile whose rows start at `block[row · stride]`.
-    #[inline(always)]
-    pub(super) fn tile_max(block: &[i16], stride: usize) -> i16 {
-        const _: () = assert!(TILE_W == 8);
-        let block = &block[..(TILE_H - 1) * stride + TILE_W];
-        // SAFETY: SSE2 is enabled (the module's cfg). Row `row < TILE_H` reads the 8 `i16` at
-        // `row · stride ..`, inside `block` (its length was checked above); unaligned loads have
-        // no alignment requirement.
-        unsafe {
-            let p = block.as_ptr();
-            let mut m = _mm_loadu_si128(p.cast());
-            for row in 1..TILE_H {
-                m = _mm_max_epi16(m, _mm_loadu_si128(p.add(row * stride).cast()));
+    /// The largest value of `map` (whose length is a multiple of 8; values ≥ 0).
+    pub(super) fn max_of(map: &[i16]) -> i16 {
+        let mut acc = [Max::default(); 4];
+        let mut blocks = map.chunks_exact(32);
+        for b in &mut blocks {
+            for (a, c) in acc.iter_mut().zip(b.chunks_exact(8)) {
+                // SAFETY: SSE2 is enabled (the module's cfg); `c` is 8 `i16`, unaligned load.
+                a.0 = unsafe { _mm_max_epi16(a.0, _mm_loadu_si128(c.as_ptr().cast())) };
             }
-            m = _mm_max_epi16(m, _mm_shuffle_epi32::<0b01_00_11_10>(m));
-            m = _mm_max_epi16(m, _mm_shuffle_epi32::<0b10_11_00_01>(m));
-            m = _mm_max_epi16(m, _mm_srli_epi32::<16>(m));
-            _mm_cvtsi128_si32(m) as i16
         }
+        let tail = blocks.remainder().iter().copied().max().unwrap_or(0);
+        acc.iter().map(|a| a.reduce()).max().unwrap_or(0).max(tail)
+    }
+
+    /// How many cells of `map` equal `v` (`v > 0`), and the index of the first.
+    pub(super) fn count_of(map: &[i16], v: i16) -> (u32, usize) {
+        let mut chunks = map.chunks_exact(8);
+        let (mut n, mut first) = (0u32, usize::MAX);
+        for (i, c) in (&mut chunks).enumerate() {
+            // SAFETY: SSE2 is enabled (the module's cfg); `c` is 8 `i16`, unaligned load.
+            let mask = unsafe {
+                _mm_movemask_epi8(_mm_cmpeq_epi16(
+                    _mm_loadu_si128(c.as_ptr().cast()),
+                    _mm_set1_epi16(v),
+                ))
+            } as u32;
+            if mask != 0 {
+                // Two mask bits per 16-bit lane.
+                n += mask.count_ones() / 2;
+                first = first.min(i * 8 + mask.trailing_zeros() as usize / 2);
+            }
+        }
+        let base = map.len() - chunks.remainder().len();
+        for (i, &c) in chunks.remainder().iter().enumerate() {
+            if c == v {
+                n += 1;
+                first = first.min(base + i);
+            }
+        }
+        (n, first)
     }
 }
 
-/// Portable fallback of the x86-64 lane operations.
 #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
-mod lanes {
-    use super::{TILE_H, TILE_W};
+use plain as lanes;
 
-    #[inline(always)]
-    pub(super) fn update<const ADD: bool>(c: &mut [i16], w: &[i16]) {
-        for (c, &w) in c[..8].iter_mut().zip(&w[..8]) {
-            *c = if ADD { *c + w } else { *c - w };
+/// Portable fallback of the x86-64 lane operations (also compiled for the tests, which check
+/// the two against each other).
+#[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
+mod plain {
+    #[derive(Clone, Copy, Default)]
+    pub(super) struct Flag(bool);
+
+    impl Flag {
+        #[inline(always)]
+        pub(super) fn any(self) -> bool {
+            self.0
+        }
+    }
+
+    #[derive(Clone, Copy, Default)]
+    pub(super) struct Max(i16);
+
+    impl Max {
+        #[inline(always)]
+        pub(super) fn reduce(self) -> i16 {
+            self.0
         }
     }
 
     #[inline(always)]
-    pub(super) fn tile_max(block: &[i16], stride: usize) -> i16 {
-        (0..TILE_H)
-            .flat_map(|row| &block[row * stride..][..TILE_W])
-            .fold(0, |m, &v| m.max(v))
+    pub(super) fn sub<const TRACK: bool>(c: &mut [i16], w: &[i16], hi: i16, seen: &mut Flag) {
+        for (c, &w) in c[..8].iter_mut().zip(&w[..8]) {
+            seen.0 |= TRACK && *c == hi;
+            *c -= w;
+        }
+    }
+
+    #[inline(always)]
+    pub(super) fn add(c: &mut [i16], w: &[i16], acc: &mut Max) {
+        for (c, &w) in c[..8].iter_mut().zip(&w[..8]) {
+            *c += w;
+            acc.0 = acc.0.max(*c);
+        }
+    }
+
+    pub(super) fn max_of(map: &[i16]) -> i16 {
+        map.iter().copied().max().unwrap_or(0)
+    }
+
+    pub(super) fn count_of(map: &[i16], v: i16) -> (u32, usize) {
+        let n = map.iter().filter(|&&c| c == v).count() as u32;
+        (n, map.iter().position(|&c| c == v).unwrap_or(usize::MAX))
     }
 }
 
@@ -515,6 +801,7 @@ impl Stage for Apm {
         self.stats.items_in += input.len() as u64;
         self.stats.items_out += kept;
         self.stats.filtered += input.len() as u64 - kept;
+        self.settle();
     }
 
     fn stats(&self) -> StageStats {
@@ -544,52 +831,124 @@ mod tests {
         a.omega_map()
     }
 
-    /// Recomputes every tile maximum, the histogram and the maximum from the map.
+    /// Checks the invariants the maximum logic rests on against the map itself: no cell above
+    /// `hi`; when `at_hi > 0`, `hi` is the maximum and `at_hi` the number of cells at it; the
+    /// witness is a cell; values in range, padding 0; `max_omega` exact.
     fn assert_consistent(a: &Apm) {
-        let rows = a.map.len() / a.stride;
-        let mut tiles = Vec::new();
-        for ty in 0..rows / TILE_H {
-            for tx in 0..a.tiles_per_row {
-                let mut m = 0i16;
-                for y in ty * TILE_H..(ty + 1) * TILE_H {
-                    for x in tx * TILE_W..(tx + 1) * TILE_W {
-                        m = m.max(a.map[y * a.stride + x]);
-                    }
-                }
-                tiles.push(m);
-            }
+        let max = a.map.iter().copied().max().unwrap();
+        assert!(max <= a.hi, "a cell ({max}) above hi ({})", a.hi);
+        if a.at_hi > 0 {
+            assert_eq!(a.hi, max);
+            let n = a.map.iter().filter(|&&v| v == max).count() as u32;
+            assert_eq!(a.at_hi, n, "cells at the maximum {max}");
         }
-        assert_eq!(tiles, a.tile_max);
-        let mut hist = vec![0u32; a.hist.len()];
-        for &t in &tiles {
-            hist[t as usize] += 1;
-        }
-        assert_eq!(hist, a.hist);
-        assert_eq!(*tiles.iter().max().unwrap() as u32, a.max_omega());
+        assert!(a.witness < a.map.len());
+        assert_eq!(a.max_omega(), max as u32);
         assert!(
             a.map
                 .iter()
                 .all(|&v| (0..=a.params.max_possible() as i16).contains(&v))
         );
         for (y, row) in a.map.chunks_exact(a.stride).enumerate() {
-            let from = if y < a.height { a.width } else { 0 };
-            assert!(row[from..].iter().all(|&v| v == 0), "padding of row {y}");
+            assert!(row[a.width..].iter().all(|&v| v == 0), "padding of row {y}");
+        }
+    }
+
+    /// Feeds `points` one by one through [`Apm::attend`] (no settling between events), checking
+    /// the invariants and every decision against `Ω(u, v) ≥ ω · (max of the map)`.
+    fn check_stream(w: u16, h: u16, l: u16, n_a: u32, omega: f64, points: &[(u16, u16)]) {
+        let mut a = apm(w, h, l, n_a, omega);
+        for (i, &(x, y)) in points.iter().enumerate() {
+            let pass = a.attend(&ev(i as i64, x, y));
+            assert_consistent(&a);
+            let max = a.map.iter().copied().max().unwrap();
+            let own = a.omega(x, y);
+            assert_eq!(
+                pass,
+                f64::from(own) >= omega * f64::from(max),
+                "event {i} at ({x}, {y}): Ω = {own}, max = {max}"
+            );
         }
     }
 
     #[test]
-    fn tiles_histogram_and_maximum_stay_consistent() {
-        for (w, h, l) in [(37, 9, 7), (16, 5, 40), (1, 1, 5), (50, 3, 16)] {
-            let mut a = apm(w, h, l, 50, 0.5);
+    fn bounds_counts_and_decisions_stay_consistent() {
+        for (w, h, l, omega) in [
+            (37, 9, 7, 0.5),
+            (16, 5, 40, 0.9),
+            (1, 1, 5, 1.0),
+            (50, 3, 16, 0.3),
+            (30, 30, 5, 0.97),
+        ] {
             let mut rng = crate::rng::SeededRng::new(u64::from(w));
-            for i in 0..400 {
-                let (x, y) = (
-                    rng.below(u64::from(w)) as u16,
-                    rng.below(u64::from(h)) as u16,
-                );
-                run_to_end(&mut a, &[ev(i, x, y)]);
-                assert_consistent(&a);
-            }
+            // A hot spot that moves every 100 events, over uniform background: the maximum
+            // leaves, ties and moves.
+            let points: Vec<(u16, u16)> = (0..600u64)
+                .map(|i| {
+                    if rng.below(3) == 0 {
+                        (
+                            rng.below(u64::from(w)) as u16,
+                            rng.below(u64::from(h)) as u16,
+                        )
+                    } else {
+                        let (cx, cy) = ((i / 100 * 7) % u64::from(w), (i / 100 * 3) % u64::from(h));
+                        (
+                            (cx + rng.below(3)).min(u64::from(w) - 1) as u16,
+                            (cy + rng.below(2)).min(u64::from(h) - 1) as u16,
+                        )
+                    }
+                })
+                .collect();
+            check_stream(w, h, l, 50, omega, &points);
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+
+        /// The bounds of the maximum kept per event (`hi`, `at_hi`, the witness) stay true and
+        /// every decision equals the test against the maximum of the map, on streams that
+        /// revisit few pixels (ties, maxima leaving the buffer, windows cut by every border).
+        #[test]
+        fn bounds_stay_true_on_generated_streams(
+            points in proptest::collection::vec((0u16..13, 0u16..7), 0..400),
+            l in L_MIN..=L_MAX,
+            n_a in N_A_MIN..90,
+            omega in proptest::prop_oneof![
+                proptest::strategy::Just(0.0),
+                proptest::strategy::Just(1.0),
+                0.0f64..=1.0
+            ],
+        ) {
+            check_stream(13, 7, l, n_a, omega, &points);
+        }
+
+        /// The SIMD lane operations equal the plain loops.
+        #[test]
+        fn lanes_match_plain_loops(
+            cells in proptest::collection::vec(0i16..300, 8),
+            weights in proptest::collection::vec(0i16..41, 8),
+            hi in 0i16..300,
+            map in proptest::collection::vec(0i16..40, 0..200),
+            v in 1i16..40,
+        ) {
+            let (mut c1, mut c2) = (cells.clone(), cells.clone());
+            let (mut f1, mut f2) = (lanes::Flag::default(), plain::Flag::default());
+            lanes::sub::<true>(&mut c1, &weights, hi, &mut f1);
+            plain::sub::<true>(&mut c2, &weights, hi, &mut f2);
+            proptest::prop_assert_eq!(&c1, &c2);
+            proptest::prop_assert_eq!(f1.any(), f2.any());
+            proptest::prop_assert_eq!(f1.any(), cells.contains(&hi));
+            let (mut m1, mut m2) = (lanes::Max::default(), plain::Max::default());
+            lanes::add(&mut c1, &weights, &mut m1);
+            plain::add(&mut c2, &weights, &mut m2);
+            proptest::prop_assert_eq!(&c1, &cells);
+            proptest::prop_assert_eq!(&c2, &cells);
+            proptest::prop_assert_eq!(m1.reduce(), m2.reduce());
+            proptest::prop_assert_eq!(m1.reduce(), *cells.iter().max().unwrap());
+            let map = &map[..map.len() / 8 * 8];
+            proptest::prop_assert_eq!(lanes::max_of(map), plain::max_of(map));
+            proptest::prop_assert_eq!(lanes::count_of(map, v), plain::count_of(map, v));
         }
     }
 
@@ -636,9 +995,6 @@ mod tests {
             .flat_map(|dy| (0..=3u32).map(move |dx| 8 - dx - dy))
             .sum();
         assert_eq!(total, expected);
-        // Two 8×4 tiles cover the 8×6 sensor (rows 0–3 and 4–7, padded); the quadrant lies in
-        // the first, the second is still 0.
-        assert_eq!(a.hist[0], 1);
         assert_consistent(&a);
     }
 
@@ -796,8 +1152,7 @@ mod tests {
         assert_eq!(a.max_omega(), 0);
         assert_eq!(a.buffered_len(), 0);
         assert!(map(&a).iter().all(|&v| v == 0));
-        // 10×10 is covered by 2 × 3 tiles of 8×4, all 0 again.
-        assert_eq!(a.hist[0], 6);
+        assert_eq!((a.hi, a.at_hi), (0, 0));
         assert_consistent(&a);
         assert_eq!(a.stats(), StageStats::default());
     }
