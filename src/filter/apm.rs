@@ -162,7 +162,15 @@ pub struct Apm {
     at_hi: u32,
     /// Index of a cell of `map`: `map[witness]` is a lower bound of `max Ω`.
     witness: usize,
-    /// How many times the maximum was recomputed by a pass over the map.
+    /// Maximum of each block of [`BLOCK`]` × `[`BLOCK`] cells (columns of the whole row
+    /// `stride`, so blocks per row = `stride / BLOCK`), row-major; exact for the blocks not
+    /// marked in `dirty`, which a window touched since.
+    block_max: Vec<i16>,
+    /// One bit per block: touched since its maximum was computed.
+    dirty: Vec<u64>,
+    /// Blocks per row of blocks, `stride / BLOCK`.
+    blocks_per_row: usize,
+    /// How many times the maximum was recomputed (from the block maxima).
     rescans: u64,
     /// `B^A`: coordinates of the buffered events, a ring of capacity `n^A`.
     ring: Vec<(u16, u16)>,
@@ -201,6 +209,9 @@ impl Apm {
             chunk,
             stride,
             map: vec![0; stride * height],
+            block_max: vec![0; stride / BLOCK * height.div_ceil(BLOCK)],
+            dirty: vec![0; (stride / BLOCK * height.div_ceil(BLOCK)).div_ceil(64)],
+            blocks_per_row: stride / BLOCK,
             hi: 0,
             at_hi: 0,
             witness: 0,
@@ -221,6 +232,8 @@ impl Apm {
         self.at_hi = 0;
         self.witness = 0;
         self.rescans = 0;
+        self.block_max.fill(0);
+        self.dirty.fill(0);
         self.ring.clear();
         self.head = 0;
         self.stats = StageStats::default();
@@ -333,9 +346,29 @@ impl Apm {
         )
     }
 
+    /// Marks the blocks of the window of an event at `(x, y)` as touched.
+    #[inline(always)]
+    fn touch(&mut self, x: usize, y: usize) {
+        let r = self.r;
+        let (bx0, bx1) = (
+            x.saturating_sub(r) / BLOCK,
+            (x + r).min(self.width - 1) / BLOCK,
+        );
+        let (by0, by1) = (
+            y.saturating_sub(r) / BLOCK,
+            (y + r).min(self.height - 1) / BLOCK,
+        );
+        for by in by0..=by1 {
+            for b in by * self.blocks_per_row + bx0..=by * self.blocks_per_row + bx1 {
+                self.dirty[b / 64] |= 1 << (b % 64);
+            }
+        }
+    }
+
     /// Subtracts the window of the event leaving `B^A`, keeping `hi` / `at_hi` true.
     #[inline(always)]
     fn remove(&mut self, x: usize, y: usize) {
+        self.touch(x, y);
         let (m, k, rows, span) = self.window(x, y);
         let (stride, kstride) = (self.stride, self.kstride);
         if self.at_hi == 0 {
@@ -385,6 +418,7 @@ impl Apm {
     /// value of the chunks it updated (a cell value: a lower bound of `max Ω`).
     #[inline(always)]
     fn add(&mut self, x: usize, y: usize) -> i16 {
+        self.touch(x, y);
         let (m, k, rows, span) = self.window(x, y);
         let (stride, kstride) = (self.stride, self.kstride);
         let largest = add_window(
@@ -426,17 +460,49 @@ impl Apm {
         largest
     }
 
-    /// Recomputes `max Ω` and the number of cells at it by a pass over the map.
+    /// Recomputes `max Ω` and the number of cells at it: the maxima of the blocks touched since
+    /// the last time, the largest block maximum, the cells at it in the blocks that hold it.
     #[cold]
+    #[inline(never)]
     fn rescan(&mut self) {
         self.rescans += 1;
-        let max = lanes::max_of(&self.map);
+        let (stride, height) = (self.stride, self.height);
+        for w in 0..self.dirty.len() {
+            let mut bits = core::mem::take(&mut self.dirty[w]);
+            while bits != 0 {
+                let b = w * 64 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let (by, bx) = (b / self.blocks_per_row, b % self.blocks_per_row);
+                let y0 = by * BLOCK;
+                let rows = BLOCK.min(height - y0);
+                self.block_max[b] =
+                    lanes::block_max(&self.map[y0 * stride + bx * BLOCK..], stride, rows);
+            }
+        }
+        let max = lanes::max_of(&self.block_max);
         self.hi = max;
         if max == 0 {
             self.at_hi = 0;
             return;
         }
-        let (count, first) = lanes::count_of(&self.map, max);
+        let (mut count, mut first) = (0, usize::MAX);
+        for (b, _) in self
+            .block_max
+            .iter()
+            .enumerate()
+            .filter(|&(_, &m)| m == max)
+        {
+            let (by, bx) = (b / self.blocks_per_row, b % self.blocks_per_row);
+            for y in by * BLOCK..((by + 1) * BLOCK).min(height) {
+                let start = y * stride + bx * BLOCK;
+                for (i, &v) in self.map[start..start + BLOCK].iter().enumerate() {
+                    if v == max {
+                        count += 1;
+                        first = first.min(start + i);
+                    }
+                }
+            }
+        }
         self.at_hi = count;
         self.witness = first;
     }
@@ -493,6 +559,10 @@ impl Apm {
     }
 }
 
+/// Side of the square blocks whose maxima the recomputation of the maximum keeps (one 8-lane
+/// chunk wide).
+const BLOCK: usize = 8;
+
 /// What [`count_window`] counts.
 #[derive(Clone, Copy, PartialEq)]
 enum Count {
@@ -518,6 +588,14 @@ fn sub_window<const TRACK: bool>(
     span: usize,
     hi: i16,
 ) -> bool {
+    match span {
+        8 => return sub_chunks::<1, TRACK>(map, stride, kernel, kstride, rows, hi),
+        16 => return sub_chunks::<2, TRACK>(map, stride, kernel, kstride, rows, hi),
+        24 => return sub_chunks::<3, TRACK>(map, stride, kernel, kstride, rows, hi),
+        32 => return sub_chunks::<4, TRACK>(map, stride, kernel, kstride, rows, hi),
+        40 => return sub_chunks::<5, TRACK>(map, stride, kernel, kstride, rows, hi),
+        _ => {}
+    }
     let mut seen = lanes::Flag::default();
     let mut any = false;
     for row in 0..rows {
@@ -549,6 +627,14 @@ fn add_window(
     rows: usize,
     span: usize,
 ) -> i16 {
+    match span {
+        8 => return add_chunks::<1>(map, stride, kernel, kstride, rows),
+        16 => return add_chunks::<2>(map, stride, kernel, kstride, rows),
+        24 => return add_chunks::<3>(map, stride, kernel, kstride, rows),
+        32 => return add_chunks::<4>(map, stride, kernel, kstride, rows),
+        40 => return add_chunks::<5>(map, stride, kernel, kstride, rows),
+        _ => {}
+    }
     let mut acc = lanes::Max::default();
     let mut largest = 0i16;
     for row in 0..rows {
@@ -565,6 +651,47 @@ fn add_window(
         }
     }
     largest.max(acc.reduce())
+}
+
+/// [`sub_window`] for a span of `N` whole chunks (every window not cut by the right edge).
+#[inline(always)]
+fn sub_chunks<const N: usize, const TRACK: bool>(
+    map: &mut [i16],
+    stride: usize,
+    kernel: &[i16],
+    kstride: usize,
+    rows: usize,
+    hi: i16,
+) -> bool {
+    let mut seen = lanes::Flag::default();
+    for row in 0..rows {
+        let c = &mut map[row * stride..][..8 * N];
+        let w = &kernel[row * kstride..][..8 * N];
+        for j in 0..N {
+            lanes::sub::<TRACK>(&mut c[8 * j..], &w[8 * j..], hi, &mut seen);
+        }
+    }
+    TRACK && seen.any()
+}
+
+/// [`add_window`] for a span of `N` whole chunks.
+#[inline(always)]
+fn add_chunks<const N: usize>(
+    map: &mut [i16],
+    stride: usize,
+    kernel: &[i16],
+    kstride: usize,
+    rows: usize,
+) -> i16 {
+    let mut acc = lanes::Max::default();
+    for row in 0..rows {
+        let c = &mut map[row * stride..][..8 * N];
+        let w = &kernel[row * kstride..][..8 * N];
+        for j in 0..N {
+            lanes::add(&mut c[8 * j..], &w[8 * j..], &mut acc);
+        }
+    }
+    acc.reduce()
 }
 
 /// Counts cells of the block (layout as [`sub_window`]) as `what` says, against `value`.
@@ -689,7 +816,19 @@ mod lanes {
         }
     }
 
-    /// The largest value of `map` (whose length is a multiple of 8; values ≥ 0).
+    /// The largest of the first 8 cells of `rows` rows `stride` apart from `map[0]`.
+    #[inline(always)]
+    pub(super) fn block_max(map: &[i16], stride: usize, rows: usize) -> i16 {
+        let mut acc = Max::default();
+        for row in 0..rows {
+            let c = &map[row * stride..][..8];
+            // SAFETY: SSE2 is enabled (the module's cfg); `c` is 8 `i16`, unaligned load.
+            acc.0 = unsafe { _mm_max_epi16(acc.0, _mm_loadu_si128(c.as_ptr().cast())) };
+        }
+        acc.reduce()
+    }
+
+    /// The largest value of `map` (values ≥ 0).
     pub(super) fn max_of(map: &[i16]) -> i16 {
         let mut acc = [Max::default(); 4];
         let mut blocks = map.chunks_exact(32);
@@ -701,34 +840,6 @@ mod lanes {
         }
         let tail = blocks.remainder().iter().copied().max().unwrap_or(0);
         acc.iter().map(|a| a.reduce()).max().unwrap_or(0).max(tail)
-    }
-
-    /// How many cells of `map` equal `v` (`v > 0`), and the index of the first.
-    pub(super) fn count_of(map: &[i16], v: i16) -> (u32, usize) {
-        let mut chunks = map.chunks_exact(8);
-        let (mut n, mut first) = (0u32, usize::MAX);
-        for (i, c) in (&mut chunks).enumerate() {
-            // SAFETY: SSE2 is enabled (the module's cfg); `c` is 8 `i16`, unaligned load.
-            let mask = unsafe {
-                _mm_movemask_epi8(_mm_cmpeq_epi16(
-                    _mm_loadu_si128(c.as_ptr().cast()),
-                    _mm_set1_epi16(v),
-                ))
-            } as u32;
-            if mask != 0 {
-                // Two mask bits per 16-bit lane.
-                n += mask.count_ones() / 2;
-                first = first.min(i * 8 + mask.trailing_zeros() as usize / 2);
-            }
-        }
-        let base = map.len() - chunks.remainder().len();
-        for (i, &c) in chunks.remainder().iter().enumerate() {
-            if c == v {
-                n += 1;
-                first = first.min(base + i);
-            }
-        }
-        (n, first)
     }
 }
 
@@ -775,13 +886,14 @@ mod plain {
         }
     }
 
-    pub(super) fn max_of(map: &[i16]) -> i16 {
-        map.iter().copied().max().unwrap_or(0)
+    pub(super) fn block_max(map: &[i16], stride: usize, rows: usize) -> i16 {
+        (0..rows)
+            .flat_map(|row| &map[row * stride..][..8])
+            .fold(0, |m, &v| m.max(v))
     }
 
-    pub(super) fn count_of(map: &[i16], v: i16) -> (u32, usize) {
-        let n = map.iter().filter(|&&c| c == v).count() as u32;
-        (n, map.iter().position(|&c| c == v).unwrap_or(usize::MAX))
+    pub(super) fn max_of(map: &[i16]) -> i16 {
+        map.iter().copied().max().unwrap_or(0)
     }
 }
 
@@ -843,6 +955,15 @@ mod tests {
             assert_eq!(a.at_hi, n, "cells at the maximum {max}");
         }
         assert!(a.witness < a.map.len());
+        for (b, &m) in a.block_max.iter().enumerate() {
+            if a.dirty[b / 64] & (1 << (b % 64)) == 0 {
+                let (by, bx) = (b / a.blocks_per_row, b % a.blocks_per_row);
+                let exact = (by * BLOCK..((by + 1) * BLOCK).min(a.height))
+                    .flat_map(|y| &a.map[y * a.stride + bx * BLOCK..][..BLOCK])
+                    .fold(0, |m, &v| m.max(v));
+                assert_eq!(m, exact, "maximum of the untouched block {b}");
+            }
+        }
         assert_eq!(a.max_omega(), max as u32);
         assert!(
             a.map
@@ -930,7 +1051,6 @@ mod tests {
             weights in proptest::collection::vec(0i16..41, 8),
             hi in 0i16..300,
             map in proptest::collection::vec(0i16..40, 0..200),
-            v in 1i16..40,
         ) {
             let (mut c1, mut c2) = (cells.clone(), cells.clone());
             let (mut f1, mut f2) = (lanes::Flag::default(), plain::Flag::default());
@@ -946,9 +1066,13 @@ mod tests {
             proptest::prop_assert_eq!(&c2, &cells);
             proptest::prop_assert_eq!(m1.reduce(), m2.reduce());
             proptest::prop_assert_eq!(m1.reduce(), *cells.iter().max().unwrap());
+            proptest::prop_assert_eq!(lanes::max_of(&map), plain::max_of(&map));
             let map = &map[..map.len() / 8 * 8];
-            proptest::prop_assert_eq!(lanes::max_of(map), plain::max_of(map));
-            proptest::prop_assert_eq!(lanes::count_of(map, v), plain::count_of(map, v));
+            proptest::prop_assert_eq!(
+                lanes::block_max(map, 8, map.len() / 8),
+                plain::block_max(map, 8, map.len() / 8)
+            );
+            proptest::prop_assert_eq!(lanes::max_of(map), map.iter().copied().max().unwrap_or(0));
         }
     }
 
