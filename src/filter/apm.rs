@@ -45,18 +45,38 @@
 //!
 //! `Ω` holds integers, stored as `i16` (the largest possible value, `n^A · (l + 1) ≤ 500 · 41 =
 //! 20 500`, fits, and signed 16-bit maxima are SIMD instructions on every x86-64).
-//! One event updates at most two windows — `O(l²)` — and nothing else: no pass over the map.
-//! The maximum is kept exactly, without rescanning the map: the map is cut into tiles of
-//! [`TILE_W`]` × `[`TILE_H`] pixels, and a tile's maximum is recomputed (four 8-lane SIMD
-//! maxima) whenever a window touches it — at most `(⌈l / 8⌉ + 1) · (⌈l / 4⌉ + 1)` tiles per
-//! window. A count histogram
-//! `hist[v]` = number of tiles whose maximum is `v` gives the global maximum: an update can only
-//! raise it to the largest tile maximum just recomputed, and after a decrease the new maximum is
-//! the first non-empty count walking `hist` down from the old one. The walk is amortised
-//! `O(l)`: the maximum rises by at most `l + 1` per event, so it cannot fall by more than that
-//! on average. Nothing is allocated per event. `tests/filter_apm.rs` checks the decisions and
-//! the maximum after every event against a recomputation of `Ω` from scratch, and against an
-//! incremental map that scans the whole map for its maximum.
+//! One event updates at most two windows — `O(l²)`, 8-lane SIMD row updates — and nothing
+//! else: no pass over the map. The decision needs `max Ω` only through `Ω(u, v) ≥ ω · max Ω`,
+//! and the stage keeps just enough to settle that test exactly:
+//!
+//! - an upper bound `hi` of `max Ω` (no cell exceeds it) and `at_hi`, the number of cells equal
+//!   to `hi`, or 0 when that is not known. While `at_hi > 0`, `hi` *is* the maximum. The window
+//!   updates keep both true at a few SIMD operations per row: the added window's largest cell
+//!   raises `hi` (then the cells at the new `hi` are all in that window and are counted there)
+//!   or ties it (its cells that reached `hi` are counted); a removed window whose cells were at
+//!   `hi` is counted out of `at_hi`, and when none is left `hi` becomes `hi − 1` and only an
+//!   upper bound;
+//! - a lower bound: the largest cell of the window just added, and one remembered cell (the
+//!   last maximum found, or the highest event pixel since).
+//!
+//! When `hi` is only an upper bound the test is still settled without the maximum whenever
+//! `Ω(u, v) ≥ ω · hi` (pass) or `Ω(u, v) < ω · lower` (fail): `ω · m`, rounded once in `f64`, is
+//! non-decreasing in `m`, so a bound on the right side gives the exact decision. Only an event
+//! between the two makes the stage recompute the maximum, and that does not rescan the map
+//! either: the map is cut into blocks of 8 × 8 cells whose maxima are kept lazily (a window
+//! marks the blocks it touches, one bit each; the recomputation refreshes the marked blocks'
+//! maxima, takes the largest of all block maxima — `1/64` of the map — and counts the cells at
+//! it in the blocks that hold it). On the ECD recordings this happens for ≈ 2 % of the events
+//! ([`Apm::rescans`] counts it). [`Stage::process`] settles the maximum at the end of every
+//! packet, so [`Apm::max_omega`] and [`Apm::priority`] are exact and O(1) after it; after a
+//! direct [`Apm::attend`] they stay exact (a pass over the map if only bounds are kept;
+//! [`Apm::settle`] pays it once). Nothing is allocated per event.
+//!
+//! `tests/filter_apm.rs` checks the decisions and the maximum after every event against a
+//! recomputation of `Ω` from scratch, and against an incremental map that scans the whole map
+//! for its maximum; the unit tests check the bounds, the counts and the block maxima against
+//! the map after every event (proptest), on streams that keep moving, tying and losing the
+//! maximum.
 //!
 //! # Parameters (Table 2)
 //!
