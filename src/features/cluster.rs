@@ -484,10 +484,7 @@ impl Stage for ClusterFilter {
                 out.push(*e);
             }
         }
-        let kept = (out.len() - before) as u64;
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += kept;
-        self.stats.filtered += input.len() as u64 - kept;
+        self.stats.count_filter(input.len(), out.len() - before);
     }
 
     fn stats(&self) -> StageStats {

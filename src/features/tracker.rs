@@ -255,10 +255,7 @@ impl Stage for FeatureTracker {
                 out.push(u);
             }
         }
-        let n = (out.len() - before) as u64;
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += n;
-        self.stats.filtered += input.len() as u64 - n;
+        self.stats.count_filter(input.len(), out.len() - before);
     }
 
     fn stats(&self) -> StageStats {
@@ -369,10 +366,7 @@ impl Stage for TrackerFilter {
                 out.push(*f);
             }
         }
-        let kept = (out.len() - before) as u64;
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += kept;
-        self.stats.filtered += input.len() as u64 - kept;
+        self.stats.count_filter(input.len(), out.len() - before);
     }
 
     fn stats(&self) -> StageStats {

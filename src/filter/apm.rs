@@ -923,16 +923,14 @@ impl Stage for Apm {
 
     fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
         out.reserve(input.len());
-        let mut kept = 0u64;
+        let mut kept = 0usize;
         for e in input {
             if self.attend(e) {
                 out.push(*e);
                 kept += 1;
             }
         }
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += kept;
-        self.stats.filtered += input.len() as u64 - kept;
+        self.stats.count_filter(input.len(), kept);
         self.settle();
     }
 

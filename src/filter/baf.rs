@@ -175,9 +175,7 @@ impl Stage for BackgroundActivity {
         // `0..kept` are initialised: slot j was written when the j-th kept event was processed,
         // and every later write went to a slot ≥ j + 1.
         unsafe { out.set_len(start + kept) };
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += kept as u64;
-        self.stats.filtered += (input.len() - kept) as u64;
+        self.stats.count_filter(input.len(), kept);
     }
 
     fn stats(&self) -> StageStats {

@@ -250,10 +250,8 @@ impl Stage for HotPixel {
                 self.outside_sensor += 1;
                 false
             }
-        }) as u64;
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += kept;
-        self.stats.filtered += input.len() as u64 - kept;
+        });
+        self.stats.count_filter(input.len(), kept);
     }
 
     fn stats(&self) -> StageStats {

@@ -199,10 +199,8 @@ impl Stage for KNoise {
     type Out = Event;
 
     fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
-        let kept = keep_where(input, out, |e| self.supported(e)) as u64;
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += kept;
-        self.stats.filtered += input.len() as u64 - kept;
+        let kept = keep_where(input, out, |e| self.supported(e));
+        self.stats.count_filter(input.len(), kept);
     }
 
     fn stats(&self) -> StageStats {

@@ -128,10 +128,8 @@ impl Stage for Refractory {
             let refractory = *last > e.t.0.saturating_sub(period);
             *last = e.t.0;
             !refractory
-        }) as u64;
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += kept;
-        self.stats.filtered += input.len() as u64 - kept;
+        });
+        self.stats.count_filter(input.len(), kept);
     }
 
     fn stats(&self) -> StageStats {

@@ -249,10 +249,8 @@ impl Stage for Stcf {
                 *map.get_mut(c) = pack(e.t.0, e.polarity);
                 count >= k
             }),
-        } as u64;
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += kept;
-        self.stats.filtered += input.len() as u64 - kept;
+        };
+        self.stats.count_filter(input.len(), kept);
     }
 
     fn stats(&self) -> StageStats {

@@ -56,10 +56,7 @@ impl<T: Clone, F: FnMut(&T) -> bool> Stage for FilterFn<T, F> {
     fn process(&mut self, input: &[T], out: &mut Vec<T>) {
         let before = out.len();
         out.extend(input.iter().filter(|item| (self.keep)(item)).cloned());
-        let kept = (out.len() - before) as u64;
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += kept;
-        self.stats.filtered += input.len() as u64 - kept;
+        self.stats.count_filter(input.len(), out.len() - before);
     }
 
     fn stats(&self) -> StageStats {

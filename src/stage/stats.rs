@@ -28,6 +28,16 @@ impl StageStats {
         }
     }
 
+    /// Counts one `process` call of a filtering stage: `seen` items in, `kept` of them passed
+    /// on, the rest filtered.
+    #[inline]
+    pub fn count_filter(&mut self, seen: usize, kept: usize) {
+        debug_assert!(kept <= seen);
+        self.items_in += seen as u64;
+        self.items_out += kept as u64;
+        self.filtered += (seen - kept) as u64;
+    }
+
     /// `true` if `items_in == items_out + filtered`.
     pub const fn is_conserved(&self) -> bool {
         self.items_out.checked_add(self.filtered).is_some()
