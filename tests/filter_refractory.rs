@@ -2,7 +2,7 @@
 
 mod common;
 
-use evstream::event::{Event, SensorSize, TimeDelta, Timestamp};
+use evstream::event::{Event, SensorSize, TimeDelta};
 use evstream::filter::refractory::{Refractory, RefractoryParams};
 use evstream::stage::{Stage, run_to_end};
 use evstream::testing::{StageHarness, clustered_events};
@@ -87,12 +87,7 @@ proptest! {
         raw in proptest::collection::vec((any::<i64>(), 0u16..40, 0u16..40, any::<bool>()), 0..300),
     ) {
         let sensor = SensorSize::new(30, 30).unwrap();
-        let events: Vec<Event> = raw.iter().map(|&(t, x, y, p)| Event::new(Timestamp(t), x, y, p)).collect();
-        let mut f = refractory(sensor, 100);
-        let out = run_to_end(&mut f, &events);
-        let outside = events.iter().filter(|e| !sensor.contains(e.x, e.y)).count() as u64;
-        prop_assert_eq!(f.outside_sensor(), outside);
-        prop_assert!(f.stats().is_conserved());
-        prop_assert!(out.iter().all(|e| sensor.contains(e.x, e.y)));
+        let f = refractory(sensor, 100);
+        common::check_off_sensor_input(f, |f| f.outside_sensor(), sensor, &common::raw_events(&raw))?;
     }
 }

@@ -69,3 +69,30 @@ pub fn tmp_dir(tag: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+/// Events from arbitrary `(t, x, y, polarity)` tuples: unsorted, possibly off the sensor.
+pub fn raw_events(raw: &[(i64, u16, u16, bool)]) -> Vec<Event> {
+    raw.iter()
+        .map(|&(t, x, y, p)| Event::new(evstream::event::Timestamp(t), x, y, p))
+        .collect()
+}
+
+/// The bad-input property every filter keeps: unsorted and off-sensor input never panics,
+/// `outside_sensor` counts exactly the events off `sensor`, the stats are conserved, and no
+/// event off the sensor leaves.
+pub fn check_off_sensor_input<S>(
+    mut f: S,
+    outside_sensor: impl Fn(&S) -> u64,
+    sensor: SensorSize,
+    events: &[Event],
+) -> Result<(), proptest::test_runner::TestCaseError>
+where
+    S: evstream::stage::Stage<In = Event, Out = Event>,
+{
+    let out = evstream::stage::run_to_end(&mut f, events);
+    let outside = events.iter().filter(|e| !sensor.contains(e.x, e.y)).count() as u64;
+    proptest::prop_assert_eq!(outside_sensor(&f), outside);
+    proptest::prop_assert!(f.stats().is_conserved());
+    proptest::prop_assert!(out.iter().all(|e| sensor.contains(e.x, e.y)));
+    Ok(())
+}
