@@ -28,87 +28,54 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import evstream_py as ev  # noqa: E402
 
 
-def real_5m() -> np.ndarray:
-    base = ev.read_ecd(ev.ROOT / "data" / "ecd" / "shapes_rotation" / "events.txt")
-    span = int(base["t"][-1] - base["t"][0]) + 1000
-    copies = -(-5_000_000 // len(base))
-    out = np.concatenate([base] * copies)
-    out["t"] = out["t"] + np.repeat(np.arange(copies, dtype=np.int64) * span, len(base))
-    return out
-
-
-def synthetic(tmp: Path) -> np.ndarray:
-    path = tmp / "synth.txt"
-    subprocess.run(
-        [str(ev.BIN), "sim", "edges", "--sensor", "346x260", "--duration-ms", "2000",
-         "--noise-hz", "1", "--seed", "1", "--out", str(path)],
-        check=True, capture_output=True,
-    )
-    return ev.read_ecd(path)
-
-
-def time_dv(store, sensor, runs: int) -> tuple[list[float], object]:
+def dv_baf(sensor):
     import dv_processing as dv
 
-    times, out = [], None
-    for _ in range(runs):
-        f = dv.noise.BackgroundActivityNoiseFilter(sensor, datetime.timedelta(microseconds=2000))
-        a = time.perf_counter()
-        f.accept(store)
-        out = f.generateEvents()
-        times.append(time.perf_counter() - a)
-    return times, out
-
-
-def criterion_median_s(bench_id: str) -> float:
-    est = ev.ROOT / "target" / "criterion" / "baf" / bench_id / "new" / "estimates.json"
-    return json.loads(est.read_text())["median"]["point_estimate"] * 1e-9
+    return dv.noise.BackgroundActivityNoiseFilter(sensor, datetime.timedelta(microseconds=2000))
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dv-runs", type=int, default=9)
     args = ap.parse_args()
-    try:
-        import dv_processing  # noqa: F401
-    except ImportError:
-        sys.exit("dv-processing is not installed: pip install dv-processing")
+    ev.require_dv()
     ev.build_release()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        streams = {"real_shapes_5m": (real_5m(), (240, 180)), "synthetic_346x260": (synthetic(tmp), (346, 260))}
+        streams = ev.bench_streams(tmp)
         stores = {}
         for name, (events, sensor) in streams.items():
             print(f"{name}: {len(events)} events; building the dv store ...", flush=True)
             stores[name] = ev.to_dv_store(events)
+
+        def time_dv(name, sensor):
+            return ev.time_dv_filter(lambda: dv_baf(sensor), stores[name], args.dv_runs, clock=time.perf_counter)
+
         dv_times = {name: [] for name in streams}
         for name, (events, sensor) in streams.items():
-            t, out = time_dv(stores[name], sensor, args.dv_runs)
+            t, out = time_dv(name, sensor)
             dv_times[name] += t
             # Same events out: evstream's CLI on the same stream.
             inp, outp = tmp / "in.txt", tmp / "out.txt"
             ev.write_ecd(inp, events)
             ev.run_evstream(inp, sensor, "baf", outp)
             ours, theirs = ev.read_ecd(outp), ev.from_dv_store(out)
-            same = len(ours) == len(theirs) and bool(np.all(ours == theirs))
+            same = ev.same_events(ours, theirs)
             print(f"{name}: evstream keeps {len(ours)}, dv keeps {len(theirs)}: {'identical' if same else 'DIFFERENT'}")
         print("running cargo bench --bench baf ...", flush=True)
         subprocess.run(["cargo", "bench", "--quiet", "--bench", "baf"], cwd=ev.ROOT, check=True,
                        stdout=subprocess.DEVNULL)
         for name, (events, sensor) in streams.items():
-            t, _ = time_dv(stores[name], sensor, args.dv_runs)
-            dv_times[name] += t
+            dv_times[name] += time_dv(name, sensor)[0]
         results = {}
         print(f"\n{'stream':<20} {'events':>9} {'dv-processing':>15} {'evstream':>12} {'ratio':>7}")
         for name, (events, _) in streams.items():
             dv_s = statistics.median(dv_times[name])
-            rs_s = criterion_median_s(name)
+            rs_s = ev.criterion_median_s("baf", name)
             n = len(events)
             results[name] = {"events": n, "dv_mev_s": n / dv_s / 1e6, "evstream_mev_s": n / rs_s / 1e6,
                              "ratio": dv_s / rs_s, "dv_runs": len(dv_times[name])}

@@ -35,14 +35,10 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import evstream_py as ev  # noqa: E402
-from bench_baf_vs_dv import real_5m, synthetic  # noqa: E402
 
 DV_FILTERS = {
     # dv filter -> (constructor, evstream stage with the same semantics)
@@ -61,33 +57,18 @@ def time_dv(name: str, store, sensor, runs: int) -> tuple[list[float], object]:
     import dv_processing as dv
 
     make = DV_FILTERS[name][0]
-    times, out = [], None
-    for _ in range(runs):
-        f = make(dv, sensor)
-        a = time.thread_time()
-        f.accept(store)
-        out = f.generateEvents()
-        times.append(time.thread_time() - a)
-    return times, out
-
-
-def criterion_median_s(stage: str, stream: str) -> float:
-    est = ev.ROOT / "target" / "criterion" / "denoise" / stage / stream / "new" / "estimates.json"
-    return json.loads(est.read_text())["median"]["point_estimate"] * 1e-9
+    return ev.time_dv_filter(lambda: make(dv, sensor), store, runs)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dv-runs", type=int, default=9)
     args = ap.parse_args()
-    try:
-        import dv_processing  # noqa: F401
-    except ImportError:
-        sys.exit("dv-processing is not installed: pip install dv-processing")
+    ev.require_dv()
     ev.build_release()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        streams = {"real_shapes_5m": (real_5m(), (240, 180)), "synthetic_346x260": (synthetic(tmp), (346, 260))}
+        streams = ev.bench_streams(tmp)
         stores = {}
         for name, (events, sensor) in streams.items():
             print(f"{name}: {len(events)} events; building the dv store ...", flush=True)
@@ -102,7 +83,7 @@ def main() -> int:
                 outp = tmp / "out.txt"
                 ev.run_evstream(inp, sensor, stage, outp)
                 ours, theirs = ev.read_ecd(outp), ev.from_dv_store(out)
-                same = len(ours) == len(theirs) and bool(np.all(ours == theirs))
+                same = ev.same_events(ours, theirs)
                 print(f"{stream}: evstream {stage} keeps {len(ours)}, dv {filt} keeps {len(theirs)}: "
                       f"{'identical' if same else 'DIFFERENT'}", flush=True)
         print("running cargo bench --bench denoise ...", flush=True)
@@ -118,7 +99,7 @@ def main() -> int:
             mev = lambda s: n / s / 1e6  # noqa: E731
             dv_baf = statistics.median(dv_times[(stream, "BackgroundActivityNoiseFilter")])
             dv_kn = statistics.median(dv_times[(stream, "KNoiseFilter")])
-            ours = {stage: criterion_median_s(stage, stream)
+            ours = {stage: ev.criterion_median_s("denoise", stage, stream)
                     for stage in ["baf", "stcf", "knoise", "refractory", "hot_pixel", "femf8n", "femf8n_t37"]}
             r = {"events": n, "dv_runs": args.dv_runs * 2,
                  "dv_baf_mev_s": mev(dv_baf), "dv_knoise_mev_s": mev(dv_kn),

@@ -44,11 +44,9 @@ above come from `evstream run --pipeline fa_harris|arc_star --output` (the CLI p
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
