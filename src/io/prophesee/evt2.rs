@@ -17,9 +17,10 @@
 
 use std::io::{self, Write};
 
-use super::header::{EvtVersion, HeaderScanner, PropheseeHeader};
+use super::header::{EvtVersion, PropheseeHeader};
+use super::words::{WordDecoder, WordFramer};
 use crate::event::{Event, SensorSize, Timestamp};
-use crate::io::{DecodeError, DecodeErrorKind, Decoder, Packet, Trigger, TriggerSource};
+use crate::io::{DecodeError, Decoder, Packet, Trigger, TriggerSource};
 
 const CD_OFF: u32 = 0x0;
 const CD_ON: u32 = 0x1;
@@ -46,16 +47,18 @@ pub struct WordCounts {
 /// Incremental EVT 2.0 decoder (header optional). See the [module docs](self).
 #[derive(Debug)]
 pub struct Evt2Decoder {
-    header: HeaderScanner,
-    partial: [u8; 4],
-    partial_len: usize,
-    fed: u64,
+    words: WordFramer<4>,
+    state: Evt2State,
+}
+
+/// What EVT 2.0 words decode against.
+#[derive(Debug, Default)]
+struct Evt2State {
     /// The current time base, `loops · 2³⁴ + time_high · 64`.
     base: i64,
     time_high: u32,
     have_time_high: bool,
     counts: WordCounts,
-    failed: Option<DecodeError>,
 }
 
 impl Default for Evt2Decoder {
@@ -68,40 +71,32 @@ impl Evt2Decoder {
     /// A decoder at the start of a stream.
     pub fn new() -> Self {
         Evt2Decoder {
-            header: HeaderScanner::new(),
-            partial: [0; 4],
-            partial_len: 0,
-            fed: 0,
-            base: 0,
-            time_high: 0,
-            have_time_high: false,
-            counts: WordCounts::default(),
-            failed: None,
+            words: WordFramer::new(EvtVersion::Evt2),
+            state: Evt2State::default(),
         }
     }
 
     /// The header (complete once [`Decoder::header_done`]).
     pub fn header(&self) -> &PropheseeHeader {
-        self.header.header()
+        self.words.header()
     }
 
     /// Words that produced no item.
     pub fn counts(&self) -> WordCounts {
-        self.counts
+        self.state.counts
     }
+}
 
-    fn check_header(&self) -> Result<(), DecodeError> {
-        match self.header.header().evt_version() {
-            None | Some(EvtVersion::Evt2) => Ok(()),
-            Some(_) => Err(DecodeError::new(
-                0,
-                DecodeErrorKind::Unsupported("the header declares another EVT version"),
-            )),
-        }
-    }
-
+impl WordDecoder<4> for Evt2State {
     #[inline(always)]
-    fn word(&mut self, w: u32, out: &mut Packet) {
+    fn word(&mut self, bytes: [u8; 4], out: &mut Packet) {
+        self.decode(u32::from_le_bytes(bytes), out);
+    }
+}
+
+impl Evt2State {
+    #[inline(always)]
+    fn decode(&mut self, w: u32, out: &mut Packet) {
         match w >> 28 {
             CD_OFF | CD_ON => {
                 if self.have_time_high {
@@ -147,76 +142,23 @@ impl Evt2Decoder {
 
 impl Decoder for Evt2Decoder {
     fn feed(&mut self, chunk: &[u8], out: &mut Packet) -> Result<(), DecodeError> {
-        if let Some(e) = self.failed {
-            return Err(e);
-        }
-        let mut rest = chunk;
-        if !self.header.done() {
-            let n = self
-                .header
-                .scan(rest)
-                .inspect_err(|&e| self.failed = Some(e))?;
-            self.fed += n as u64;
-            rest = &rest[n..];
-            if !self.header.done() {
-                return Ok(());
-            }
-            self.check_header()
-                .inspect_err(|&e| self.failed = Some(e))?;
-        }
-        self.fed += rest.len() as u64;
-        if self.partial_len > 0 {
-            let take = (4 - self.partial_len).min(rest.len());
-            self.partial[self.partial_len..self.partial_len + take].copy_from_slice(&rest[..take]);
-            self.partial_len += take;
-            rest = &rest[take..];
-            if self.partial_len < 4 {
-                return Ok(());
-            }
-            self.partial_len = 0;
-            self.word(u32::from_le_bytes(self.partial), out);
-        }
-        out.events.reserve(rest.len() / 4);
-        let mut words = rest.chunks_exact(4);
-        for w in &mut words {
-            self.word(u32::from_le_bytes(w.try_into().expect("4 bytes")), out);
-        }
-        let tail = words.remainder();
-        self.partial[..tail.len()].copy_from_slice(tail);
-        self.partial_len = tail.len();
-        Ok(())
+        self.words.feed(chunk, out, &mut self.state)
     }
 
     fn finish(&mut self, _out: &mut Packet) -> Result<(), DecodeError> {
-        if let Some(e) = self.failed {
-            return Err(e);
-        }
-        if !self.header.done() {
-            self.header.finish();
-            self.check_header()
-                .inspect_err(|&e| self.failed = Some(e))?;
-        }
-        if self.partial_len > 0 {
-            let e = DecodeError::new(
-                self.fed - self.partial_len as u64,
-                DecodeErrorKind::Truncated,
-            );
-            self.failed = Some(e);
-            return Err(e);
-        }
-        Ok(())
+        self.words.finish()
     }
 
     fn header_done(&self) -> bool {
-        self.header.done()
+        self.words.header_done()
     }
 
     fn sensor(&self) -> Option<SensorSize> {
-        self.header.header().sensor()
+        self.words.header().sensor()
     }
 
     fn bytes_fed(&self) -> u64 {
-        self.fed
+        self.words.bytes_fed()
     }
 }
 
@@ -305,7 +247,7 @@ impl<W: Write> Evt2Writer<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::io::decode_split;
+    use crate::io::{DecodeErrorKind, decode_split};
     use proptest::prelude::*;
 
     fn cd(on: bool, lsb: u32, x: u32, y: u32) -> u32 {

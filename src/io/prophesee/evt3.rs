@@ -32,9 +32,10 @@
 use std::io::{self, Write};
 
 use super::evt2::WordCounts;
-use super::header::{EvtVersion, HeaderScanner, PropheseeHeader};
+use super::header::{EvtVersion, PropheseeHeader};
+use super::words::{WordDecoder, WordFramer};
 use crate::event::{Event, SensorSize, Timestamp};
-use crate::io::{DecodeError, DecodeErrorKind, Decoder, Packet, Trigger, TriggerSource};
+use crate::io::{DecodeError, Decoder, Packet, Trigger, TriggerSource};
 
 const ADDR_Y: u16 = 0x0;
 const ADDR_X: u16 = 0x2;
@@ -51,9 +52,13 @@ const CONTINUED_12: u16 = 0xF;
 /// Incremental EVT 3.0 decoder (header optional). See the [module docs](self).
 #[derive(Debug)]
 pub struct Evt3Decoder {
-    header: HeaderScanner,
-    partial: Option<u8>,
-    fed: u64,
+    words: WordFramer<2>,
+    state: Evt3State,
+}
+
+/// What EVT 3.0 words decode against.
+#[derive(Debug, Default)]
+struct Evt3State {
     y: u16,
     base_x: u16,
     polarity: bool,
@@ -65,7 +70,6 @@ pub struct Evt3Decoder {
     /// The current time, kept up to date by TIME_HIGH and TIME_LOW.
     t: i64,
     counts: WordCounts,
-    failed: Option<DecodeError>,
 }
 
 impl Default for Evt3Decoder {
@@ -78,42 +82,30 @@ impl Evt3Decoder {
     /// A decoder at the start of a stream.
     pub fn new() -> Self {
         Evt3Decoder {
-            header: HeaderScanner::new(),
-            partial: None,
-            fed: 0,
-            y: 0,
-            base_x: 0,
-            polarity: false,
-            time_high: 0,
-            time_low: 0,
-            have_time_high: false,
-            loops: 0,
-            t: 0,
-            counts: WordCounts::default(),
-            failed: None,
+            words: WordFramer::new(EvtVersion::Evt3),
+            state: Evt3State::default(),
         }
     }
 
     /// The header (complete once [`Decoder::header_done`]).
     pub fn header(&self) -> &PropheseeHeader {
-        self.header.header()
+        self.words.header()
     }
 
     /// Words that produced no item.
     pub fn counts(&self) -> WordCounts {
-        self.counts
+        self.state.counts
     }
+}
 
-    fn check_header(&self) -> Result<(), DecodeError> {
-        match self.header.header().evt_version() {
-            None | Some(EvtVersion::Evt3) => Ok(()),
-            Some(_) => Err(DecodeError::new(
-                0,
-                DecodeErrorKind::Unsupported("the header declares another EVT version"),
-            )),
-        }
+impl WordDecoder<2> for Evt3State {
+    #[inline(always)]
+    fn word(&mut self, bytes: [u8; 2], out: &mut Packet) {
+        self.decode(u16::from_le_bytes(bytes), out);
     }
+}
 
+impl Evt3State {
     #[inline(always)]
     fn vector(&mut self, mut valid: u32, width: u16, out: &mut Packet) {
         if self.have_time_high {
@@ -135,7 +127,7 @@ impl Evt3Decoder {
     }
 
     #[inline(always)]
-    fn word(&mut self, w: u16, out: &mut Packet) {
+    fn decode(&mut self, w: u16, out: &mut Packet) {
         let payload = w & 0x0fff;
         match w >> 12 {
             ADDR_Y => self.y = w & 0x07ff,
@@ -197,68 +189,23 @@ impl Evt3Decoder {
 
 impl Decoder for Evt3Decoder {
     fn feed(&mut self, chunk: &[u8], out: &mut Packet) -> Result<(), DecodeError> {
-        if let Some(e) = self.failed {
-            return Err(e);
-        }
-        let mut rest = chunk;
-        if !self.header.done() {
-            let n = self
-                .header
-                .scan(rest)
-                .inspect_err(|&e| self.failed = Some(e))?;
-            self.fed += n as u64;
-            rest = &rest[n..];
-            if !self.header.done() {
-                return Ok(());
-            }
-            self.check_header()
-                .inspect_err(|&e| self.failed = Some(e))?;
-        }
-        self.fed += rest.len() as u64;
-        if let Some(lo) = self.partial {
-            let Some((&hi, tail)) = rest.split_first() else {
-                return Ok(());
-            };
-            self.partial = None;
-            self.word(u16::from_le_bytes([lo, hi]), out);
-            rest = tail;
-        }
-        out.events.reserve(rest.len() / 2);
-        let mut words = rest.chunks_exact(2);
-        for w in &mut words {
-            self.word(u16::from_le_bytes([w[0], w[1]]), out);
-        }
-        self.partial = words.remainder().first().copied();
-        Ok(())
+        self.words.feed(chunk, out, &mut self.state)
     }
 
     fn finish(&mut self, _out: &mut Packet) -> Result<(), DecodeError> {
-        if let Some(e) = self.failed {
-            return Err(e);
-        }
-        if !self.header.done() {
-            self.header.finish();
-            self.check_header()
-                .inspect_err(|&e| self.failed = Some(e))?;
-        }
-        if self.partial.is_some() {
-            let e = DecodeError::new(self.fed - 1, DecodeErrorKind::Truncated);
-            self.failed = Some(e);
-            return Err(e);
-        }
-        Ok(())
+        self.words.finish()
     }
 
     fn header_done(&self) -> bool {
-        self.header.done()
+        self.words.header_done()
     }
 
     fn sensor(&self) -> Option<SensorSize> {
-        self.header.header().sensor()
+        self.words.header().sensor()
     }
 
     fn bytes_fed(&self) -> u64 {
-        self.fed
+        self.words.bytes_fed()
     }
 }
 

@@ -5,6 +5,7 @@ pub mod dat;
 pub mod evt2;
 pub mod evt3;
 pub mod header;
+mod words;
 
 pub use dat::DatDecoder;
 pub use evt2::{Evt2Decoder, Evt2Writer, WordCounts};
