@@ -284,12 +284,16 @@ fn events_packet(events: &[Event]) -> Vec<u8> {
     b.finish(t)
 }
 
-/// An `IMUS` packet: table `IMUPacket { elements: [IMU] }`, each `IMU` a table of `timestamp`
-/// (i64), `temperature`, accelerometer x/y/z (g), gyroscope x/y/z (°/s), magnetometer x/y/z
-/// (f32). Temperature and magnetometer, which [`ImuSample`] does not carry, are written as 0.
-fn imu_packet(samples: &[ImuSample]) -> Vec<u8> {
-    let n = samples.len();
-    let mut b = Builder::new(b"IMUS", n * 64 + 64);
+/// A packet whose root table holds one vector of `n` tables — `{ elements: [T] }`, the shape of
+/// `IMUPacket` and `FileDataTable`: each element table is 8-aligned, shares the vtable
+/// `element_vtable`, and has its fields written by `write(b, i)` after its 4-byte vtable offset.
+fn vector_of_tables(
+    tag: &[u8; 4],
+    n: usize,
+    element_vtable: &[u16],
+    mut write: impl FnMut(&mut Builder, usize),
+) -> Vec<u8> {
+    let mut b = Builder::new(tag, n * 64 + 64);
     let vt = b.u16s(&[6, 8, 4]);
     b.align(4);
     let t = b.table_start(vt);
@@ -300,17 +304,28 @@ fn imu_packet(samples: &[ImuSample]) -> Vec<u8> {
     b.put(&(n as u32).to_le_bytes());
     let offsets = b.pos();
     b.put(&vec![0; 4 * n]);
-    // One vtable for every sample: t at +8, then the ten floats from +16.
-    let mut entries = vec![26u16, 56, 8];
-    entries.extend((0..10).map(|i| 16 + 4 * i));
-    let ivt = b.u16s(&entries);
-    let to_deg = 180.0 / std::f64::consts::PI;
-    for (i, s) in samples.iter().enumerate() {
+    let evt = b.u16s(element_vtable);
+    for i in 0..n {
         b.align(8);
-        let at = b.table_start(ivt);
+        let at = b.table_start(evt);
         let slot = offsets + 4 * i;
         b.patch_u32(slot, (at - slot) as u32);
         b.put(&[0; 4]);
+        write(&mut b, i);
+    }
+    b.finish(t)
+}
+
+/// An `IMUS` packet: table `IMUPacket { elements: [IMU] }`, each `IMU` a table of `timestamp`
+/// (i64), `temperature`, accelerometer x/y/z (g), gyroscope x/y/z (°/s), magnetometer x/y/z
+/// (f32). Temperature and magnetometer, which [`ImuSample`] does not carry, are written as 0.
+fn imu_packet(samples: &[ImuSample]) -> Vec<u8> {
+    // One vtable for every sample: t at +8, then the ten floats from +16.
+    let mut entries = vec![26u16, 56, 8];
+    entries.extend((0..10).map(|i| 16 + 4 * i));
+    let to_deg = 180.0 / std::f64::consts::PI;
+    vector_of_tables(b"IMUS", samples.len(), &entries, |b, i| {
+        let s = &samples[i];
         b.put(&s.t.0.to_le_bytes());
         let values = [
             0.0,
@@ -327,41 +342,27 @@ fn imu_packet(samples: &[ImuSample]) -> Vec<u8> {
         for v in values {
             b.put(&(v as f32).to_le_bytes());
         }
-    }
-    b.finish(t)
+    })
 }
 
 /// The `FTAB` data table: `FileDataTable { Table: [FileDataDefinition] }`, each definition a
 /// table `{ ByteOffset: int64, PacketInfo: PacketHeader (struct of StreamID, Size: int32),
 /// NumElements, TimestampStart, TimestampEnd: int64 }`.
 fn data_table(entries: &[TableEntry]) -> Vec<u8> {
-    let n = entries.len();
-    let mut b = Builder::new(b"FTAB", n * 64 + 64);
-    let vt = b.u16s(&[6, 8, 4]);
-    b.align(4);
-    let t = b.table_start(vt);
-    let field = b.pos();
-    b.put(&[0; 4]);
-    let v = b.pos();
-    b.patch_u32(field, (v - field) as u32);
-    b.put(&(n as u32).to_le_bytes());
-    let offsets = b.pos();
-    b.put(&vec![0; 4 * n]);
-    let dvt = b.u16s(&[14, 48, 8, 16, 24, 32, 40]);
-    for (i, e) in entries.iter().enumerate() {
-        b.align(8);
-        let at = b.table_start(dvt);
-        let slot = offsets + 4 * i;
-        b.patch_u32(slot, (at - slot) as u32);
-        b.put(&[0; 4]);
-        b.put(&(e.offset as i64).to_le_bytes());
-        b.put(&e.stream.to_le_bytes());
-        b.put(&e.size.to_le_bytes());
-        b.put(&e.count.to_le_bytes());
-        b.put(&e.first.to_le_bytes());
-        b.put(&e.last.to_le_bytes());
-    }
-    b.finish(t)
+    vector_of_tables(
+        b"FTAB",
+        entries.len(),
+        &[14, 48, 8, 16, 24, 32, 40],
+        |b, i| {
+            let e = &entries[i];
+            b.put(&(e.offset as i64).to_le_bytes());
+            b.put(&e.stream.to_le_bytes());
+            b.put(&e.size.to_le_bytes());
+            b.put(&e.count.to_le_bytes());
+            b.put(&e.first.to_le_bytes());
+            b.put(&e.last.to_le_bytes());
+        },
+    )
 }
 
 #[cfg(test)]
