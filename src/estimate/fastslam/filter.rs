@@ -3,9 +3,9 @@
 
 use alloc::vec::Vec;
 
-use nalgebra::{Matrix2, Matrix3, Vector3};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
-use super::hinf::{HInfOutcome, hinf_update};
+use super::hinf::{HInfOutcome, hinf_update_rinv};
 use super::landmark::{Landmark, ekf_update};
 use super::linalg::{LogGaussSum, chol2, inv2_spd, psd_factor3, sym3};
 use super::map::LandmarkMap;
@@ -75,6 +75,8 @@ pub struct FastSlam {
     theta: f64,
     weighting: Matrix2<f64>,
     margin: f64,
+    /// `R⁻¹`, for the H∞ update.
+    obs_info: Matrix2<f64>,
     particles: Vec<Particle>,
     rng: SeededRng,
     stats: FastSlamStats,
@@ -90,6 +92,37 @@ struct Scratch {
     spare: Vec<Particle>,
     poses: Vec<Vector3<f64>>,
     pso: PsoScratch,
+    /// PSO/GA sampling: the observation predictions of particle `i`'s last Eq. (10)
+    /// evaluation, `observations.len()` per particle, made at `predicted_at[i]`.
+    predictions: Vec<Option<CachedPrediction>>,
+    predicted_at: Vec<Vector3<f64>>,
+}
+
+/// An observation predicted from a pose for a landmark at `mean` (the parts the landmark
+/// update needs), kept so that the map update after PSO/GA sampling need not predict again
+/// when the particle's pose and the landmark are still the ones it was predicted for.
+#[derive(Clone, Copy, Debug)]
+struct CachedPrediction {
+    mean: Vector2<f64>,
+    z: Vector2<f64>,
+    g_m: Matrix2<f64>,
+}
+
+/// The H∞ update's constants: `θ`, `S̄`, `ρ` and `R⁻¹`.
+#[derive(Clone, Copy, Debug)]
+struct HInfConsts {
+    theta: f64,
+    weighting: Matrix2<f64>,
+    margin: f64,
+    obs_info: Matrix2<f64>,
+}
+
+/// Whether two vectors hold the same bits (so that a function of them gives the same result).
+#[inline]
+fn same_bits<const D: usize>(a: &nalgebra::SVector<f64, D>, b: &nalgebra::SVector<f64, D>) -> bool {
+    a.iter()
+        .zip(b.iter())
+        .all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 impl FastSlam {
@@ -107,6 +140,8 @@ impl FastSlam {
             LandmarkUpdate::HInf(h) => (h.theta(), h.weighting, h.margin),
             LandmarkUpdate::Ekf => (0.0, Matrix2::zeros(), 0.0),
         };
+        let obs_info = inv2_spd(&params.obs_cov)
+            .ok_or_else(|| ParamError::new("fastslam", "obs_cov", "", "positive definite"))?;
         let particle = Particle {
             pose: Vector3::new(
                 initial_pose[0],
@@ -124,6 +159,7 @@ impl FastSlam {
             theta,
             weighting,
             margin,
+            obs_info,
             rng: SeededRng::new(seed),
             stats: FastSlamStats::default(),
             scratch: Scratch::default(),
@@ -219,6 +255,7 @@ impl FastSlam {
                             &r,
                             hinf,
                             Some(&mut lw),
+                            None,
                             &mut self.stats,
                         );
                     }
@@ -238,64 +275,109 @@ impl FastSlam {
             .iter()
             .any(|o| self.particles.iter().any(|p| p.map.get(o.id).is_some()));
         let pso = self.params.pso.filter(|_| any_known);
-        // Draw every pose from its proposal, with FastSLAM 2.0's weight — unless PSO/GA
-        // sampling follows, which weights by Eq. (10) instead.
+        let Some(pso) = pso else {
+            // Draw every pose from its proposal, weight it with FastSLAM 2.0's weight, and
+            // update its map (one particle at a time, so its map stays in cache).
+            for p in &mut self.particles {
+                let (pose, lw) =
+                    sample_proposal(p, observations, &r, true, &mut self.rng, &mut self.stats);
+                p.pose = pose;
+                p.pose_cov = Matrix3::zeros();
+                p.log_weight += lw;
+                for obs in observations {
+                    map_observation(
+                        &mut p.map,
+                        &p.pose,
+                        obs,
+                        &r,
+                        hinf,
+                        None,
+                        None,
+                        &mut self.stats,
+                    );
+                }
+            }
+            return;
+        };
+        // PSO/GA sampling follows the draws, and weights by Eq. (10) instead.
         for p in &mut self.particles {
-            let (pose, lw) = sample_proposal(p, observations, &r, &mut self.rng, &mut self.stats);
+            let (pose, _) =
+                sample_proposal(p, observations, &r, false, &mut self.rng, &mut self.stats);
             p.pose = pose;
             p.pose_cov = Matrix3::zeros();
-            if pso.is_none() {
-                p.log_weight += lw;
-            }
         }
-        if let Some(pso) = pso {
-            let s = &mut self.scratch;
-            s.poses.clear();
-            s.poses.extend(self.particles.iter().map(|p| p.pose));
-            s.log_w.clear();
-            s.log_w.resize(self.particles.len(), 0.0);
-            s.prior_log_w.clear();
-            s.prior_log_w
-                .extend(self.particles.iter().map(|p| p.log_weight));
-            let particles = &self.particles;
-            let mut degenerate = 0;
-            let outcome = pso_ga_sampling(
-                &mut s.poses,
-                &mut s.log_w,
-                &s.prior_log_w,
-                |i, pose| {
-                    let (l, bad) =
-                        observations_log_likelihood(pose, &particles[i].map, observations, &r);
-                    degenerate += bad;
-                    l
-                },
-                &pso,
-                &mut self.rng,
-                &mut s.pso,
-            );
-            self.stats.degenerate += degenerate;
-            self.stats.pso_iterations += u64::from(outcome.iterations);
-            self.stats.pso_replacements += u64::from(outcome.replacements);
-            for (p, (pose, lw)) in self.particles.iter_mut().zip(s.poses.iter().zip(&s.log_w)) {
-                p.pose = *pose;
-                p.log_weight = *lw;
-            }
-        }
-        for p in &mut self.particles {
-            for obs in observations {
-                // FastSLAM 2.0 weighted the particle already (proposal or Eq. 10).
-                map_observation(&mut p.map, &p.pose, obs, &r, hinf, None, &mut self.stats);
+        let n = self.particles.len();
+        let k = observations.len();
+        let s = &mut self.scratch;
+        s.poses.clear();
+        s.poses.extend(self.particles.iter().map(|p| p.pose));
+        s.log_w.clear();
+        s.log_w.resize(n, 0.0);
+        s.prior_log_w.clear();
+        s.prior_log_w
+            .extend(self.particles.iter().map(|p| p.log_weight));
+        s.predictions.clear();
+        s.predictions.resize(n * k, None);
+        s.predicted_at.clear();
+        s.predicted_at.resize(n, Vector3::repeat(f64::NAN));
+        let particles = &self.particles;
+        let predictions = &mut s.predictions;
+        let predicted_at = &mut s.predicted_at;
+        let mut degenerate = 0;
+        let outcome = pso_ga_sampling(
+            &mut s.poses,
+            &mut s.log_w,
+            &s.prior_log_w,
+            |i, pose| {
+                let (l, bad) = observations_log_likelihood(
+                    pose,
+                    &particles[i].map,
+                    observations,
+                    &r,
+                    &mut predictions[i * k..(i + 1) * k],
+                );
+                predicted_at[i] = *pose;
+                degenerate += bad;
+                l
+            },
+            &pso,
+            &mut self.rng,
+            &mut s.pso,
+        );
+        self.stats.degenerate += degenerate;
+        self.stats.pso_iterations += u64::from(outcome.iterations);
+        self.stats.pso_replacements += u64::from(outcome.replacements);
+        for (i, (p, (pose, lw))) in self
+            .particles
+            .iter_mut()
+            .zip(s.poses.iter().zip(&s.log_w))
+            .enumerate()
+        {
+            p.pose = *pose;
+            p.log_weight = *lw;
+            // The predictions still hold if the pose is the one they were made at (a GA new
+            // particle's is not).
+            let cached = same_bits(&s.predicted_at[i], pose);
+            for (j, obs) in observations.iter().enumerate() {
+                let c = if cached {
+                    s.predictions[i * k + j].as_ref()
+                } else {
+                    None
+                };
+                // FastSLAM 2.0 weighted the particle already (Eq. 10).
+                map_observation(&mut p.map, &p.pose, obs, &r, hinf, None, c, &mut self.stats);
             }
         }
     }
 
-    /// The H∞ update's `(θ, S̄, ρ)`, `None` for the EKF.
-    fn hinf(&self) -> Option<(f64, Matrix2<f64>, f64)> {
-        matches!(self.params.landmark_update, LandmarkUpdate::HInf(_)).then_some((
-            self.theta,
-            self.weighting,
-            self.margin,
-        ))
+    /// The H∞ update's constants, `None` for the EKF.
+    fn hinf(&self) -> Option<HInfConsts> {
+        matches!(self.params.landmark_update, LandmarkUpdate::HInf(_)).then_some(HInfConsts {
+            theta: self.theta,
+            weighting: self.weighting,
+            margin: self.margin,
+            obs_info: self.obs_info,
+        })
     }
 
     /// Shifts the log-weights so that the largest is 0 (they never overflow over long runs).
@@ -415,20 +497,28 @@ impl FastSlam {
 
 /// `ln p(z | s, m)`: the likelihood of the observations of mapped landmarks at pose `s` given
 /// the map, `Σ_j ln N(z_j; g(s, μ_j), G_θ Σ_j G_θᵀ + R)` (paper 003's Eq. 10), and the number of
-/// observations skipped as degenerate.
+/// observations skipped as degenerate. `predictions[j]` receives observation `j`'s prediction
+/// (`None` where there is none).
 fn observations_log_likelihood(
     pose: &Vector3<f64>,
     map: &LandmarkMap,
     observations: &[Observation],
     r: &Matrix2<f64>,
+    predictions: &mut [Option<CachedPrediction>],
 ) -> (f64, u64) {
     let mut sum = LogGaussSum::new();
     let mut degenerate = 0;
-    for obs in observations {
+    for (obs, cache) in observations.iter().zip(predictions.iter_mut()) {
+        *cache = None;
         let Some(lm) = map.get(obs.id) else {
             continue;
         };
         let ok = predict_observation(pose, &lm.mean).is_some_and(|pred| {
+            *cache = Some(CachedPrediction {
+                mean: lm.mean,
+                z: pred.z,
+                g_m: pred.g_m,
+            });
             let q = pred.g_m * lm.cov * pred.g_m.transpose() + r;
             sum.add(&innovation(&obs.z(), &pred.z), &q)
         });
@@ -447,12 +537,13 @@ fn observations_log_likelihood(
 /// pose marginalised), and the Kalman update `K = Σ G_sᵀ L⁻¹`, `μ ← μ + K (z − ẑ)`,
 /// `Σ ← Σ − K L Kᵀ` (the pose covariance `(Σ⁻¹ + G_sᵀ Q⁻¹ G_s)⁻¹` of Montemerlo's
 /// information form, without inverting `Σ`, which is singular after one unicycle step). Returns the pose drawn from `N(μ, Σ)` and the
-/// log-weight factor. With no mapped landmark observed, the draw is from the motion
-/// prediction and the factor is 0.
+/// log-weight factor (0 unless `weigh`: PSO/GA sampling weights by Eq. 10 instead). With no
+/// mapped landmark observed, the draw is from the motion prediction and the factor is 0.
 fn sample_proposal(
     p: &Particle,
     observations: &[Observation],
     r: &Matrix2<f64>,
+    weigh: bool,
     rng: &mut SeededRng,
     stats: &mut FastSlamStats,
 ) -> (Vector3<f64>, f64) {
@@ -484,7 +575,9 @@ fn sample_proposal(
             stats.degenerate += 1;
             continue;
         }
-        lw.add(&v, &l);
+        if weigh {
+            lw.add(&v, &l);
+        }
         mu = mu_next;
         sigma = sigma_next;
     }
@@ -495,43 +588,54 @@ fn sample_proposal(
     (pose, lw.total())
 }
 
-/// Updates the observed landmark in `map` from `pose` (EKF, or H∞ with `hinf = (θ, S̄, ρ)`),
+/// Updates the observed landmark in `map` from `pose` (EKF, or H∞ with `hinf`'s constants),
 /// or creates it on its first observation. With `weight`, adds the observation's
 /// log-likelihood before the update, `ln N(z; g(s, μ), G_θ Σ G_θᵀ + R)` — FastSLAM 1.0's weight
-/// factor (nothing for a new or degenerate landmark).
+/// factor (nothing for a new or degenerate landmark). `cached` is the observation predicted
+/// from `pose`, if known; it is used only for a landmark at the mean it was predicted for.
+#[allow(clippy::too_many_arguments)]
 fn map_observation(
     map: &mut LandmarkMap,
     pose: &Vector3<f64>,
     obs: &Observation,
     r: &Matrix2<f64>,
-    hinf: Option<(f64, Matrix2<f64>, f64)>,
+    hinf: Option<HInfConsts>,
     weight: Option<&mut LogGaussSum>,
+    cached: Option<&CachedPrediction>,
     stats: &mut FastSlamStats,
 ) {
     match map.get_mut(obs.id) {
         Some(lm) => {
-            let Some(pred) = predict_observation(pose, &lm.mean) else {
-                stats.degenerate += 1;
-                return;
+            let (z, g_m) = match cached {
+                Some(c) if same_bits(&c.mean, &lm.mean) => (c.z, c.g_m),
+                _ => match predict_observation(pose, &lm.mean) {
+                    Some(pred) => (pred.z, pred.g_m),
+                    None => {
+                        stats.degenerate += 1;
+                        return;
+                    }
+                },
             };
-            let v = innovation(&obs.z(), &pred.z);
+            let v = innovation(&obs.z(), &z);
             if let Some(w) = weight {
-                let q = pred.g_m * lm.cov * pred.g_m.transpose() + r;
+                let q = g_m * lm.cov * g_m.transpose() + r;
                 if !w.add(&v, &q) {
                     stats.degenerate += 1;
                     return;
                 }
             }
-            let updated = if let Some((theta, weighting, margin)) = hinf {
-                hinf_update(lm, &pred.g_m, &v, r, theta, &weighting, margin).map(|(l, outcome)| {
-                    stats.hinf_updates += 1;
-                    if outcome == HInfOutcome::Fallback {
-                        stats.hinf_fallbacks += 1;
-                    }
-                    l
-                })
+            let updated = if let Some(h) = hinf {
+                hinf_update_rinv(lm, &g_m, &v, &h.obs_info, h.theta, &h.weighting, h.margin).map(
+                    |(l, outcome)| {
+                        stats.hinf_updates += 1;
+                        if outcome == HInfOutcome::Fallback {
+                            stats.hinf_fallbacks += 1;
+                        }
+                        l
+                    },
+                )
             } else {
-                ekf_update(lm, &pred.g_m, &v, r)
+                ekf_update(lm, &g_m, &v, r)
             };
             match updated {
                 Some(l) => *lm = l,
@@ -592,7 +696,7 @@ mod tests {
         let v = innovation(&obs.z(), &pred.z);
         let mut rng = SeededRng::new(1);
         let mut stats = FastSlamStats::default();
-        let (_, lw) = sample_proposal(&p, &[obs], &r, &mut rng, &mut stats);
+        let (_, lw) = sample_proposal(&p, &[obs], &r, true, &mut rng, &mut stats);
         assert!((lw - ln_normal(&v, &l)).abs() < 1e-10, "{lw}");
         // Monte-Carlo: ∫ N(z; g(s, μ), Q) N(s; ŝ, Σ) ds, with the nonlinear g.
         let a = psd_factor3(&p.pose_cov);
@@ -624,7 +728,7 @@ mod tests {
         let mut stats = FastSlamStats::default();
         let n = 100_000;
         let draws: Vec<Vector3<f64>> = (0..n)
-            .map(|_| sample_proposal(&p, &[obs], &r, &mut rng, &mut stats).0)
+            .map(|_| sample_proposal(&p, &[obs], &r, true, &mut rng, &mut stats).0)
             .collect();
         let mean = draws.iter().sum::<Vector3<f64>>() / n as f64;
         let cov = draws
@@ -660,7 +764,7 @@ mod tests {
         let n = 50_000;
         let mut m = Vector3::zeros();
         for _ in 0..n {
-            let (s, lw) = sample_proposal(&p, &[obs], &r, &mut rng, &mut stats);
+            let (s, lw) = sample_proposal(&p, &[obs], &r, true, &mut rng, &mut stats);
             assert_eq!(lw, 0.0);
             m += s;
         }

@@ -60,7 +60,7 @@
 use nalgebra::{Matrix2, Vector2};
 
 use super::landmark::Landmark;
-use super::linalg::{chol2, inv2_spd, sym2};
+use super::linalg::{inv2_spd, is_pd2, sym2};
 
 /// Parameters of the H∞ landmark filter.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -117,14 +117,27 @@ pub fn hinf_update(
     s_bar: &Matrix2<f64>,
     margin: f64,
 ) -> Option<(Landmark, HInfOutcome)> {
+    hinf_update_rinv(lm, h, innovation, &inv2_spd(obs_cov)?, theta, s_bar, margin)
+}
+
+/// [`hinf_update`] with `R⁻¹` given (the filter inverts `R` once, not per update).
+#[inline]
+pub(crate) fn hinf_update_rinv(
+    lm: &Landmark,
+    h: &Matrix2<f64>,
+    innovation: &Vector2<f64>,
+    r_inv: &Matrix2<f64>,
+    theta: f64,
+    s_bar: &Matrix2<f64>,
+    margin: f64,
+) -> Option<(Landmark, HInfOutcome)> {
     let p_inv = inv2_spd(&lm.cov)?;
-    let r_inv = inv2_spd(obs_cov)?;
     let ht_rinv = h.transpose() * r_inv;
     let info = sym2(&(p_inv + ht_rinv * h));
     let robust = sym2(&(info - s_bar * theta));
     let (j, outcome) = if theta <= 0.0 {
         (info, HInfOutcome::Robust)
-    } else if chol2(&(robust - info * margin)).is_some() {
+    } else if is_pd2(&(robust - info * margin)) {
         (robust, HInfOutcome::Robust)
     } else {
         (info, HInfOutcome::Fallback)

@@ -4,7 +4,7 @@
 
 use nalgebra::{Matrix2, Vector2, Vector3};
 
-use super::linalg::{chol2, inv2_spd, sym2};
+use super::linalg::{inv2_spd, is_pd2, sym2};
 use super::model::{Observation, landmark_from_observation, predict_observation};
 
 /// A landmark estimate: mean position (m) and its 2×2 covariance (m²).
@@ -47,7 +47,9 @@ pub fn ekf_update(
     let s = h * pht + obs_cov;
     let k = pht * inv2_spd(&s)?;
     let cov = sym2(&(lm.cov - k * pht.transpose()));
-    chol2(&cov)?;
+    if !is_pd2(&cov) {
+        return None;
+    }
     Some(Landmark {
         mean: lm.mean + k * innovation,
         cov,

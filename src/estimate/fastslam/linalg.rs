@@ -40,10 +40,34 @@ pub(crate) fn chol2(m: &Matrix2<f64>) -> Option<Matrix2<f64>> {
     Some(Matrix2::new(l00, 0.0, l10, libm::sqrt(d)))
 }
 
-/// Inverse of a symmetric positive-definite 2×2 matrix (checked by Cholesky).
+/// Whether [`chol2`] accepts `m`, tested without its square roots: the same two pivot
+/// conditions, `m₀₀ > τ` and `m₁₁ − m₁₀²/m₀₀ > τ` (`τ` as in [`chol2`]), the second multiplied
+/// by `m₀₀ > 0` as `m₀₀m₁₁ − m₁₀² > τ·m₀₀`. The two can disagree only where the second pivot is
+/// within round-off of `τ` (a matrix singular to about 14 digits either way); where the
+/// products overflow, [`chol2`] itself decides.
+#[inline]
+pub(crate) fn is_pd2(m: &Matrix2<f64>) -> bool {
+    let a = m[(0, 0)];
+    let scale = a.abs().max(m[(1, 1)].abs());
+    let tiny = 1e-14 * scale;
+    if a.is_nan() || a <= tiny {
+        return false;
+    }
+    let schur = a * m[(1, 1)] - m[(1, 0)] * m[(1, 0)];
+    let bound = tiny * a;
+    if schur.is_finite() && bound.is_finite() {
+        schur > bound
+    } else {
+        chol2(m).is_some()
+    }
+}
+
+/// Inverse of a symmetric positive-definite 2×2 matrix (checked as by Cholesky, [`is_pd2`]).
 #[inline]
 pub(crate) fn inv2_spd(m: &Matrix2<f64>) -> Option<Matrix2<f64>> {
-    chol2(m)?;
+    if !is_pd2(m) {
+        return None;
+    }
     let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
     let o = -0.5 * (m[(0, 1)] + m[(1, 0)]) / det;
     Some(Matrix2::new(m[(1, 1)] / det, o, o, m[(0, 0)] / det))
@@ -170,6 +194,39 @@ mod tests {
         assert!(chol2(&Matrix2::new(1.0, 2.0, 2.0, 1.0)).is_none());
         assert!(chol2(&Matrix2::new(0.0, 0.0, 0.0, 1.0)).is_none());
         assert!(chol2(&Matrix2::new(f64::NAN, 0.0, 0.0, 1.0)).is_none());
+    }
+
+    #[test]
+    fn definiteness_test_agrees_with_cholesky() {
+        let mut rng = crate::rng::SeededRng::new(11);
+        let mut both = [0usize; 2];
+        for k in 0..200_000 {
+            // Entries over many magnitudes, about half of the matrices indefinite, some
+            // singular, some with non-finite entries.
+            let scale = libm::pow(10.0, (k % 41) as f64 - 20.0);
+            let a = (rng.unit() * 2.0 - 0.2) * scale;
+            let c = (rng.unit() * 2.0 - 0.2) * scale;
+            let b = match k % 97 {
+                0 => libm::sqrt(a.abs() * c.abs()),
+                1 => f64::NAN,
+                2 => f64::INFINITY,
+                _ => (rng.unit() * 2.0 - 1.0) * scale,
+            };
+            let m = Matrix2::new(a, b, b, c);
+            let want = chol2(&m).is_some();
+            assert_eq!(is_pd2(&m), want, "{m}");
+            both[usize::from(want)] += 1;
+        }
+        assert!(both[0] > 50_000 && both[1] > 50_000, "{both:?}");
+        for m in [
+            Matrix2::new(1e300, 1e299, 1e299, 1e300),
+            Matrix2::new(1e300, 1e300, 1e300, 1e300),
+            Matrix2::new(f64::INFINITY, 0.0, 0.0, 1.0),
+            Matrix2::new(1.0, 0.0, 0.0, f64::INFINITY),
+            Matrix2::new(1e-300, 0.0, 0.0, 1e-300),
+        ] {
+            assert_eq!(is_pd2(&m), chol2(&m).is_some(), "{m}");
+        }
     }
 
     #[test]
