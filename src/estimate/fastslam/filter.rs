@@ -7,7 +7,7 @@ use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
 use super::hinf::{HInfOutcome, hinf_update_rinv};
 use super::landmark::{Landmark, ekf_update};
-use super::linalg::{LogGaussSum, chol2, inv2_spd, psd_factor3, sym3};
+use super::linalg::{LogGaussSum, chol2, inv2_spd, mahalanobis2, psd_factor3, sym3};
 use super::map::LandmarkMap;
 use super::model::{Observation, innovation, predict_observation, wrap_angle};
 use super::params::{FastSlamParams, LandmarkUpdate, Proposal};
@@ -96,6 +96,14 @@ struct Scratch {
     /// evaluation, `observations.len()` per particle, made at `predicted_at[i]`.
     predictions: Vec<Option<CachedPrediction>>,
     predicted_at: Vec<Vector3<f64>>,
+    /// The step's observation indices grouped by the leaf of the map that holds their
+    /// landmark (in order within a group), so that a map update copies and visits each leaf
+    /// once.
+    order: Vec<usize>,
+    /// Per observation: whether its landmark was not mapped when its leaf was updated.
+    pending: Vec<bool>,
+    /// FastSLAM 1.0: the weight terms of one particle's observations, summed in order.
+    terms: Vec<Option<(f64, f64)>>,
 }
 
 /// An observation predicted from a pose for a landmark at `mean` (the parts the landmark
@@ -106,6 +114,13 @@ struct CachedPrediction {
     mean: Vector2<f64>,
     z: Vector2<f64>,
     g_m: Matrix2<f64>,
+}
+
+/// The landmark filter: `R`, and the H∞ update's constants for H∞ landmarks (EKF: `None`).
+#[derive(Clone, Copy, Debug)]
+struct LandmarkFilter {
+    obs_cov: Matrix2<f64>,
+    hinf: Option<HInfConsts>,
 }
 
 /// The H∞ update's constants: `θ`, `S̄`, `ρ` and `R⁻¹`.
@@ -241,23 +256,36 @@ impl FastSlam {
             .iter()
             .filter(|o| self.particles[0].map.get(o.id).is_none())
             .count() as u64;
-        let r = self.params.obs_cov;
+        let k = observations.len();
+        let s = &mut self.scratch;
+        s.order.clear();
+        s.order.extend(0..k);
+        s.order
+            .sort_unstable_by_key(|&j| (LandmarkMap::leaf_key(observations[j].id), j));
+        s.pending.clear();
+        s.pending.resize(k, false);
         match self.params.proposal {
             Proposal::MotionModel => {
-                let hinf = self.hinf();
+                let lf = self.landmark_filter();
+                let s = &mut self.scratch;
+                s.terms.clear();
+                s.terms.resize(k, None);
                 for p in &mut self.particles {
+                    update_map(
+                        &mut p.map,
+                        &p.pose,
+                        observations,
+                        &s.order,
+                        &lf,
+                        None,
+                        Some(&mut s.terms),
+                        &mut s.pending,
+                        &mut self.stats,
+                    );
+                    // The weight terms in the observations' order.
                     let mut lw = LogGaussSum::new();
-                    for obs in observations {
-                        map_observation(
-                            &mut p.map,
-                            &p.pose,
-                            obs,
-                            &r,
-                            hinf,
-                            Some(&mut lw),
-                            None,
-                            &mut self.stats,
-                        );
+                    for &(m, det) in s.terms.iter().flatten() {
+                        lw.add_terms(m, det);
                     }
                     p.log_weight += lw.total();
                 }
@@ -270,7 +298,7 @@ impl FastSlam {
 
     fn update_fastslam2(&mut self, observations: &[Observation]) {
         let r = self.params.obs_cov;
-        let hinf = self.hinf();
+        let lf = self.landmark_filter();
         let any_known = observations
             .iter()
             .any(|o| self.particles.iter().any(|p| p.map.get(o.id).is_some()));
@@ -284,18 +312,18 @@ impl FastSlam {
                 p.pose = pose;
                 p.pose_cov = Matrix3::zeros();
                 p.log_weight += lw;
-                for obs in observations {
-                    map_observation(
-                        &mut p.map,
-                        &p.pose,
-                        obs,
-                        &r,
-                        hinf,
-                        None,
-                        None,
-                        &mut self.stats,
-                    );
-                }
+                let s = &mut self.scratch;
+                update_map(
+                    &mut p.map,
+                    &p.pose,
+                    observations,
+                    &s.order,
+                    &lf,
+                    None,
+                    None,
+                    &mut s.pending,
+                    &mut self.stats,
+                );
             }
             return;
         };
@@ -357,27 +385,36 @@ impl FastSlam {
             p.log_weight = *lw;
             // The predictions still hold if the pose is the one they were made at (a GA new
             // particle's is not).
-            let cached = same_bits(&s.predicted_at[i], pose);
-            for (j, obs) in observations.iter().enumerate() {
-                let c = if cached {
-                    s.predictions[i * k + j].as_ref()
-                } else {
-                    None
-                };
-                // FastSLAM 2.0 weighted the particle already (Eq. 10).
-                map_observation(&mut p.map, &p.pose, obs, &r, hinf, None, c, &mut self.stats);
-            }
+            let cached =
+                same_bits(&s.predicted_at[i], pose).then(|| &s.predictions[i * k..(i + 1) * k]);
+            // FastSLAM 2.0 weighted the particle already (Eq. 10).
+            update_map(
+                &mut p.map,
+                &p.pose,
+                observations,
+                &s.order,
+                &lf,
+                cached,
+                None,
+                &mut s.pending,
+                &mut self.stats,
+            );
         }
     }
 
-    /// The H∞ update's constants, `None` for the EKF.
-    fn hinf(&self) -> Option<HInfConsts> {
-        matches!(self.params.landmark_update, LandmarkUpdate::HInf(_)).then_some(HInfConsts {
-            theta: self.theta,
-            weighting: self.weighting,
-            margin: self.margin,
-            obs_info: self.obs_info,
-        })
+    /// The landmark filter's constants.
+    fn landmark_filter(&self) -> LandmarkFilter {
+        LandmarkFilter {
+            obs_cov: self.params.obs_cov,
+            hinf: matches!(self.params.landmark_update, LandmarkUpdate::HInf(_)).then_some(
+                HInfConsts {
+                    theta: self.theta,
+                    weighting: self.weighting,
+                    margin: self.margin,
+                    obs_info: self.obs_info,
+                },
+            ),
+        }
     }
 
     /// Shifts the log-weights so that the largest is 0 (they never overflow over long runs).
@@ -588,67 +625,155 @@ fn sample_proposal(
     (pose, lw.total())
 }
 
-/// Updates the observed landmark in `map` from `pose` (EKF, or H∞ with `hinf`'s constants),
-/// or creates it on its first observation. With `weight`, adds the observation's
-/// log-likelihood before the update, `ln N(z; g(s, μ), G_θ Σ G_θᵀ + R)` — FastSLAM 1.0's weight
-/// factor (nothing for a new or degenerate landmark). `cached` is the observation predicted
-/// from `pose`, if known; it is used only for a landmark at the mean it was predicted for.
+/// Updates `map` with the observations made from `pose`, visiting them in `order` (grouped by
+/// leaf, [`Scratch::order`]) so that each leaf of the map is copied (if shared) and reached
+/// once: every mapped landmark is updated as by [`update_landmark`], the others are created
+/// (or, observed again in the same step, updated) by [`map_observation`] in their order. The
+/// result is the one of updating in the observations' order: a landmark's updates keep their
+/// order and the landmarks' filters are independent. `cached[j]`: observation `j` predicted
+/// from `pose`, if known. With `terms`, `terms[j]` receives observation `j`'s weight term
+/// (`None` if it has none).
 #[allow(clippy::too_many_arguments)]
+fn update_map(
+    map: &mut LandmarkMap,
+    pose: &Vector3<f64>,
+    observations: &[Observation],
+    order: &[usize],
+    lf: &LandmarkFilter,
+    cached: Option<&[Option<CachedPrediction>]>,
+    mut terms: Option<&mut [Option<(f64, f64)>]>,
+    pending: &mut [bool],
+    stats: &mut FastSlamStats,
+) {
+    let weigh = terms.is_some();
+    let cache = |j: usize| cached.and_then(|c| c[j].as_ref());
+    let mut g = 0;
+    while g < order.len() {
+        let key = LandmarkMap::leaf_key(observations[order[g]].id);
+        let mut end = g + 1;
+        while end < order.len() && LandmarkMap::leaf_key(observations[order[end]].id) == key {
+            end += 1;
+        }
+        let group = &order[g..end];
+        g = end;
+        let mut any_pending = false;
+        match map.leaf_mut(observations[group[0]].id) {
+            Some(leaf) => {
+                for &j in group {
+                    let obs = &observations[j];
+                    match leaf[LandmarkMap::leaf_slot(obs.id)].as_mut() {
+                        Some(lm) => {
+                            pending[j] = false;
+                            let t = update_landmark(lm, pose, obs, lf, weigh, cache(j), stats);
+                            if let Some(terms) = terms.as_deref_mut() {
+                                terms[j] = t;
+                            }
+                        }
+                        None => {
+                            pending[j] = true;
+                            any_pending = true;
+                        }
+                    }
+                }
+            }
+            None => {
+                for &j in group {
+                    pending[j] = true;
+                }
+                any_pending = true;
+            }
+        }
+        if any_pending {
+            for &j in group.iter().filter(|&&j| pending[j]) {
+                let t = map_observation(map, pose, &observations[j], lf, weigh, cache(j), stats);
+                if let Some(terms) = terms.as_deref_mut() {
+                    terms[j] = t;
+                }
+            }
+        }
+    }
+}
+
+/// Updates the observed landmark in `map` from `pose` ([`update_landmark`]), or creates it on
+/// its first observation; returns the weight term if `weigh` (nothing for a new landmark).
 fn map_observation(
     map: &mut LandmarkMap,
     pose: &Vector3<f64>,
     obs: &Observation,
-    r: &Matrix2<f64>,
-    hinf: Option<HInfConsts>,
-    weight: Option<&mut LogGaussSum>,
+    lf: &LandmarkFilter,
+    weigh: bool,
     cached: Option<&CachedPrediction>,
     stats: &mut FastSlamStats,
-) {
+) -> Option<(f64, f64)> {
     match map.get_mut(obs.id) {
-        Some(lm) => {
-            let (z, g_m) = match cached {
-                Some(c) if same_bits(&c.mean, &lm.mean) => (c.z, c.g_m),
-                _ => match predict_observation(pose, &lm.mean) {
-                    Some(pred) => (pred.z, pred.g_m),
-                    None => {
-                        stats.degenerate += 1;
-                        return;
-                    }
-                },
-            };
-            let v = innovation(&obs.z(), &z);
-            if let Some(w) = weight {
-                let q = g_m * lm.cov * g_m.transpose() + r;
-                if !w.add(&v, &q) {
-                    stats.degenerate += 1;
-                    return;
+        Some(lm) => update_landmark(lm, pose, obs, lf, weigh, cached, stats),
+        None => {
+            match Landmark::initialise(pose, obs, &lf.obs_cov) {
+                Some(l) => {
+                    map.insert(obs.id, l);
                 }
-            }
-            let updated = if let Some(h) = hinf {
-                hinf_update_rinv(lm, &g_m, &v, &h.obs_info, h.theta, &h.weighting, h.margin).map(
-                    |(l, outcome)| {
-                        stats.hinf_updates += 1;
-                        if outcome == HInfOutcome::Fallback {
-                            stats.hinf_fallbacks += 1;
-                        }
-                        l
-                    },
-                )
-            } else {
-                ekf_update(lm, &g_m, &v, r)
-            };
-            match updated {
-                Some(l) => *lm = l,
                 None => stats.degenerate += 1,
             }
+            None
         }
-        None => match Landmark::initialise(pose, obs, r) {
-            Some(l) => {
-                map.insert(obs.id, l);
-            }
-            None => stats.degenerate += 1,
-        },
     }
+}
+
+/// Updates a mapped landmark with an observation from `pose` (EKF, or H∞ with `lf`'s
+/// constants). With `weigh`, first computes the observation's log-likelihood term,
+/// `ln N(z; g(s, μ), G_θ Σ G_θᵀ + R)` — FastSLAM 1.0's weight factor — as
+/// `(vᵀ Q⁻¹ v, det Q)` for [`LogGaussSum::add_terms`] (none for a degenerate observation, which
+/// also leaves the landmark as it was). `cached` is the observation predicted from `pose`, if
+/// known; it is used only if the landmark is still at the mean it was predicted for.
+fn update_landmark(
+    lm: &mut Landmark,
+    pose: &Vector3<f64>,
+    obs: &Observation,
+    lf: &LandmarkFilter,
+    weigh: bool,
+    cached: Option<&CachedPrediction>,
+    stats: &mut FastSlamStats,
+) -> Option<(f64, f64)> {
+    let r = &lf.obs_cov;
+    let (z, g_m) = match cached {
+        Some(c) if same_bits(&c.mean, &lm.mean) => (c.z, c.g_m),
+        _ => match predict_observation(pose, &lm.mean) {
+            Some(pred) => (pred.z, pred.g_m),
+            None => {
+                stats.degenerate += 1;
+                return None;
+            }
+        },
+    };
+    let v = innovation(&obs.z(), &z);
+    let term = if weigh {
+        let q = g_m * lm.cov * g_m.transpose() + r;
+        let Some(t) = mahalanobis2(&v, &q) else {
+            stats.degenerate += 1;
+            return None;
+        };
+        Some(t)
+    } else {
+        None
+    };
+    let updated = if let Some(h) = lf.hinf {
+        hinf_update_rinv(lm, &g_m, &v, &h.obs_info, h.theta, &h.weighting, h.margin).map(
+            |(l, outcome)| {
+                stats.hinf_updates += 1;
+                if outcome == HInfOutcome::Fallback {
+                    stats.hinf_fallbacks += 1;
+                }
+                l
+            },
+        )
+    } else {
+        ekf_update(lm, &g_m, &v, r)
+    };
+    match updated {
+        Some(l) => *lm = l,
+        None => stats.degenerate += 1,
+    }
+    term
 }
 
 #[cfg(test)]

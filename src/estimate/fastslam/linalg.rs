@@ -118,6 +118,13 @@ impl LogGaussSum {
         let Some((m, det)) = mahalanobis2(v, s) else {
             return false;
         };
+        self.add_terms(m, det);
+        true
+    }
+
+    /// Adds the term of [`mahalanobis2`]'s `(vᵀ s⁻¹ v, det s)`.
+    #[inline]
+    pub(crate) fn add_terms(&mut self, m: f64, det: f64) {
         self.quadratic += m;
         self.det_product *= det;
         self.terms += 1;
@@ -125,7 +132,6 @@ impl LogGaussSum {
             self.log_dets += libm::log(self.det_product);
             self.det_product = 1.0;
         }
-        true
     }
 
     /// The sum.

@@ -111,6 +111,49 @@ impl LandmarkMap {
         }
     }
 
+    /// The ids that share a leaf with `id` (and so can be updated through one
+    /// [`leaf_mut`](Self::leaf_mut)) have the same key.
+    #[inline]
+    pub(crate) fn leaf_key(id: u32) -> u32 {
+        id >> BITS
+    }
+
+    /// The slot of `id` in its leaf.
+    #[inline]
+    pub(crate) fn leaf_slot(id: u32) -> usize {
+        slot(id, 0)
+    }
+
+    /// The leaf holding `id`'s slot, for updating the landmarks in it, if the leaf exists (its
+    /// slots are `None` where no landmark is mapped; index them by
+    /// [`leaf_slot`](Self::leaf_slot)). Copies the shared nodes on its path like
+    /// [`get_mut`](Self::get_mut) — once for all the landmarks of the leaf. Mapped landmarks
+    /// must be added with [`insert`](Self::insert), which keeps the count.
+    #[inline]
+    pub(crate) fn leaf_mut(&mut self, id: u32) -> Option<&mut [Option<Landmark>; WIDTH]> {
+        if Self::capacity_levels(id) > self.levels {
+            return None;
+        }
+        // A miss copies nothing.
+        let mut node = self.root.as_deref()?;
+        let mut level = self.levels;
+        while let Node::Inner(children) = node {
+            node = children[slot(id, level)].as_deref()?;
+            level -= 1;
+        }
+        let mut node = Arc::make_mut(self.root.as_mut()?);
+        let mut level = self.levels;
+        loop {
+            match node {
+                Node::Inner(children) => {
+                    node = Arc::make_mut(children[slot(id, level)].as_mut()?);
+                    level -= 1;
+                }
+                Node::Leaf(items) => return Some(items),
+            }
+        }
+    }
+
     /// Sets the landmark with `id`, returning the previous one. Copies shared nodes on the path
     /// like [`get_mut`](Self::get_mut); grows the trie when `id` does not fit yet.
     pub fn insert(&mut self, id: u32, landmark: Landmark) -> Option<Landmark> {
@@ -280,5 +323,19 @@ mod tests {
         assert_eq!(a.get(16), Some(&lm(16.0)));
         assert!(b.get_mut(99).is_none());
         assert_eq!(a.shared_nodes_with(&b), nodes - 2, "a miss copies nothing");
+        assert!(b.leaf_mut(99).is_none());
+        assert_eq!(a.shared_nodes_with(&b), nodes - 2, "a miss copies nothing");
+        // One leaf for ids 40–47: one more node copied, the others' landmarks untouched.
+        let leaf = b.leaf_mut(42).unwrap();
+        assert_eq!(LandmarkMap::leaf_key(42), LandmarkMap::leaf_key(47));
+        leaf[LandmarkMap::leaf_slot(42)].as_mut().unwrap().mean[1] = 5.0;
+        leaf[LandmarkMap::leaf_slot(47)].as_mut().unwrap().mean[1] = 6.0;
+        assert_eq!(a.shared_nodes_with(&b), nodes - 3);
+        assert_eq!(
+            (b.get(42).unwrap().mean[1], b.get(47).unwrap().mean[1]),
+            (5.0, 6.0)
+        );
+        assert_eq!((a.get(42), a.get(47)), (Some(&lm(42.0)), Some(&lm(47.0))));
+        assert_eq!(b.len(), 60);
     }
 }
