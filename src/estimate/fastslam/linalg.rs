@@ -44,7 +44,7 @@ pub(crate) fn chol2(m: &Matrix2<f64>) -> Option<Matrix2<f64>> {
 /// conditions, `m₀₀ > τ` and `m₁₁ − m₁₀²/m₀₀ > τ` (`τ` as in [`chol2`]), the second multiplied
 /// by `m₀₀ > 0` as `m₀₀m₁₁ − m₁₀² > τ·m₀₀`. The two can disagree only where the second pivot is
 /// within round-off of `τ` (a matrix singular to about 14 digits either way); where the
-/// products overflow, [`chol2`] itself decides.
+/// products overflow or underflow, [`chol2`] itself decides.
 #[inline]
 pub(crate) fn is_pd2(m: &Matrix2<f64>) -> bool {
     let a = m[(0, 0)];
@@ -55,7 +55,8 @@ pub(crate) fn is_pd2(m: &Matrix2<f64>) -> bool {
     }
     let schur = a * m[(1, 1)] - m[(1, 0)] * m[(1, 0)];
     let bound = tiny * a;
-    if schur.is_finite() && bound.is_finite() {
+    // Overflow, underflow or an exact zero: let the factorisation decide.
+    if schur.is_normal() && bound.is_normal() {
         schur > bound
     } else {
         chol2(m).is_some()
