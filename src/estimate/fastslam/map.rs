@@ -7,7 +7,9 @@
 //! structure: a persistent radix trie indexed by landmark id, 8 children per node, nodes held
 //! in [`Arc`]s. Cloning a map clones the root pointer; [`LandmarkMap::get_mut`] and
 //! [`LandmarkMap::insert`] copy the nodes on the path that another map still shares
-//! (`Arc::make_mut`) and mutate unshared nodes in place.
+//! (`Arc::make_mut`) and mutate unshared nodes in place. The filter updates a particle's map
+//! one leaf at a time (the crate-internal `leaf_mut`), so that a step's observations of the
+//! eight landmarks of a leaf copy and reach its path once.
 
 use alloc::sync::Arc;
 
