@@ -806,6 +806,135 @@ mod tests {
         (p, obs, Matrix2::new(0.01, 0.0, 0.0, 0.0004), lm)
     }
 
+    /// The leaf-by-leaf map update (with and without cached predictions) gives the same bits
+    /// as updating observation by observation: landmarks, FastSLAM 1.0 weight terms, counters —
+    /// with landmarks observed twice in a step, new ones (twice, too), and ids over many leaves.
+    #[test]
+    fn grouped_map_update_equals_the_sequential_one() {
+        let r = Matrix2::new(0.0064, 0.0, 0.0, 0.0049);
+        let hinf = HInfConsts {
+            theta: 1.0 / 9.0,
+            weighting: Matrix2::identity(),
+            margin: 0.1,
+            obs_info: inv2_spd(&r).unwrap(),
+        };
+        let mut rng = SeededRng::new(21);
+        // Observations of a landmark seen more than once in the step: [new, mapped].
+        let mut repeated = [0usize; 2];
+        for case in 0..200 {
+            let lf = LandmarkFilter {
+                obs_cov: r,
+                hinf: (case % 2 == 1).then_some(hinf),
+            };
+            let pose = Vector3::new(rng.unit() * 10.0, rng.unit() * 10.0, rng.unit() * 6.0 - 3.0);
+            let mut map = LandmarkMap::new();
+            for id in 0..70u32 {
+                if rng.chance(0.6) {
+                    let c = 0.01 + rng.unit() * 0.5;
+                    map.insert(
+                        id,
+                        Landmark {
+                            mean: Vector2::new(rng.unit() * 40.0 - 15.0, rng.unit() * 40.0 - 15.0),
+                            cov: Matrix2::new(c, 0.3 * c * rng.unit(), 0.3 * c * rng.unit(), c),
+                        },
+                    );
+                }
+            }
+            // Symmetric covariances.
+            let ids: Vec<u32> = map.iter().map(|(id, _)| id).collect();
+            for id in ids {
+                let lm = map.get_mut(id).unwrap();
+                lm.cov[(0, 1)] = lm.cov[(1, 0)];
+            }
+            let observations: Vec<Observation> = (0..25 + case % 20)
+                .map(|_| {
+                    let truth = Vector2::new(rng.unit() * 40.0 - 15.0, rng.unit() * 40.0 - 15.0);
+                    let z = predict_observation(&pose, &truth).unwrap().z;
+                    Observation {
+                        range: z[0] + 0.05 * rng.normal(),
+                        bearing: z[1] + 0.05 * rng.normal(),
+                        id: rng.below(80) as u32,
+                    }
+                })
+                .collect();
+            let k = observations.len();
+            for o in &observations {
+                if observations.iter().filter(|p| p.id == o.id).count() > 1 {
+                    repeated[usize::from(map.get(o.id).is_some())] += 1;
+                }
+            }
+            let mut order: Vec<usize> = (0..k).collect();
+            order.sort_unstable_by_key(|&j| (LandmarkMap::leaf_key(observations[j].id), j));
+            let mut pending = alloc::vec![false; k];
+
+            let mut seq = map.clone();
+            let mut seq_stats = FastSlamStats::default();
+            let seq_terms: Vec<Option<(f64, f64)>> = observations
+                .iter()
+                .map(|o| map_observation(&mut seq, &pose, o, &lf, true, None, &mut seq_stats))
+                .collect();
+
+            let mut grouped = map.clone();
+            let mut stats = FastSlamStats::default();
+            let mut terms = alloc::vec![None; k];
+            update_map(
+                &mut grouped,
+                &pose,
+                &observations,
+                &order,
+                &lf,
+                None,
+                Some(&mut terms),
+                &mut pending,
+                &mut stats,
+            );
+            let bits = |m: &LandmarkMap| -> Vec<(u32, [u64; 6])> {
+                m.iter()
+                    .map(|(id, l)| {
+                        let v = [
+                            l.mean[0],
+                            l.mean[1],
+                            l.cov[(0, 0)],
+                            l.cov[(0, 1)],
+                            l.cov[(1, 0)],
+                            l.cov[(1, 1)],
+                        ];
+                        (id, v.map(f64::to_bits))
+                    })
+                    .collect()
+            };
+            let tbits = |t: &[Option<(f64, f64)>]| -> Vec<Option<(u64, u64)>> {
+                t.iter()
+                    .map(|t| t.map(|(a, b)| (a.to_bits(), b.to_bits())))
+                    .collect()
+            };
+            assert_eq!(bits(&grouped), bits(&seq), "case {case}");
+            assert_eq!(tbits(&terms), tbits(&seq_terms), "case {case}");
+            assert_eq!(stats, seq_stats, "case {case}");
+            assert_eq!(grouped.len(), seq.len());
+
+            // With the predictions of an Eq. (10) evaluation at the same pose.
+            let mut cache = alloc::vec![None; k];
+            observations_log_likelihood(&pose, &map, &observations, &r, &mut cache);
+            let mut cached = map.clone();
+            let mut cached_stats = FastSlamStats::default();
+            update_map(
+                &mut cached,
+                &pose,
+                &observations,
+                &order,
+                &lf,
+                Some(&cache),
+                None,
+                &mut pending,
+                &mut cached_stats,
+            );
+            assert_eq!(bits(&cached), bits(&seq), "case {case}");
+            assert_eq!(cached_stats, seq_stats, "case {case}");
+        }
+        assert!(repeated[0] > 100 && repeated[1] > 100, "{repeated:?}");
+    }
+
     /// Gaussian log-density by nalgebra's general inverse and determinant.
     fn ln_normal(v: &Vector2<f64>, s: &Matrix2<f64>) -> f64 {
         let q = (v.transpose() * s.try_inverse().unwrap() * v)[0];
