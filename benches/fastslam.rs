@@ -10,6 +10,9 @@
 //!   100 particles, FastSLAM 1.0 — the setting of the Python reference's ~42 ms per step),
 //!   read from `../shared/data/planar_slam/` (or `$EVSTREAM_SHARED_DATA/planar_slam/`);
 //!   skipped with a message when absent.
+//!
+//! On a loaded machine wall time measures the scheduler too; `examples/fastslam_cpu_time.rs`
+//! times the same set-up by the thread's CPU time.
 
 use std::path::{Path, PathBuf};
 
