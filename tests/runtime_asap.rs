@@ -4,6 +4,7 @@
 mod common;
 
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use common::baf;
 use evstream::event::{Event, SensorSize, TimeDelta, Timestamp};
@@ -205,4 +206,258 @@ proptest! {
         prop_assert_eq!(b.thinned, lost);
         prop_assert_eq!(b.input, events.len() as u64);
     }
+}
+
+/// A single-server queue on an injected clock, driving a [`Batcher`] as the runtime does: a
+/// source releases packets of `SLICE` of events at the rate `rate(t)` (each born at its first
+/// event's time and released at the end of its slice); the server takes them in order, pushes
+/// them (with the events released behind them as the backlog), and spends `cost(k) × kept` on
+/// the k-th packet — stretched by any preemption (an interval in which the server does not run)
+/// it overlaps. Feedback is the wall time so measured, exactly as a preempted thread would see.
+mod sim {
+    use std::collections::VecDeque;
+    use std::time::{Duration, Instant};
+
+    use evstream::event::{Event, Timestamp};
+    use evstream::runtime::{BatchMode, Batcher, BatcherStats};
+
+    pub const SLICE: Duration = Duration::from_micros(500);
+
+    /// Thinned and input events by the birth time of their packet, per millisecond.
+    pub struct Outcome {
+        pub stats: BatcherStats,
+        /// `(born ms, input, kept)` per packet.
+        pub packets: Vec<(f64, usize, usize)>,
+    }
+
+    impl Outcome {
+        /// Input and kept events of packets born in `[from, to)` ms.
+        pub fn between(&self, from: f64, to: f64) -> (usize, usize) {
+            self.packets
+                .iter()
+                .filter(|p| p.0 >= from && p.0 < to)
+                .fold((0, 0), |a, p| (a.0 + p.1, a.1 + p.2))
+        }
+    }
+
+    /// Time at which `work` started at `now` ends, with the server absent during `preempt`.
+    fn advance(mut now: Duration, work: Duration, preempt: &[(Duration, Duration)]) -> Duration {
+        for &(s, len) in preempt {
+            if now >= s && now < s + len {
+                now = s + len;
+            }
+        }
+        let mut end = now + work;
+        for &(s, len) in preempt {
+            if s >= now && s < end {
+                end += len;
+            }
+        }
+        end
+    }
+
+    pub fn run(
+        mode: BatchMode,
+        length: Duration,
+        rate: impl Fn(Duration) -> f64,
+        cost: impl Fn(u64) -> f64,
+        preempt: &[(Duration, Duration)],
+    ) -> Outcome {
+        // The source's packets.
+        let mut source: VecDeque<(Duration, Vec<Event>)> = VecDeque::new();
+        let mut owed = 0.0;
+        let mut born = Duration::ZERO;
+        while born < length {
+            owed += rate(born) * SLICE.as_secs_f64();
+            let n = owed.floor() as usize;
+            owed -= n as f64;
+            let step = SLICE.as_micros() as i64;
+            let t0 = born.as_micros() as i64;
+            let items = (0..n)
+                .map(|i| {
+                    let t = t0 + (i as i64 * step) / n.max(1) as i64;
+                    Event::new(Timestamp(t), (i % 16) as u16, 0, true)
+                })
+                .collect();
+            source.push_back((born, items));
+            born += SLICE;
+        }
+        let base = Instant::now();
+        let mut b = Batcher::new(mode);
+        let mut now = Duration::ZERO;
+        let mut k = 0u64;
+        let mut packets = Vec::new();
+        let mut serve = |b: &mut Batcher<Event>, now: &mut Duration| {
+            while let Some(batch) = b.next_batch() {
+                let work = Duration::from_secs_f64(cost(k) * batch.items.len() as f64);
+                k += 1;
+                let end = advance(*now, work, preempt);
+                b.feedback(end - *now, batch.items.len());
+                *now = end;
+                let born_ms = batch.born.duration_since(base).as_secs_f64() * 1e3;
+                packets.push((born_ms, batch.input, batch.items.len()));
+            }
+        };
+        while let Some((born, _)) = source.front() {
+            let released = *born + SLICE;
+            if released > now {
+                // Idle until the next release, unless the batcher's deadline comes first.
+                match b.deadline().map(|d| d.duration_since(base)) {
+                    Some(d) if d < released => {
+                        now = now.max(d);
+                        b.poll(base + now);
+                        serve(&mut b, &mut now);
+                        continue;
+                    }
+                    _ => now = released,
+                }
+            }
+            let (born, items) = source.pop_front().unwrap();
+            let backlog = source
+                .iter()
+                .take_while(|(b, _)| *b + SLICE <= now)
+                .map(|(_, items)| items.len())
+                .sum();
+            b.push(&items, base + born, base + now, backlog);
+            serve(&mut b, &mut now);
+        }
+        if let Some(batch) = b.finish(base + now) {
+            packets.push((length.as_secs_f64() * 1e3, batch.input, batch.items.len()));
+        }
+        Outcome {
+            stats: b.stats().clone(),
+            packets,
+        }
+    }
+}
+
+const RATE: f64 = 300_000.0;
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// Below capacity, preemptions of up to 20 ms (the server absent, its packet's measured time
+    /// stretched) and one packet in eight costing up to 3× thin nothing: the backlog they leave
+    /// drains on its own before the hysteresis engages, and the cost median ignores them.
+    #[test]
+    fn short_preemptions_below_capacity_thin_nothing(
+        utilisation in 0.05f64..0.75,
+        preemptions in proptest::collection::vec((0u64..1000, 0u64..=20), 0..4),
+        noisy in proptest::collection::vec((0u64..8, 1.0f64..3.0), 64),
+        seed in any::<u64>(),
+    ) {
+        // Preemptions at least 250 ms apart: each backlog drains before the next.
+        let preempt: Vec<(Duration, Duration)> = preemptions
+            .iter()
+            .enumerate()
+            .map(|(i, &(at, len))| {
+                (Duration::from_millis(i as u64 * 250 + at % 200), Duration::from_millis(len))
+            })
+            .collect();
+        let base_cost = utilisation / RATE;
+        let out = sim::run(
+            BatchMode::Controller(ControllerParams { seed, ..ControllerParams::default() }),
+            Duration::from_millis(1000),
+            |_| RATE,
+            |k| {
+                let (slot, factor) = noisy[(k / 8) as usize % noisy.len()];
+                if k % 8 == slot { base_cost * factor } else { base_cost }
+            },
+            &preempt,
+        );
+        prop_assert_eq!(out.stats.thinned, 0);
+        prop_assert_eq!(out.stats.thinning_episodes, 0);
+        prop_assert_eq!(out.stats.input, out.packets.iter().map(|p| p.1 as u64).sum::<u64>());
+    }
+}
+
+/// A sustained overload (2× capacity for 500 ms between two stretches at half capacity) is
+/// thinned to ρ·capacity/rate once the hysteresis engages, in one episode, and nothing is
+/// thinned before it or once it has been released after it.
+#[test]
+fn a_sustained_overload_thins_to_the_target_in_one_episode() {
+    let cost = 1.0 / RATE; // capacity = RATE
+    let rate = |t: Duration| {
+        if (300..800).contains(&t.as_millis()) {
+            2.0 * RATE
+        } else {
+            0.5 * RATE
+        }
+    };
+    for rho in [0.8, 0.95] {
+        let out = sim::run(
+            BatchMode::Controller(ControllerParams::with_target(rho)),
+            Duration::from_millis(1300),
+            rate,
+            |_| cost,
+            &[],
+        );
+        assert_eq!(out.stats.thinning_episodes, 1, "ρ = {rho}");
+        let (input, kept) = out.between(0.0, 300.0);
+        assert_eq!(input, kept, "nothing thinned before the overload");
+        // After the engage transient and the drain of the backlog it built.
+        let (input, kept) = out.between(400.0, 800.0);
+        let fraction = kept as f64 / input as f64;
+        let target = rho * 0.5;
+        assert!(
+            (fraction - target).abs() <= 0.1 * target,
+            "ρ = {rho}: kept {fraction:.3}, target {target:.3}"
+        );
+        // γ climbs back as the rate's moving average (10 ms windows, weight 0.2) forgets the
+        // overload, ≈ 80 ms; then thinning is released.
+        let (input, kept) = out.between(900.0, 1300.0);
+        assert_eq!(input, kept, "ρ = {rho}: nothing thinned after the overload");
+    }
+}
+
+/// Controller packets close on time: span at most T of birth time, and a held packet closes at
+/// its deadline when no more input comes.
+#[test]
+fn controller_packets_close_on_their_time_span() {
+    let out = sim::run(
+        BatchMode::Controller(ControllerParams::default()),
+        Duration::from_millis(200),
+        |_| 20_000.0, // 40 events per 2 ms: far below s_min = 256, so only the span closes
+        |_| 1e-6,
+        &[],
+    );
+    assert_eq!(out.stats.thinned, 0);
+    // Packets span one T = 2 ms of birth time (4 slices); event-time span just under it.
+    let p99 = out.stats.span_p99_us();
+    assert!((1400..=2000).contains(&p99), "span p99 {p99} µs");
+    let sizes: Vec<usize> = out.packets.iter().map(|p| p.1).collect();
+    assert!(
+        sizes[1..sizes.len() - 1].iter().all(|&n| n == 40),
+        "{sizes:?}"
+    );
+}
+
+/// The same 20 ms preemption at utilisation 0.7: without the hysteresis (engage as soon as the
+/// demand exceeds ρ) the controller thins; with the defaults it does not.
+#[test]
+fn the_hysteresis_is_what_keeps_a_preemption_from_thinning() {
+    let run = |params: ControllerParams| {
+        sim::run(
+            BatchMode::Controller(params),
+            Duration::from_millis(500),
+            |_| RATE,
+            |_| 0.7 / RATE,
+            &[(Duration::from_millis(200), Duration::from_millis(20))],
+        )
+        .stats
+    };
+    let eager = run(ControllerParams {
+        engage_utilisation: 0.8,
+        engage_packets: 1,
+        engage_backlog_after: Duration::ZERO,
+        ..ControllerParams::default()
+    });
+    assert!(
+        eager.thinned > 0 && eager.thinning_episodes >= 1,
+        "{} {}",
+        eager.thinned,
+        eager.thinning_episodes
+    );
+    let default = run(ControllerParams::default());
+    assert_eq!((default.thinned, default.thinning_episodes), (0, 0));
 }

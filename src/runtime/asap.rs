@@ -59,7 +59,7 @@ use std::fmt;
 use std::str::FromStr;
 use std::time::{Duration, Instant};
 
-use super::Gap;
+use super::{Gap, LatencyHistogram};
 use crate::event::{TimeDelta, Timed, Timestamp};
 use crate::rng::SeededRng;
 
@@ -102,9 +102,10 @@ impl Default for AsapParams {
 /// Parameters of this crate's utilisation controller.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerParams {
-    /// Utilisation ρ to stay below (0.8).
+    /// Utilisation ρ to stay below while thinning (0.8).
     pub target_utilisation: f64,
-    /// Longest time an event waits for its packet to close, T (2 ms).
+    /// Longest wall-clock span of one packet, T (2 ms): a packet closes when its events' birth
+    /// times span T, or when its oldest event has waited T and nothing more is queued.
     pub packet_time: Duration,
     /// Smallest packet, input events (256).
     pub s_min: usize,
@@ -112,10 +113,20 @@ pub struct ControllerParams {
     pub s_max: usize,
     /// Horizon τ over which a backlog is to be drained (50 ms).
     pub drain_horizon: Duration,
-    /// Weight of a new measurement in the moving averages (0.2).
+    /// Weight of a new measurement in the rate's moving average (0.2).
     pub smoothing: f64,
     /// Smallest keep probability (0.01), so that some data always flows.
     pub gamma_floor: f64,
+    /// Demand utilisation above which thinning may start (1.0: the stage cannot keep up).
+    pub engage_utilisation: f64,
+    /// Consecutive packets over which the arrival rate alone must overload the stage
+    /// (`c·r > engage_utilisation`) before thinning starts (3).
+    pub engage_packets: u32,
+    /// How long a backlog must keep the demand `c·(r + B/τ)` above `engage_utilisation` before
+    /// thinning starts (30 ms): a backlog left by a short preemption drains on its own.
+    pub engage_backlog_after: Duration,
+    /// Consecutive packets with demand at or below ρ after which thinning stops (8).
+    pub release_packets: u32,
     /// Seed of the thinning generator.
     pub seed: u64,
 }
@@ -130,7 +141,21 @@ impl Default for ControllerParams {
             drain_horizon: Duration::from_millis(50),
             smoothing: 0.2,
             gamma_floor: 0.01,
+            engage_utilisation: 1.0,
+            engage_packets: 3,
+            engage_backlog_after: Duration::from_millis(30),
+            release_packets: 8,
             seed: 0,
+        }
+    }
+}
+
+impl ControllerParams {
+    /// The defaults with utilisation target `rho`.
+    pub fn with_target(rho: f64) -> Self {
+        ControllerParams {
+            target_utilisation: rho,
+            ..ControllerParams::default()
         }
     }
 }
@@ -245,6 +270,11 @@ pub struct BatcherStats {
     pub gamma: Vec<(Timestamp, f64)>,
     /// Event time between two points of the γ trace (starts at 1 ms).
     pub gamma_interval: TimeDelta,
+    /// Event-time span of each packet's input (last − first event time), one record per
+    /// packet, in log-linear buckets (≤ 1/16 relative error).
+    pub spans: LatencyHistogram,
+    /// Times the controller started thinning (its hysteresis engaged).
+    pub thinning_episodes: u64,
 }
 
 /// Most points the γ trace keeps.
@@ -262,6 +292,16 @@ impl BatcherStats {
             }
         }
         0
+    }
+
+    /// Median packet span (event time of its input, µs).
+    pub fn span_p50_us(&self) -> u64 {
+        self.spans.quantile_us(0.5)
+    }
+
+    /// 99th-percentile packet span (event time of its input, µs).
+    pub fn span_p99_us(&self) -> u64 {
+        self.spans.quantile_us(0.99)
     }
 
     /// Largest packet.
@@ -307,19 +347,33 @@ struct AsapState {
 /// Packets whose cost only warms the controller up (it keeps everything meanwhile).
 const WARM_UP_PACKETS: u32 = 3;
 
+/// Cost samples the controller's median runs over.
+const COST_WINDOW: usize = 15;
+
 /// Mutable state of the controller.
 #[derive(Clone, Debug)]
 struct ControllerState {
-    /// Seconds of processing per delivered event.
+    /// Seconds of processing per delivered event: the median of the last [`COST_WINDOW`]
+    /// samples (after the warm-up, whose smallest sample stands until then).
     cost: Option<f64>,
     /// Cost samples taken; the first packets (cold caches, first page touches) are a warm-up.
     samples: u32,
+    /// Ring of recent cost samples.
+    recent: [f64; COST_WINDOW],
     /// Wall-clock arrival rate, events per second.
     rate: Option<f64>,
     window_start: Option<Instant>,
     window_events: u64,
     backlog: usize,
     gamma: f64,
+    /// Thinning engaged (hysteresis state).
+    thinning: bool,
+    /// Consecutive packet decisions with the arrival rate alone overloading the stage.
+    rate_over: u32,
+    /// Since when a backlog has kept the demand above the engage level.
+    backlog_over_since: Option<Instant>,
+    /// Consecutive packet decisions, while thinning, with the demand at or below ρ.
+    under: u32,
 }
 
 /// Forms packets from a stream of events under a [`BatchMode`], and learns from the processing
@@ -380,11 +434,16 @@ impl<T: Timed + Clone> Batcher<T> {
             BatchMode::Controller(_) => Some(ControllerState {
                 cost: None,
                 samples: 0,
+                recent: [0.0; COST_WINDOW],
                 rate: None,
                 window_start: None,
                 window_events: 0,
                 backlog: 0,
                 gamma: 1.0,
+                thinning: false,
+                rate_over: 0,
+                backlog_over_since: None,
+                under: 0,
             }),
             _ => None,
         };
@@ -472,20 +531,23 @@ impl<T: Timed + Clone> Batcher<T> {
                 a.size = (size.round() as usize).clamp(p.s_min, p.s_max);
                 a.gamma_max = p.g_max - (t - p.t_min) / (p.t_max - p.t_min) * (p.g_max - p.g_min);
             }
-            BatchMode::Controller(p) if delivered > 0 => {
-                {
-                    let c = self.controller.as_mut().expect("controller state");
-                    let cost = busy.as_secs_f64() / delivered as f64;
-                    // A sample is clipped to twice the estimate: one packet that lost its core
-                    // to the scheduler must not make the controller thin as if overloaded.
-                    c.cost = Some(match c.cost {
-                        None => cost,
-                        // During the warm-up the smallest sample wins.
-                        Some(old) if c.samples < WARM_UP_PACKETS => old.min(cost),
-                        Some(old) => old + p.smoothing * (cost.min(2.0 * old) - old),
-                    });
-                    c.samples += 1;
+            BatchMode::Controller(_) if delivered > 0 => {
+                let c = self.controller.as_mut().expect("controller state");
+                let cost = busy.as_secs_f64() / delivered as f64;
+                if c.samples < WARM_UP_PACKETS {
+                    // During the warm-up the smallest sample wins.
+                    let warm = c.cost.map_or(cost, |old| old.min(cost));
+                    c.cost = Some(warm);
+                    c.recent = [warm; COST_WINDOW];
+                } else {
+                    // The median of recent samples: a packet that lost its core to the
+                    // scheduler is one sample of fifteen, not an overload.
+                    c.recent[c.samples as usize % COST_WINDOW] = cost;
+                    let mut sorted = c.recent;
+                    sorted.sort_unstable_by(f64::total_cmp);
+                    c.cost = Some(sorted[COST_WINDOW / 2]);
                 }
+                c.samples += 1;
             }
             _ => {}
         }
@@ -496,7 +558,7 @@ impl<T: Timed + Clone> Batcher<T> {
         self.close_ready(now);
         if !self.buf.is_empty() {
             let n = self.buf.len();
-            self.form(n);
+            self.form(n, now);
         }
         self.ready.pop_front()
     }
@@ -520,13 +582,9 @@ impl<T: Timed + Clone> Batcher<T> {
                 BatchMode::Asap(_) => self.asap_cut(),
                 BatchMode::Controller(p) => {
                     let target = self.controller_target(p);
-                    let waited = self
-                        .segments
-                        .front()
-                        .is_some_and(|s| now.duration_since(s.2) >= p.packet_time);
                     if self.buf.len() >= target {
                         Some(target)
-                    } else if waited && !self.buf.is_empty() {
+                    } else if !self.buf.is_empty() && self.span_due(p, now) {
                         Some(self.buf.len())
                     } else {
                         None
@@ -534,10 +592,43 @@ impl<T: Timed + Clone> Batcher<T> {
                 }
             };
             match n {
-                Some(n) if n > 0 => self.form(n),
+                Some(n) if n > 0 => self.form(n, now),
                 _ => return,
             }
         }
+    }
+
+    /// Controller: whether the held events close on time — their birth times span T, or the
+    /// oldest has waited T and no more input is queued upstream (more events coming at once
+    /// would fill the packet further).
+    fn span_due(&self, p: ControllerParams, now: Instant) -> bool {
+        let (Some(oldest), Some(newest)) = (self.segments.front(), self.segments.back()) else {
+            return false;
+        };
+        let backlog = self.controller.as_ref().map_or(0, |c| c.backlog);
+        newest.1.saturating_duration_since(oldest.1) >= p.packet_time
+            || (backlog == 0 && now.saturating_duration_since(oldest.1) >= p.packet_time)
+    }
+
+    /// When the held events must close on time if no more input arrives (the controller only;
+    /// the other modes close on event time or counts). A host calls [`poll`](Self::poll) then.
+    pub fn deadline(&self) -> Option<Instant> {
+        match self.mode {
+            BatchMode::Controller(p) if !self.buf.is_empty() => {
+                self.segments.front().map(|s| s.1 + p.packet_time)
+            }
+            _ => None,
+        }
+    }
+
+    /// Closes what is due at `now` with no input queued upstream (a host calls this when its
+    /// input stayed empty until [`deadline`](Self::deadline)); take the packets with
+    /// [`next_batch`](Self::next_batch).
+    pub fn poll(&mut self, now: Instant) {
+        if let Some(c) = self.controller.as_mut() {
+            c.backlog = 0;
+        }
+        self.close_ready(now);
     }
 
     fn controller_target(&self, p: ControllerParams) -> usize {
@@ -574,8 +665,8 @@ impl<T: Timed + Clone> Batcher<T> {
     }
 
     /// Moves the first `n` held events into a packet, thinning at the current γ.
-    fn form(&mut self, n: usize) {
-        let gamma = self.current_gamma();
+    fn form(&mut self, n: usize, now: Instant) {
+        let gamma = self.current_gamma(now);
         let born = self.segments.front().map_or_else(Instant::now, |s| s.1);
         let mut remaining = n;
         while remaining > 0 {
@@ -626,6 +717,10 @@ impl<T: Timed + Clone> Batcher<T> {
         if let Some(first) = span.0 {
             self.stats.trace(first, gamma);
         }
+        if let (Some(first), Some(last)) = span {
+            let us = (last - first).as_micros().max(0) as u64;
+            self.stats.spans.record(Duration::from_micros(us), 1);
+        }
         self.ready.push_back(Batch {
             items,
             born,
@@ -667,7 +762,7 @@ impl<T: Timed + Clone> Batcher<T> {
 
     /// The keep probability for the packet being formed (the controller computes it
     /// from its current estimates).
-    fn current_gamma(&mut self) -> f64 {
+    fn current_gamma(&mut self, now: Instant) -> f64 {
         match self.mode {
             BatchMode::Time(_) | BatchMode::Size(_) => 1.0,
             // The γ the cut was drawn with; the rate update follows the packet (`asap_rate`).
@@ -677,12 +772,16 @@ impl<T: Timed + Clone> Batcher<T> {
                 let c = self.controller.as_mut().expect("controller state");
                 let gamma = match c.cost {
                     Some(cost) if cost > 0.0 && c.samples >= WARM_UP_PACKETS => {
-                        // Before the first rate estimate, the backlog alone says how much
-                        // must be served.
+                        let rate = c.rate.unwrap_or(0.0);
                         let backlog = (c.backlog + queued) as f64;
-                        let need = c.rate.unwrap_or(0.0) + backlog / p.drain_horizon.as_secs_f64();
-                        if need > 0.0 {
-                            (p.target_utilisation / (cost * need)).clamp(p.gamma_floor, 1.0)
+                        // Demand: the utilisation if everything were kept, with the backlog
+                        // to be drained over τ.
+                        let demand = cost * (rate + backlog / p.drain_horizon.as_secs_f64());
+                        if c.decide(p, cost * rate, demand, now) {
+                            self.stats.thinning_episodes += 1;
+                        }
+                        if c.thinning && demand > 0.0 {
+                            (p.target_utilisation / demand).clamp(p.gamma_floor, 1.0)
                         } else {
                             1.0
                         }
@@ -693,6 +792,49 @@ impl<T: Timed + Clone> Batcher<T> {
                 gamma
             }
         }
+    }
+}
+
+impl ControllerState {
+    /// The hysteresis: thinning starts when the arrival rate alone overloads the stage
+    /// (`c·r > engage`) over `engage_packets` consecutive decisions, or when a backlog keeps the
+    /// demand `c·(r + B/τ)` above `engage` for `engage_backlog_after` — a backlog left by a short
+    /// preemption drains on its own before that; it stops after `release_packets` consecutive
+    /// decisions with the demand at or below ρ.
+    fn decide(&mut self, p: ControllerParams, offered: f64, demand: f64, now: Instant) -> bool {
+        if self.thinning {
+            self.under = if demand <= p.target_utilisation {
+                self.under + 1
+            } else {
+                0
+            };
+            if self.under >= p.release_packets.max(1) {
+                self.thinning = false;
+                self.under = 0;
+            }
+            return false;
+        }
+        self.rate_over = if offered > p.engage_utilisation {
+            self.rate_over + 1
+        } else {
+            0
+        };
+        if demand > p.engage_utilisation {
+            self.backlog_over_since.get_or_insert(now);
+        } else {
+            self.backlog_over_since = None;
+        }
+        let backlog_sustained = self
+            .backlog_over_since
+            .is_some_and(|since| now.saturating_duration_since(since) >= p.engage_backlog_after);
+        if self.rate_over >= p.engage_packets.max(1) || backlog_sustained {
+            self.thinning = true;
+            self.rate_over = 0;
+            self.backlog_over_since = None;
+            self.under = 0;
+            return true;
+        }
+        false
     }
 }
 

@@ -7,7 +7,7 @@ const SUB_BUCKETS: u64 = 16;
 const BUCKETS: usize = 64 * SUB_BUCKETS as usize;
 
 /// A histogram of latencies in microseconds.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct LatencyHistogram {
     counts: Vec<u64>,
     total: u64,

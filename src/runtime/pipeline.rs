@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 
 use super::{
     BatchMode, Batcher, BatcherStats, Flow, Gap, LatencyHistogram, LatencySummary, Message, Packet,
-    PacketSink, QueueConfig, QueueMonitor, QueueStats, Receiver, SendError, Sender, queue,
+    PacketSink, QueueConfig, QueueMonitor, QueueStats, Receiver, SendError, Sender, TryRecvError,
+    queue,
 };
 use crate::event::Timed;
 use crate::stage::{Stage, StageStats};
@@ -760,8 +761,49 @@ where
         }
     }
 
+    /// The next message; while the batcher holds events due to close on time, waits only until
+    /// then and closes them (`Ok(None)` then: nothing to pass on but those packets).
+    fn next_blocking(&mut self, rx: &Receiver<S::In>) -> Option<Result<Message<S::In>, ()>> {
+        let Some(deadline) = self.batcher.as_ref().and_then(|b| b.deadline()) else {
+            return rx.recv().map(Ok);
+        };
+        let now = Instant::now();
+        let waited = match deadline.checked_duration_since(now) {
+            Some(left) if !left.is_zero() => rx.recv_timeout(left),
+            _ => rx.try_recv(),
+        };
+        match waited {
+            Ok(m) => Some(Ok(m)),
+            Err(TryRecvError::Empty) => Some(Err(())),
+            Err(TryRecvError::Closed) => None,
+        }
+    }
+
+    /// The input stayed empty until the batcher's deadline: close and run what is due.
+    fn on_timeout(&mut self) -> Result<Vec<Emit<S::Out>>, ()> {
+        let mut emits = Vec::new();
+        let Some(mut batcher) = self.batcher.take() else {
+            return Ok(emits);
+        };
+        batcher.poll(Instant::now());
+        let result = self.drain_batches(&mut batcher, &mut emits);
+        self.batcher = Some(batcher);
+        result.map(|()| emits)
+    }
+
     fn run_blocking(mut self, rx: Receiver<S::In>) {
-        while let Some(message) = rx.recv() {
+        while let Some(next) = self.next_blocking(&rx) {
+            let Ok(message) = next else {
+                match self.on_timeout() {
+                    Err(()) => return,
+                    Ok(emits) => {
+                        if let Next::Stop = self.emit_blocking(emits) {
+                            return;
+                        }
+                    }
+                }
+                continue;
+            };
             let emits = match message {
                 Message::Data(p) => {
                     let backlog = if self.batcher.is_some() {

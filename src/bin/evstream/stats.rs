@@ -125,6 +125,12 @@ pub(crate) struct BatcherReport {
     pub(crate) input: u64,
     /// `1 − thinned / input`.
     pub(crate) kept_fraction: f64,
+    /// Median event-time span of a packet's input, µs.
+    pub(crate) span_p50_us: u64,
+    /// 99th-percentile event-time span of a packet's input, µs.
+    pub(crate) span_p99_us: u64,
+    /// Times the controller started thinning (0 for the other modes).
+    pub(crate) thinning_episodes: u64,
     /// `[[t_s, γ], …]`: the keep probability over event time (downsampled, at most 4096 points).
     pub(crate) gamma: Vec<[f64; 2]>,
 }
@@ -143,6 +149,9 @@ impl From<&(&'static str, BatcherStats)> for BatcherReport {
             } else {
                 1.0
             },
+            span_p50_us: s.span_p50_us(),
+            span_p99_us: s.span_p99_us(),
+            thinning_episodes: s.thinning_episodes,
             gamma: s.gamma.iter().map(|(t, g)| [t.as_secs_f64(), *g]).collect(),
         }
     }
