@@ -1,25 +1,41 @@
 //! Adaptive batching under overload: a real recording replayed at 0.5×, 1×, 2×, 4× and 8× the
 //! pipeline's capacity through BAF → a calibrated 2 µs/event stage (standing in for corner
-//! detection until it exists), batched by ASAP (the published scheme), evstream's controller
-//! (`auto`), fixed TIME (1 ms) and fixed SIZE (5000), side by side on the same runs.
+//! detection), batched by ASAP (the published scheme), evstream's controller (`auto`, ρ = 0.8,
+//! and the same with ρ = 0.95), fixed TIME (1 ms) and fixed SIZE (5000), side by side on the same
+//! runs.
 //!
 //!     cargo run --release --example asap_overload [-- --seconds S]
 //!
-//! Every run replays S seconds of wall time (default 2): load × capacity × S events.
-//! For each run: the kept fraction next to capacity/rate, the p99 event-to-output latency (from
-//! when an event was due from the sensor to when its packet left the pipeline), the input
-//! queue's high-water mark (memory), and the wall time. The input queue is `Block` with a
-//! capacity of one million events, so without thinning an overloaded pipeline makes the replay
-//! fall behind the sensor and latency grows with the recording — which is what batching with
-//! thinning exists to prevent.
+//! Every run replays S seconds of wall time (default 2): load × capacity × S events, released
+//! by the source in slices of 250 µs of wall time. Per run it prints:
+//!
+//! - `kept` next to `cap/rate` (capacity measured on the whole stream ÷ input rate) and
+//!   `capK/rate`: the pipeline's capacity **at the events it was actually fed** — measured after
+//!   the run by timing the same pipeline, fresh, on the kept events alone (thinning changes what
+//!   BAF passes and so what each kept event costs) — ÷ input rate. `kept/(capK/rate)` is the
+//!   kept fraction against that capacity, `kept/(ρ·capK/rate)` against the controller's own
+//!   target (it keeps utilisation at ρ by design). Both are 1.0 when on target.
+//! - latency per event, from the instant the event was due from the sensor (its replay time)
+//!   to when the output packet holding it reached the sink (p50 / p99 / max), and the
+//!   pipeline's own per-packet figure (p99 from the packet's *oldest* input event, an upper
+//!   bound).
+//! - packet spans in wall time (event-time span ÷ replay speed; p50 / p99) and p99 latency in
+//!   units of the median span.
+//! - the input queue's high-water mark (memory).
+//!
+//! The input queue is `Block` with a capacity of one million events, so without thinning an
+//! overloaded pipeline makes the replay fall behind the sensor and latency grows with the
+//! recording — which is what batching with thinning exists to prevent.
 
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use evstream::event::{Event, SensorSize, TimeDelta};
+use evstream::event::{Event, SensorSize, TimeDelta, Timestamp};
 use evstream::filter::baf::{BackgroundActivity, BafParams};
 use evstream::io::ecd::EcdReader;
 use evstream::runtime::{
-    Backpressure, BatchMode, Discard, PacedReplay, Packet, Pipeline, QueueConfig, feed, run_inline,
+    Backpressure, BatchMode, ControllerParams, Discard, Flow, LatencyHistogram, PacedReplay,
+    Packet, PacketSink, Pipeline, QueueConfig, feed, run_inline,
 };
 use evstream::stage::{Stage, StageStats};
 
@@ -49,6 +65,51 @@ impl Stage for Busy {
     }
 }
 
+/// Copies what the pipeline is fed (the events the batcher kept) for the offline capacity
+/// measurement, and passes it on.
+struct Tap {
+    kept: Arc<Mutex<Vec<Event>>>,
+    stats: StageStats,
+}
+
+impl Stage for Tap {
+    type In = Event;
+    type Out = Event;
+    fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
+        self.kept.lock().unwrap().extend_from_slice(input);
+        out.extend_from_slice(input);
+        self.stats.items_in += input.len() as u64;
+        self.stats.items_out += input.len() as u64;
+    }
+    fn stats(&self) -> StageStats {
+        self.stats
+    }
+    fn name(&self) -> &str {
+        "tap"
+    }
+}
+
+/// Records every output event's latency from the instant it was due from the sensor.
+struct PerEventLatency {
+    start: Instant,
+    t0: Timestamp,
+    speed: f64,
+    histogram: Arc<Mutex<LatencyHistogram>>,
+}
+
+impl PacketSink<Event> for PerEventLatency {
+    fn packet(&mut self, items: &[Event]) -> Flow {
+        let now = Instant::now();
+        let mut h = self.histogram.lock().unwrap();
+        for e in items {
+            let offset = (e.t - self.t0).as_micros().max(0) as f64 / self.speed;
+            let due = self.start + Duration::from_micros(offset as u64);
+            h.record(now.saturating_duration_since(due), 1);
+        }
+        Flow::Continue
+    }
+}
+
 fn pipeline_stage() -> impl Stage<In = Event, Out = Event> + Send + 'static {
     BackgroundActivity::new(SensorSize::DAVIS240, BafParams::default())
         .unwrap()
@@ -56,6 +117,17 @@ fn pipeline_stage() -> impl Stage<In = Event, Out = Event> + Send + 'static {
             cost: Duration::from_micros(2),
             stats: StageStats::default(),
         })
+}
+
+/// Events per second the pipeline processes of `events`, fed as fast as possible on one thread.
+fn capacity_on(events: &[Event]) -> f64 {
+    let mut stage = pipeline_stage();
+    let source = events
+        .chunks(4096)
+        .map(|c| Ok::<_, ()>(Packet::new(c.to_vec())));
+    let started = Instant::now();
+    run_inline(&mut stage, source, &mut Discard::default()).unwrap();
+    events.len() as f64 / started.elapsed().as_secs_f64()
 }
 
 /// The bundled boxes_rotation slice (13 ms, 2.3 M ev/s) repeated to `n` events.
@@ -88,15 +160,7 @@ fn main() {
         .unwrap_or(2.0);
     let sample = recording(300_000);
     let native_rate = sample.len() as f64 / (sample.last().unwrap().t - sample[0].t).as_secs_f64();
-
-    // Capacity: the pipeline fed as fast as possible on one thread.
-    let mut stage = pipeline_stage();
-    let source = sample
-        .chunks(4096)
-        .map(|c| Ok::<_, ()>(Packet::new(c.to_vec())));
-    let started = Instant::now();
-    run_inline(&mut stage, source, &mut Discard::default()).unwrap();
-    let capacity = sample.len() as f64 / started.elapsed().as_secs_f64();
+    let capacity = capacity_on(&sample);
     let events = recording((8.0 * capacity * seconds) as usize);
     println!(
         "recording: bundled boxes_rotation repeated, {:.2} M ev/s native; pipeline capacity {:.3} M ev/s; {seconds} s of wall time per run\n",
@@ -104,36 +168,79 @@ fn main() {
         capacity / 1e6
     );
     println!(
-        "| load | batcher | kept | capacity/rate | thinned | p50 latency | p99 latency | max queued | packets p50 / max | wall |"
+        "| load | batcher | kept | cap/rate | capK/rate | kept/(capK/rate) | kept/(ρ·capK/rate) | thinned | episodes | latency p50 / p99 / max | pipeline p99 (oldest) | span p50 / p99 | p99/span | max queued | packets p50 / max | busy | wall |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let modes: [(&str, BatchMode, f64); 5] = [
+        ("asap", "asap".parse().unwrap(), 1.0),
+        ("auto", "auto".parse().unwrap(), 0.8),
+        (
+            "auto ρ=0.95",
+            BatchMode::Controller(ControllerParams::with_target(0.95)),
+            0.95,
+        ),
+        ("time:1ms", "time:1ms".parse().unwrap(), 1.0),
+        ("size:5000", "size:5000".parse().unwrap(), 1.0),
+    ];
     for load in [0.5, 1.0, 2.0, 4.0, 8.0] {
         let speed = load * capacity / native_rate;
         let events = &events[..(load * capacity * seconds) as usize];
-        for mode in ["asap", "auto", "time:1ms", "size:5000"] {
-            let batch: BatchMode = mode.parse().unwrap();
+        let rate = load * capacity;
+        for (name, batch, rho) in modes {
+            let kept_events = Arc::new(Mutex::new(Vec::with_capacity(events.len())));
+            let histogram = Arc::new(Mutex::new(LatencyHistogram::new()));
+            let start = Instant::now() + Duration::from_millis(5);
+            let sink = PerEventLatency {
+                start,
+                t0: events[0].t,
+                speed,
+                histogram: Arc::clone(&histogram),
+            };
+            let tap = Tap {
+                kept: Arc::clone(&kept_events),
+                stats: StageStats::default(),
+            };
             let running = Pipeline::input("input", QueueConfig::new(Backpressure::Block, 1 << 20))
-                .batched_stage("pipeline", batch, pipeline_stage())
-                .sink(Discard::default())
+                .batched_stage("pipeline", batch, tap.then(pipeline_stage()))
+                .sink(sink)
                 .spawn();
-            let started = Instant::now();
             let packets = events.chunks(1024).map(|c| Ok::<_, ()>(c.to_vec()));
-            feed(PacedReplay::new(packets, Some(speed)), running.sender()).unwrap();
+            // Slices of 250 µs of wall time.
+            let slice = TimeDelta(((250.0 * speed) as i64).max(1));
+            let source = PacedReplay::new(packets, Some(speed))
+                .slice(slice)
+                .starting_at(start);
+            feed(source, running.sender()).unwrap();
             let report = running.finish().unwrap();
-            let wall = started.elapsed().as_secs_f64();
+            let wall = start.elapsed().as_secs_f64();
             let b = report.groups[0].batcher.clone().unwrap();
             let kept = 1.0 - b.thinned as f64 / b.input as f64;
+            let kept_events = std::mem::take(&mut *kept_events.lock().unwrap());
+            let cap_kept = if b.thinned > 0 {
+                capacity_on(&kept_events)
+            } else {
+                capacity
+            };
+            let lat = histogram.lock().unwrap().summary();
+            let span_p50 = b.span_p50_us() as f64 / speed / 1e3;
+            let span_p99 = b.span_p99_us() as f64 / speed / 1e3;
             println!(
-                "| {load}× | {mode} | {:.3} | {:.3} | {} | {:.1} ms | {:.1} ms | {} | {} / {} | {:.2} s |",
-                kept,
-                (1.0 / load).min(1.0),
+                "| {load}× | {name} | {kept:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {} | {} | {:.1} / {:.1} / {:.0} ms | {:.1} ms | {span_p50:.2} / {span_p99:.2} ms | {:.1} | {} | {} / {} | {:.2} | {wall:.2} s |",
+                (capacity / rate).min(1.0),
+                cap_kept / rate,
+                kept / (cap_kept / rate).min(1.0),
+                kept / (rho * cap_kept / rate).min(1.0),
                 b.thinned,
-                report.latency.p50_us / 1e3,
+                b.thinning_episodes,
+                lat.p50_us / 1e3,
+                lat.p99_us / 1e3,
+                lat.max_us / 1e3,
                 report.latency.p99_us / 1e3,
+                lat.p99_us / 1e3 / span_p50,
                 report.queues[0].counts.high_water,
                 b.size_p50(),
                 b.size_max(),
-                wall
+                report.groups[0].busy.as_secs_f64() / wall,
             );
         }
     }

@@ -347,14 +347,18 @@ struct AsapState {
 /// Packets whose cost only warms the controller up (it keeps everything meanwhile).
 const WARM_UP_PACKETS: u32 = 3;
 
-/// Cost samples the controller's median runs over.
+/// Cost samples the controller's estimate runs over.
 const COST_WINDOW: usize = 15;
+
+/// Highest cost samples of the window left out of the estimate.
+const COST_TRIMMED: usize = 3;
 
 /// Mutable state of the controller.
 #[derive(Clone, Debug)]
 struct ControllerState {
-    /// Seconds of processing per delivered event: the median of the last [`COST_WINDOW`]
-    /// samples (after the warm-up, whose smallest sample stands until then).
+    /// Seconds of processing per delivered event: the mean of the last [`COST_WINDOW`] samples
+    /// without the [`COST_TRIMMED`] highest (after the warm-up, whose smallest sample stands
+    /// until then).
     cost: Option<f64>,
     /// Cost samples taken; the first packets (cold caches, first page touches) are a warm-up.
     samples: u32,
@@ -370,8 +374,8 @@ struct ControllerState {
     thinning: bool,
     /// Consecutive packet decisions with the arrival rate alone overloading the stage.
     rate_over: u32,
-    /// Since when a backlog has kept the demand above the engage level.
-    backlog_over_since: Option<Instant>,
+    /// Since when a backlog has kept the demand above the engage level, and the backlog then.
+    backlog_over_since: Option<(Instant, usize)>,
     /// Consecutive packet decisions, while thinning, with the demand at or below ρ.
     under: u32,
 }
@@ -523,6 +527,15 @@ impl<T: Timed + Clone> Batcher<T> {
 
     /// Reports how long the stage took on the last packet (`delivered` events after thinning).
     pub fn feedback(&mut self, busy: Duration, delivered: usize) {
+        self.feedback_with_service(busy, busy, delivered);
+    }
+
+    /// Reports the stage's time on the last packet (`busy`, what ASAP's size law reads) and the
+    /// host's whole service time for it (`service`: the wall time since the host last finished
+    /// a packet or woke up to input, whichever is later — the stage plus the batcher, the
+    /// hand-over downstream and any time the thread was runnable but descheduled), which is
+    /// what the controller's cost estimate reads: the capacity that matters is the host's.
+    pub fn feedback_with_service(&mut self, busy: Duration, service: Duration, delivered: usize) {
         match self.mode {
             BatchMode::Asap(p) => {
                 let a = self.asap.as_mut().expect("asap state");
@@ -533,19 +546,23 @@ impl<T: Timed + Clone> Batcher<T> {
             }
             BatchMode::Controller(_) if delivered > 0 => {
                 let c = self.controller.as_mut().expect("controller state");
-                let cost = busy.as_secs_f64() / delivered as f64;
+                let cost = service.max(busy).as_secs_f64() / delivered as f64;
                 if c.samples < WARM_UP_PACKETS {
                     // During the warm-up the smallest sample wins.
                     let warm = c.cost.map_or(cost, |old| old.min(cost));
                     c.cost = Some(warm);
                     c.recent = [warm; COST_WINDOW];
                 } else {
-                    // The median of recent samples: a packet that lost its core to the
-                    // scheduler is one sample of fifteen, not an overload.
+                    // The mean of recent samples without the highest few: a packet that lost
+                    // its core to the scheduler is an outlier, not an overload, while a cost
+                    // that is up in most packets (a busier machine) moves the estimate. (A
+                    // median would be biased low under such contention, and utilisation is a
+                    // mean.)
                     c.recent[c.samples as usize % COST_WINDOW] = cost;
                     let mut sorted = c.recent;
                     sorted.sort_unstable_by(f64::total_cmp);
-                    c.cost = Some(sorted[COST_WINDOW / 2]);
+                    let kept = &sorted[..COST_WINDOW - COST_TRIMMED];
+                    c.cost = Some(kept.iter().sum::<f64>() / kept.len() as f64);
                 }
                 c.samples += 1;
             }
@@ -777,7 +794,7 @@ impl<T: Timed + Clone> Batcher<T> {
                         // Demand: the utilisation if everything were kept, with the backlog
                         // to be drained over τ.
                         let demand = cost * (rate + backlog / p.drain_horizon.as_secs_f64());
-                        if c.decide(p, cost * rate, demand, now) {
+                        if c.decide(p, cost * rate, demand, c.backlog + queued, now) {
                             self.stats.thinning_episodes += 1;
                         }
                         if c.thinning && demand > 0.0 {
@@ -798,10 +815,18 @@ impl<T: Timed + Clone> Batcher<T> {
 impl ControllerState {
     /// The hysteresis: thinning starts when the arrival rate alone overloads the stage
     /// (`c·r > engage`) over `engage_packets` consecutive decisions, or when a backlog keeps the
-    /// demand `c·(r + B/τ)` above `engage` for `engage_backlog_after` — a backlog left by a short
-    /// preemption drains on its own before that; it stops after `release_packets` consecutive
-    /// decisions with the demand at or below ρ.
-    fn decide(&mut self, p: ControllerParams, offered: f64, demand: f64, now: Instant) -> bool {
+    /// demand `c·(r + B/τ)` above `engage` for `engage_backlog_after` *and has not shrunk* over
+    /// that window — a backlog left by a preemption drains on its own, however long the
+    /// preemption was, while one that grows means the stage cannot keep up; it stops after
+    /// `release_packets` consecutive decisions with the demand at or below ρ.
+    fn decide(
+        &mut self,
+        p: ControllerParams,
+        offered: f64,
+        demand: f64,
+        backlog: usize,
+        now: Instant,
+    ) -> bool {
         if self.thinning {
             self.under = if demand <= p.target_utilisation {
                 self.under + 1
@@ -819,14 +844,20 @@ impl ControllerState {
         } else {
             0
         };
+        let mut backlog_sustained = false;
         if demand > p.engage_utilisation {
-            self.backlog_over_since.get_or_insert(now);
+            let (since, then) = *self.backlog_over_since.get_or_insert((now, backlog));
+            if now.saturating_duration_since(since) >= p.engage_backlog_after {
+                if backlog >= then {
+                    backlog_sustained = true;
+                } else {
+                    // Draining: watch the next window.
+                    self.backlog_over_since = Some((now, backlog));
+                }
+            }
         } else {
             self.backlog_over_since = None;
         }
-        let backlog_sustained = self
-            .backlog_over_since
-            .is_some_and(|since| now.saturating_duration_since(since) >= p.engage_backlog_after);
         if self.rate_over >= p.engage_packets.max(1) || backlog_sustained {
             self.thinning = true;
             self.rate_over = 0;

@@ -298,6 +298,7 @@ impl<In: Timed + Send + 'static, Cur: Timed + Send + 'static> Open<In, Cur> {
                 record,
                 shared,
                 buf: Vec::new(),
+                service_mark: None,
             };
             Box::new(move |host: &Host| group.launch(rx, host))
         });
@@ -562,6 +563,10 @@ struct Group<S: Stage> {
     record: Arc<Mutex<GroupReport>>,
     shared: Arc<Shared>,
     buf: Vec<S::Out>,
+    /// Thread host: when the group last finished a batch or woke up to input, whichever is
+    /// later — the start of the next batch's service time (`None` on tokio, where the stage's
+    /// own time stands for it).
+    service_mark: Option<Instant>,
 }
 
 /// What the group loop should do next.
@@ -662,7 +667,15 @@ where
         // Thinned events come before the output of the events kept beside them.
         emits.extend(batch.thinned.map(Emit::Gap));
         let (out, busy) = self.run_stage(&batch.items, batch.born)?;
-        batcher.feedback(busy, batch.items.len());
+        match self.service_mark {
+            Some(mark) => {
+                let end = Instant::now();
+                let service = end.saturating_duration_since(mark);
+                self.service_mark = Some(end);
+                batcher.feedback_with_service(busy, service, batch.items.len());
+            }
+            None => batcher.feedback(busy, batch.items.len()),
+        }
         emits.extend(out.map(Emit::Data));
         if batcher.stats().packets % BATCHER_REPORT_EVERY == 0 {
             lock(&self.record).batcher = Some(batcher.stats().clone());
@@ -763,20 +776,31 @@ where
 
     /// The next message; while the batcher holds events due to close on time, waits only until
     /// then and closes them (`Ok(None)` then: nothing to pass on but those packets).
+    ///
+    /// Time spent waiting for input is not service time: when the group has to wait, its
+    /// service mark moves to the moment it wakes.
     fn next_blocking(&mut self, rx: &Receiver<S::In>) -> Option<Result<Message<S::In>, ()>> {
-        let Some(deadline) = self.batcher.as_ref().and_then(|b| b.deadline()) else {
-            return rx.recv().map(Ok);
-        };
-        let now = Instant::now();
-        let waited = match deadline.checked_duration_since(now) {
-            Some(left) if !left.is_zero() => rx.recv_timeout(left),
-            _ => rx.try_recv(),
-        };
-        match waited {
-            Ok(m) => Some(Ok(m)),
-            Err(TryRecvError::Empty) => Some(Err(())),
-            Err(TryRecvError::Closed) => None,
+        match rx.try_recv() {
+            Ok(m) => return Some(Ok(m)),
+            Err(TryRecvError::Closed) => return None,
+            Err(TryRecvError::Empty) => {}
         }
+        let next = match self.batcher.as_ref().and_then(|b| b.deadline()) {
+            None => rx.recv().map(Ok),
+            Some(deadline) => {
+                let waited = match deadline.checked_duration_since(Instant::now()) {
+                    Some(left) if !left.is_zero() => rx.recv_timeout(left),
+                    _ => Err(TryRecvError::Empty),
+                };
+                match waited {
+                    Ok(m) => Some(Ok(m)),
+                    Err(TryRecvError::Empty) => Some(Err(())),
+                    Err(TryRecvError::Closed) => None,
+                }
+            }
+        };
+        self.service_mark = Some(Instant::now());
+        next
     }
 
     /// The input stayed empty until the batcher's deadline: close and run what is due.
@@ -792,6 +816,7 @@ where
     }
 
     fn run_blocking(mut self, rx: Receiver<S::In>) {
+        self.service_mark = Some(Instant::now());
         while let Some(next) = self.next_blocking(&rx) {
             let Ok(message) = next else {
                 match self.on_timeout() {

@@ -22,6 +22,7 @@ pub struct PacedReplay<I, T> {
     speed: Option<f64>,
     slice: TimeDelta,
     start: Option<(Instant, Timestamp)>,
+    anchor: Option<Instant>,
     pending: Vec<T>,
     pending_pos: usize,
     done: bool,
@@ -40,6 +41,7 @@ where
             speed: speed.filter(|s| *s > 0.0 && s.is_finite()),
             slice: TimeDelta::from_millis(1),
             start: None,
+            anchor: None,
             pending: Vec::new(),
             pending_pos: 0,
             done: false,
@@ -56,9 +58,20 @@ where
         self
     }
 
+    /// Makes the first item due at `wall` instead of when the first packet is asked for, so
+    /// that a caller knows when every item is due: `wall + (t − t_first)/speed` (to measure
+    /// each event's latency from its own birth, for one).
+    pub fn starting_at(mut self, wall: Instant) -> Self {
+        self.anchor = Some(wall);
+        self
+    }
+
     /// The wall-clock instant at which event time `t` is due.
     fn due(&mut self, t: Timestamp) -> Instant {
-        let (wall0, t0) = *self.start.get_or_insert((Instant::now(), t));
+        let anchor = self.anchor;
+        let (wall0, t0) = *self
+            .start
+            .get_or_insert_with(|| (anchor.unwrap_or_else(Instant::now), t));
         let speed = self.speed.unwrap_or(1.0);
         let offset_us = ((t - t0).as_micros().max(0) as f64 / speed) as u64;
         wall0 + Duration::from_micros(offset_us)
