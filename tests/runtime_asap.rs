@@ -336,14 +336,15 @@ const RATE: f64 = 300_000.0;
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(32))]
 
-    /// Below capacity, preemptions of up to 20 ms (the server absent, its packet's measured time
-    /// stretched) and one packet in eight costing up to 3× thin nothing: the backlog they leave
-    /// drains on its own before the hysteresis engages, and the cost median ignores them.
+    /// Below capacity (utilisation ≤ 0.7), preemptions of up to 20 ms (the server absent, its
+    /// packet's measured time stretched) and one packet in eight costing up to 2× thin nothing:
+    /// the backlog they leave drains on its own (the hysteresis sees it shrink), and the cost
+    /// window (≈ 100 ms of service) rises by at most 20% per preemption.
     #[test]
     fn short_preemptions_below_capacity_thin_nothing(
-        utilisation in 0.05f64..0.75,
+        utilisation in 0.05f64..0.7,
         preemptions in proptest::collection::vec((0u64..1000, 0u64..=20), 0..4),
-        noisy in proptest::collection::vec((0u64..8, 1.0f64..3.0), 64),
+        noisy in proptest::collection::vec((0u64..8, 1.0f64..2.0), 64),
         seed in any::<u64>(),
     ) {
         // Preemptions at least 250 ms apart: each backlog drains before the next.

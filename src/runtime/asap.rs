@@ -30,25 +30,43 @@
 //!
 //! # The controller
 //!
-//! It keeps the stage's utilisation `u = c·r` below a target ρ (default 0.8), where `c` is the
-//! measured processing cost per delivered event (an exponential moving average of busy time per
-//! event) and `r` the wall-clock arrival rate (events per second, averaged over windows of at
-//! least 10 ms). With a backlog `B` of events waiting (in the batcher and in the queue in front of
-//! it), the rate to be served is `r + B/τ` with drain horizon τ (default 50 ms). The keep
-//! probability is then
+//! It keeps the host's utilisation `u = c·r` below a target ρ (default 0.8, configurable:
+//! [`ControllerParams::target_utilisation`]), where `c` is the measured cost per delivered
+//! event and `r` the wall-clock arrival rate (events per second, averaged over windows of at
+//! least 10 ms). With a backlog `B` of events waiting (in the batcher and in the queue in front
+//! of it), the rate to be served is `r + B/τ` with drain horizon τ (default 50 ms). While
+//! thinning, the keep probability is
 //!
 //! `γ = min(1, ρ / (c · (r + B/τ)))`
 //!
-//! The first three packets only warm the cost estimate up (their smallest cost wins; nothing is
-//! thinned meanwhile). Later cost samples are clipped to twice the running estimate (a packet that lost its core to the
-//! scheduler is not an overload), the rate is measured on the packets' birth times at the source
-//! (behind a backlog the batcher receives at the stage's pace, which would hide the overload), and
-//! the first rate estimate is taken after 2 ms so that a flood is seen early. So below capacity
-//! nothing is thinned (γ = 1 until `c·r` exceeds ρ), and above it the kept
-//! fraction approaches `ρ·capacity/r`. Packets close at `n = clamp(r·T, s_min, s_max)` input
-//! events (T = 2 ms, `s_min` = 256, `s_max` = 8000) or when their first event has waited T,
-//! which bounds the batching delay; processing a packet takes at most about `ρ·T` at the target
-//! utilisation, so latency stays within a few packet spans.
+//! **Cost.** On the thread host, `c` is read from each packet's *service time*: the wall time
+//! since the group last finished a packet or woke up to input, whichever is later — the stage,
+//! the batcher, the hand-over downstream and any time the thread was runnable but not running
+//! (on a shared machine that is part of the capacity); on tokio, the stage's own time. The
+//! first three packets only warm the estimate up (their smallest cost wins; nothing is thinned
+//! meanwhile); after that `c` is service time over delivered events in a window of about 100 ms
+//! of service (a ratio of sums, as utilisation is: every preempted packet counts, but a 20 ms
+//! preemption raises the estimate by at most 20%, which the hysteresis below absorbs).
+//!
+//! **Hysteresis.** Nothing is thinned (γ = 1) until an overload is established: either the
+//! arrival rate alone exceeds the capacity (`c·r > 1`) over 3 consecutive packets, or a backlog
+//! keeps the demand `c·(r + B/τ)` above 1 for 30 ms *without shrinking* over that window. A
+//! backlog left by a preemption drains on its own (however long the preemption), so it thins
+//! nothing; one that grows means the host cannot keep up. Thinning stops after 8 consecutive
+//! packets with the demand at or below ρ. So below capacity nothing is thinned, between ρ and 1
+//! nothing either (the host keeps up, with less headroom), and above capacity the kept
+//! fraction approaches `ρ·capacity/r` — where "capacity" is the host's at the events it is
+//! actually fed (a stage such as BAF passes fewer of a thinned stream, so each kept event costs
+//! less downstream).
+//!
+//! **Packets** close at `n = clamp(r·T, s_min, s_max)` input events (T = 2 ms, `s_min` = 256,
+//! `s_max` = 8000), or on time: when their events' birth times span T, or when the oldest has
+//! waited T and nothing more is queued ([`Batcher::deadline`]; the thread host waits for input
+//! only until then and calls [`Batcher::poll`]). The rate is measured on the packets' birth
+//! times at the source (behind a backlog the batcher receives at the host's pace, which would
+//! hide the overload). An event then waits at most about T for its packet to close and, at
+//! utilisation ρ, about ρ·T for it to be processed: latency ≈ (1 + ρ)·T, under two spans, when
+//! the host is not preempted.
 //!
 //! Thinning draws from a seeded generator, so a run is reproducible for given feedback. Every
 //! thinned event is counted, per packet, in the packet's [`Gap`], which the pipeline reports
@@ -347,23 +365,20 @@ struct AsapState {
 /// Packets whose cost only warms the controller up (it keeps everything meanwhile).
 const WARM_UP_PACKETS: u32 = 3;
 
-/// Cost samples the controller's estimate runs over.
-const COST_WINDOW: usize = 15;
-
-/// Highest cost samples of the window left out of the estimate.
-const COST_TRIMMED: usize = 3;
+/// Service time, seconds, the controller's cost estimate spans.
+const COST_WINDOW_SECS: f64 = 0.1;
 
 /// Mutable state of the controller.
 #[derive(Clone, Debug)]
 struct ControllerState {
-    /// Seconds of processing per delivered event: the mean of the last [`COST_WINDOW`] samples
-    /// without the [`COST_TRIMMED`] highest (after the warm-up, whose smallest sample stands
-    /// until then).
+    /// Seconds of service per delivered event: `service / delivered` (after the warm-up, whose
+    /// smallest sample stands until then).
     cost: Option<f64>,
     /// Cost samples taken; the first packets (cold caches, first page touches) are a warm-up.
     samples: u32,
-    /// Ring of recent cost samples.
-    recent: [f64; COST_WINDOW],
+    /// Service time (s) and delivered events in the cost window, older packets decayed.
+    service: f64,
+    delivered: f64,
     /// Wall-clock arrival rate, events per second.
     rate: Option<f64>,
     window_start: Option<Instant>,
@@ -438,7 +453,8 @@ impl<T: Timed + Clone> Batcher<T> {
             BatchMode::Controller(_) => Some(ControllerState {
                 cost: None,
                 samples: 0,
-                recent: [0.0; COST_WINDOW],
+                service: 0.0,
+                delivered: 0.0,
                 rate: None,
                 window_start: None,
                 window_events: 0,
@@ -546,23 +562,24 @@ impl<T: Timed + Clone> Batcher<T> {
             }
             BatchMode::Controller(_) if delivered > 0 => {
                 let c = self.controller.as_mut().expect("controller state");
-                let cost = service.max(busy).as_secs_f64() / delivered as f64;
+                let service = service.max(busy).as_secs_f64();
+                let cost = service / delivered as f64;
                 if c.samples < WARM_UP_PACKETS {
-                    // During the warm-up the smallest sample wins.
+                    // During the warm-up the smallest sample wins; it then stands for half a
+                    // window of history.
                     let warm = c.cost.map_or(cost, |old| old.min(cost));
                     c.cost = Some(warm);
-                    c.recent = [warm; COST_WINDOW];
+                    c.service = COST_WINDOW_SECS / 2.0;
+                    c.delivered = c.service / warm;
                 } else {
-                    // The mean of recent samples without the highest few: a packet that lost
-                    // its core to the scheduler is an outlier, not an overload, while a cost
-                    // that is up in most packets (a busier machine) moves the estimate. (A
-                    // median would be biased low under such contention, and utilisation is a
-                    // mean.)
-                    c.recent[c.samples as usize % COST_WINDOW] = cost;
-                    let mut sorted = c.recent;
-                    sorted.sort_unstable_by(f64::total_cmp);
-                    let kept = &sorted[..COST_WINDOW - COST_TRIMMED];
-                    c.cost = Some(kept.iter().sum::<f64>() / kept.len() as f64);
+                    // Service time over delivered events in a window of the last ≈ 100 ms of
+                    // service (older packets weigh less as service accumulates): a ratio of
+                    // sums, because utilisation is one — every preempted packet counts, but a
+                    // 20 ms preemption raises the estimate by at most 20%.
+                    let w = (service / COST_WINDOW_SECS).min(1.0);
+                    c.service = c.service * (1.0 - w) + service;
+                    c.delivered = c.delivered * (1.0 - w) + delivered as f64;
+                    c.cost = Some(c.service / c.delivered);
                 }
                 c.samples += 1;
             }
