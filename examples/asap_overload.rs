@@ -16,7 +16,8 @@
 //!   kept fraction against that capacity, `kept/(ρ·capK/rate)` against the controller's own
 //!   target (it keeps utilisation at ρ by design). Both are 1.0 when on target.
 //! - latency per event, from the instant the event was due from the sensor (its replay time)
-//!   to when the output packet holding it reached the sink (p50 / p99 / max), and the
+//!   to when the output packet holding it reached the sink (p50 / p99 / max; p99 also over the
+//!   events due after the first 0.25 s, past the start transient of thinning), and the
 //!   pipeline's own per-packet figure (p99 from the packet's *oldest* input event, an upper
 //!   bound).
 //! - packet spans in wall time (event-time span ÷ replay speed; p50 / p99) and p99 latency in
@@ -89,13 +90,17 @@ impl Stage for Tap {
     }
 }
 
-/// Records every output event's latency from the instant it was due from the sensor.
+/// Records every output event's latency from the instant it was due from the sensor: over the
+/// whole run, and over the events due after the first [`SETTLED`] (past the start transient).
 struct PerEventLatency {
     start: Instant,
     t0: Timestamp,
     speed: f64,
-    histogram: Arc<Mutex<LatencyHistogram>>,
+    histogram: Arc<Mutex<[LatencyHistogram; 2]>>,
 }
+
+/// Wall time after which a run counts as settled.
+const SETTLED: Duration = Duration::from_millis(250);
 
 impl PacketSink<Event> for PerEventLatency {
     fn packet(&mut self, items: &[Event]) -> Flow {
@@ -104,7 +109,11 @@ impl PacketSink<Event> for PerEventLatency {
         for e in items {
             let offset = (e.t - self.t0).as_micros().max(0) as f64 / self.speed;
             let due = self.start + Duration::from_micros(offset as u64);
-            h.record(now.saturating_duration_since(due), 1);
+            let latency = now.saturating_duration_since(due);
+            h[0].record(latency, 1);
+            if due >= self.start + SETTLED {
+                h[1].record(latency, 1);
+            }
         }
         Flow::Continue
     }
@@ -168,9 +177,9 @@ fn main() {
         capacity / 1e6
     );
     println!(
-        "| load | batcher | kept | cap/rate | capK/rate | kept/(capK/rate) | kept/(ρ·capK/rate) | thinned | episodes | latency p50 / p99 / max | pipeline p99 (oldest) | span p50 / p99 | p99/span | max queued | packets p50 / max | busy | wall |"
+        "| load | batcher | kept | cap/rate | capK/rate | kept/(capK/rate) | kept/(ρ·capK/rate) | thinned | episodes | latency p50 / p99 / max | p99 after 0.25 s | pipeline p99 (oldest) | span p50 / p99 | p99/span | max queued | packets p50 / max | busy | wall |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let modes: [(&str, BatchMode, f64); 5] = [
         ("asap", "asap".parse().unwrap(), 1.0),
         ("auto", "auto".parse().unwrap(), 0.8),
@@ -188,7 +197,10 @@ fn main() {
         let rate = load * capacity;
         for (name, batch, rho) in modes {
             let kept_events = Arc::new(Mutex::new(Vec::with_capacity(events.len())));
-            let histogram = Arc::new(Mutex::new(LatencyHistogram::new()));
+            let histogram = Arc::new(Mutex::new([
+                LatencyHistogram::new(),
+                LatencyHistogram::new(),
+            ]));
             let start = Instant::now() + Duration::from_millis(5);
             let sink = PerEventLatency {
                 start,
@@ -221,11 +233,14 @@ fn main() {
             } else {
                 capacity
             };
-            let lat = histogram.lock().unwrap().summary();
+            let (lat, settled) = {
+                let h = histogram.lock().unwrap();
+                (h[0].summary(), h[1].summary())
+            };
             let span_p50 = b.span_p50_us() as f64 / speed / 1e3;
             let span_p99 = b.span_p99_us() as f64 / speed / 1e3;
             println!(
-                "| {load}× | {name} | {kept:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {} | {} | {:.1} / {:.1} / {:.0} ms | {:.1} ms | {span_p50:.2} / {span_p99:.2} ms | {:.1} | {} | {} / {} | {:.2} | {wall:.2} s |",
+                "| {load}× | {name} | {kept:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {} | {} | {:.1} / {:.1} / {:.0} ms | {:.1} ms | {:.1} ms | {span_p50:.2} / {span_p99:.2} ms | {:.1} | {} | {} / {} | {:.2} | {wall:.2} s |",
                 (capacity / rate).min(1.0),
                 cap_kept / rate,
                 kept / (cap_kept / rate).min(1.0),
@@ -235,6 +250,7 @@ fn main() {
                 lat.p50_us / 1e3,
                 lat.p99_us / 1e3,
                 lat.max_us / 1e3,
+                settled.p99_us / 1e3,
                 report.latency.p99_us / 1e3,
                 lat.p99_us / 1e3 / span_p50,
                 report.queues[0].counts.high_water,

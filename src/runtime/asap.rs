@@ -60,7 +60,8 @@
 //! less downstream).
 //!
 //! **Packets** close at `n = clamp(r·T, s_min, s_max)` input events (T = 2 ms, `s_min` = 256,
-//! `s_max` = 8000), or on time: when their events' birth times span T, or when the oldest has
+//! `s_max` = 8000; `s_min` during the warm-up, and while not thinning at most `T/c`, what the
+//! host processes in T, so that the packets that establish an overload are short), or on time: when their events' birth times span T, or when the oldest has
 //! waited T and nothing more is queued ([`Batcher::deadline`]; the thread host waits for input
 //! only until then and calls [`Batcher::poll`]). The rate is measured on the packets' birth
 //! times at the source (behind a backlog the batcher receives at the host's pace, which would
@@ -665,9 +666,21 @@ impl<T: Timed + Clone> Batcher<T> {
         self.close_ready(now);
     }
 
+    /// Controller: input events per packet, `r·T` — but during the warm-up `s_min`, and while
+    /// not thinning at most what the host processes in T (`T/c`), so that the packets that
+    /// establish an overload are short and the backlog they leave small.
     fn controller_target(&self, p: ControllerParams) -> usize {
-        let rate = self.controller.as_ref().and_then(|c| c.rate).unwrap_or(0.0);
-        ((rate * p.packet_time.as_secs_f64()) as usize).clamp(p.s_min.max(1), p.s_max.max(1))
+        let Some(c) = self.controller.as_ref() else {
+            return p.s_min.max(1);
+        };
+        let t = p.packet_time.as_secs_f64();
+        let mut n = c.rate.unwrap_or(0.0) * t;
+        match c.cost {
+            _ if c.samples < WARM_UP_PACKETS => n = 0.0,
+            Some(cost) if !c.thinning && cost > 0.0 => n = n.min(t / cost),
+            _ => {}
+        }
+        (n as usize).clamp(p.s_min.max(1), p.s_max.max(1))
     }
 
     /// ASAP: how many held events make a packet of `size` kept events at the current γ, by
