@@ -383,3 +383,34 @@ fn run_reads_aedat4_and_writes_every_output_format() {
     }
     assert!(counts.windows(2).all(|w| w[0] == w[1]));
 }
+
+#[test]
+fn run_with_a_batcher_reports_packets_spans_and_gamma() {
+    for mode in ["size:5000", "time:10ms", "auto", "asap"] {
+        let o = evstream(&["run", "--batcher", mode, "--stats-json", "-"]);
+        assert!(o.status.success(), "{mode}: {}", stderr(&o));
+        let stats: Value = serde_json::from_slice(&o.stdout).unwrap();
+        let b = &stats["batcher"];
+        for key in [
+            "mode",
+            "packets",
+            "thinned",
+            "size_p50",
+            "size_max",
+            "input",
+            "kept_fraction",
+            "span_p50_us",
+            "span_p99_us",
+            "thinning_episodes",
+            "gamma",
+        ] {
+            assert!(!b[key].is_null(), "{mode}: {key} missing: {b}");
+        }
+        assert_eq!(b["input"], 20_000, "{mode}");
+        assert!(b["span_p50_us"].as_u64() <= b["span_p99_us"].as_u64(), "{mode}");
+        if mode == "time:10ms" {
+            // Half-open periods: a packet's events span less than 10 ms.
+            assert!(b["span_p99_us"].as_u64().unwrap() < 10_000, "{b}");
+        }
+    }
+}
