@@ -407,7 +407,10 @@ fn run_with_a_batcher_reports_packets_spans_and_gamma() {
             assert!(!b[key].is_null(), "{mode}: {key} missing: {b}");
         }
         assert_eq!(b["input"], 20_000, "{mode}");
-        assert!(b["span_p50_us"].as_u64() <= b["span_p99_us"].as_u64(), "{mode}");
+        assert!(
+            b["span_p50_us"].as_u64() <= b["span_p99_us"].as_u64(),
+            "{mode}"
+        );
         if mode == "time:10ms" {
             // Half-open periods: a packet's events span less than 10 ms.
             assert!(b["span_p99_us"].as_u64().unwrap() < 10_000, "{b}");
