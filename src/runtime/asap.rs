@@ -30,25 +30,44 @@
 //!
 //! # The controller
 //!
-//! It keeps the stage's utilisation `u = c·r` below a target ρ (default 0.8), where `c` is the
-//! measured processing cost per delivered event (an exponential moving average of busy time per
-//! event) and `r` the wall-clock arrival rate (events per second, averaged over windows of at
-//! least 10 ms). With a backlog `B` of events waiting (in the batcher and in the queue in front of
-//! it), the rate to be served is `r + B/τ` with drain horizon τ (default 50 ms). The keep
-//! probability is then
+//! It keeps the host's utilisation `u = c·r` below a target ρ (default 0.8, configurable:
+//! [`ControllerParams::target_utilisation`]), where `c` is the measured cost per delivered
+//! event and `r` the wall-clock arrival rate (events per second, averaged over windows of at
+//! least 10 ms). With a backlog `B` of events waiting (in the batcher and in the queue in front
+//! of it), the rate to be served is `r + B/τ` with drain horizon τ (default 50 ms). While
+//! thinning, the keep probability is
 //!
 //! `γ = min(1, ρ / (c · (r + B/τ)))`
 //!
-//! The first three packets only warm the cost estimate up (their smallest cost wins; nothing is
-//! thinned meanwhile). Later cost samples are clipped to twice the running estimate (a packet that lost its core to the
-//! scheduler is not an overload), the rate is measured on the packets' birth times at the source
-//! (behind a backlog the batcher receives at the stage's pace, which would hide the overload), and
-//! the first rate estimate is taken after 2 ms so that a flood is seen early. So below capacity
-//! nothing is thinned (γ = 1 until `c·r` exceeds ρ), and above it the kept
-//! fraction approaches `ρ·capacity/r`. Packets close at `n = clamp(r·T, s_min, s_max)` input
-//! events (T = 2 ms, `s_min` = 256, `s_max` = 8000) or when their first event has waited T,
-//! which bounds the batching delay; processing a packet takes at most about `ρ·T` at the target
-//! utilisation, so latency stays within a few packet spans.
+//! **Cost.** On the thread host, `c` is read from each packet's *service time*: the wall time
+//! since the group last finished a packet or woke up to input, whichever is later — the stage,
+//! the batcher, the hand-over downstream and any time the thread was runnable but not running
+//! (on a shared machine that is part of the capacity); on tokio, the stage's own time. The
+//! first three packets only warm the estimate up (their smallest cost wins; nothing is thinned
+//! meanwhile); after that `c` is service time over delivered events in a window of about 100 ms
+//! of service (a ratio of sums, as utilisation is: every preempted packet counts, but a 20 ms
+//! preemption raises the estimate by at most 20%, which the hysteresis below absorbs).
+//!
+//! **Hysteresis.** Nothing is thinned (γ = 1) until an overload is established: either the
+//! arrival rate alone exceeds the capacity (`c·r > 1`) over 3 consecutive packets, or a backlog
+//! keeps the demand `c·(r + B/τ)` above 1 for 30 ms *without shrinking* over that window. A
+//! backlog left by a preemption drains on its own (however long the preemption), so it thins
+//! nothing; one that grows means the host cannot keep up. Thinning stops after 8 consecutive
+//! packets with the demand at or below ρ. So below capacity nothing is thinned, between ρ and 1
+//! nothing either (the host keeps up, with less headroom), and above capacity the kept
+//! fraction approaches `ρ·capacity/r` — where "capacity" is the host's at the events it is
+//! actually fed (a stage such as BAF passes fewer of a thinned stream, so each kept event costs
+//! less downstream).
+//!
+//! **Packets** close at `n = clamp(r·T, s_min, s_max)` input events (T = 2 ms, `s_min` = 256,
+//! `s_max` = 8000; `s_min` during the warm-up, and while not thinning at most `T/c`, what the
+//! host processes in T, so that the packets that establish an overload are short), or on time: when their events' birth times span T, or when the oldest has
+//! waited T and nothing more is queued ([`Batcher::deadline`]; the thread host waits for input
+//! only until then and calls [`Batcher::poll`]). The rate is measured on the packets' birth
+//! times at the source (behind a backlog the batcher receives at the host's pace, which would
+//! hide the overload). An event then waits at most about T for its packet to close and, at
+//! utilisation ρ, about ρ·T for it to be processed: latency ≈ (1 + ρ)·T, under two spans, when
+//! the host is not preempted.
 //!
 //! Thinning draws from a seeded generator, so a run is reproducible for given feedback. Every
 //! thinned event is counted, per packet, in the packet's [`Gap`], which the pipeline reports
@@ -59,7 +78,7 @@ use std::fmt;
 use std::str::FromStr;
 use std::time::{Duration, Instant};
 
-use super::Gap;
+use super::{Gap, LatencyHistogram};
 use crate::event::{TimeDelta, Timed, Timestamp};
 use crate::rng::SeededRng;
 
@@ -102,9 +121,10 @@ impl Default for AsapParams {
 /// Parameters of this crate's utilisation controller.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerParams {
-    /// Utilisation ρ to stay below (0.8).
+    /// Utilisation ρ to stay below while thinning (0.8).
     pub target_utilisation: f64,
-    /// Longest time an event waits for its packet to close, T (2 ms).
+    /// Longest wall-clock span of one packet, T (2 ms): a packet closes when its events' birth
+    /// times span T, or when its oldest event has waited T and nothing more is queued.
     pub packet_time: Duration,
     /// Smallest packet, input events (256).
     pub s_min: usize,
@@ -112,10 +132,20 @@ pub struct ControllerParams {
     pub s_max: usize,
     /// Horizon τ over which a backlog is to be drained (50 ms).
     pub drain_horizon: Duration,
-    /// Weight of a new measurement in the moving averages (0.2).
+    /// Weight of a new measurement in the rate's moving average (0.2).
     pub smoothing: f64,
     /// Smallest keep probability (0.01), so that some data always flows.
     pub gamma_floor: f64,
+    /// Demand utilisation above which thinning may start (1.0: the stage cannot keep up).
+    pub engage_utilisation: f64,
+    /// Consecutive packets over which the arrival rate alone must overload the stage
+    /// (`c·r > engage_utilisation`) before thinning starts (3).
+    pub engage_packets: u32,
+    /// How long a backlog must keep the demand `c·(r + B/τ)` above `engage_utilisation` before
+    /// thinning starts (30 ms): a backlog left by a short preemption drains on its own.
+    pub engage_backlog_after: Duration,
+    /// Consecutive packets with demand at or below ρ after which thinning stops (8).
+    pub release_packets: u32,
     /// Seed of the thinning generator.
     pub seed: u64,
 }
@@ -130,7 +160,21 @@ impl Default for ControllerParams {
             drain_horizon: Duration::from_millis(50),
             smoothing: 0.2,
             gamma_floor: 0.01,
+            engage_utilisation: 1.0,
+            engage_packets: 3,
+            engage_backlog_after: Duration::from_millis(30),
+            release_packets: 8,
             seed: 0,
+        }
+    }
+}
+
+impl ControllerParams {
+    /// The defaults with utilisation target `rho`.
+    pub fn with_target(rho: f64) -> Self {
+        ControllerParams {
+            target_utilisation: rho,
+            ..ControllerParams::default()
         }
     }
 }
@@ -245,6 +289,11 @@ pub struct BatcherStats {
     pub gamma: Vec<(Timestamp, f64)>,
     /// Event time between two points of the γ trace (starts at 1 ms).
     pub gamma_interval: TimeDelta,
+    /// Event-time span of each packet's input (last − first event time), one record per
+    /// packet, in log-linear buckets (≤ 1/16 relative error).
+    pub spans: LatencyHistogram,
+    /// Times the controller started thinning (its hysteresis engaged).
+    pub thinning_episodes: u64,
 }
 
 /// Most points the γ trace keeps.
@@ -262,6 +311,16 @@ impl BatcherStats {
             }
         }
         0
+    }
+
+    /// Median packet span (event time of its input, µs).
+    pub fn span_p50_us(&self) -> u64 {
+        self.spans.quantile_us(0.5)
+    }
+
+    /// 99th-percentile packet span (event time of its input, µs).
+    pub fn span_p99_us(&self) -> u64 {
+        self.spans.quantile_us(0.99)
     }
 
     /// Largest packet.
@@ -307,19 +366,34 @@ struct AsapState {
 /// Packets whose cost only warms the controller up (it keeps everything meanwhile).
 const WARM_UP_PACKETS: u32 = 3;
 
+/// Service time, seconds, the controller's cost estimate spans.
+const COST_WINDOW_SECS: f64 = 0.1;
+
 /// Mutable state of the controller.
 #[derive(Clone, Debug)]
 struct ControllerState {
-    /// Seconds of processing per delivered event.
+    /// Seconds of service per delivered event: `service / delivered` (after the warm-up, whose
+    /// smallest sample stands until then).
     cost: Option<f64>,
     /// Cost samples taken; the first packets (cold caches, first page touches) are a warm-up.
     samples: u32,
+    /// Service time (s) and delivered events in the cost window, older packets decayed.
+    service: f64,
+    delivered: f64,
     /// Wall-clock arrival rate, events per second.
     rate: Option<f64>,
     window_start: Option<Instant>,
     window_events: u64,
     backlog: usize,
     gamma: f64,
+    /// Thinning engaged (hysteresis state).
+    thinning: bool,
+    /// Consecutive packet decisions with the arrival rate alone overloading the stage.
+    rate_over: u32,
+    /// Since when a backlog has kept the demand above the engage level, and the backlog then.
+    backlog_over_since: Option<(Instant, usize)>,
+    /// Consecutive packet decisions, while thinning, with the demand at or below ρ.
+    under: u32,
 }
 
 /// Forms packets from a stream of events under a [`BatchMode`], and learns from the processing
@@ -380,11 +454,17 @@ impl<T: Timed + Clone> Batcher<T> {
             BatchMode::Controller(_) => Some(ControllerState {
                 cost: None,
                 samples: 0,
+                service: 0.0,
+                delivered: 0.0,
                 rate: None,
                 window_start: None,
                 window_events: 0,
                 backlog: 0,
                 gamma: 1.0,
+                thinning: false,
+                rate_over: 0,
+                backlog_over_since: None,
+                under: 0,
             }),
             _ => None,
         };
@@ -464,6 +544,15 @@ impl<T: Timed + Clone> Batcher<T> {
 
     /// Reports how long the stage took on the last packet (`delivered` events after thinning).
     pub fn feedback(&mut self, busy: Duration, delivered: usize) {
+        self.feedback_with_service(busy, busy, delivered);
+    }
+
+    /// Reports the stage's time on the last packet (`busy`, what ASAP's size law reads) and the
+    /// host's whole service time for it (`service`: the wall time since the host last finished
+    /// a packet or woke up to input, whichever is later — the stage plus the batcher, the
+    /// hand-over downstream and any time the thread was runnable but descheduled), which is
+    /// what the controller's cost estimate reads: the capacity that matters is the host's.
+    pub fn feedback_with_service(&mut self, busy: Duration, service: Duration, delivered: usize) {
         match self.mode {
             BatchMode::Asap(p) => {
                 let a = self.asap.as_mut().expect("asap state");
@@ -472,20 +561,28 @@ impl<T: Timed + Clone> Batcher<T> {
                 a.size = (size.round() as usize).clamp(p.s_min, p.s_max);
                 a.gamma_max = p.g_max - (t - p.t_min) / (p.t_max - p.t_min) * (p.g_max - p.g_min);
             }
-            BatchMode::Controller(p) if delivered > 0 => {
-                {
-                    let c = self.controller.as_mut().expect("controller state");
-                    let cost = busy.as_secs_f64() / delivered as f64;
-                    // A sample is clipped to twice the estimate: one packet that lost its core
-                    // to the scheduler must not make the controller thin as if overloaded.
-                    c.cost = Some(match c.cost {
-                        None => cost,
-                        // During the warm-up the smallest sample wins.
-                        Some(old) if c.samples < WARM_UP_PACKETS => old.min(cost),
-                        Some(old) => old + p.smoothing * (cost.min(2.0 * old) - old),
-                    });
-                    c.samples += 1;
+            BatchMode::Controller(_) if delivered > 0 => {
+                let c = self.controller.as_mut().expect("controller state");
+                let service = service.max(busy).as_secs_f64();
+                let cost = service / delivered as f64;
+                if c.samples < WARM_UP_PACKETS {
+                    // During the warm-up the smallest sample wins; it then stands for half a
+                    // window of history.
+                    let warm = c.cost.map_or(cost, |old| old.min(cost));
+                    c.cost = Some(warm);
+                    c.service = COST_WINDOW_SECS / 2.0;
+                    c.delivered = c.service / warm;
+                } else {
+                    // Service time over delivered events in a window of the last ≈ 100 ms of
+                    // service (older packets weigh less as service accumulates): a ratio of
+                    // sums, because utilisation is one — every preempted packet counts, but a
+                    // 20 ms preemption raises the estimate by at most 20%.
+                    let w = (service / COST_WINDOW_SECS).min(1.0);
+                    c.service = c.service * (1.0 - w) + service;
+                    c.delivered = c.delivered * (1.0 - w) + delivered as f64;
+                    c.cost = Some(c.service / c.delivered);
                 }
+                c.samples += 1;
             }
             _ => {}
         }
@@ -496,7 +593,7 @@ impl<T: Timed + Clone> Batcher<T> {
         self.close_ready(now);
         if !self.buf.is_empty() {
             let n = self.buf.len();
-            self.form(n);
+            self.form(n, now);
         }
         self.ready.pop_front()
     }
@@ -520,13 +617,9 @@ impl<T: Timed + Clone> Batcher<T> {
                 BatchMode::Asap(_) => self.asap_cut(),
                 BatchMode::Controller(p) => {
                     let target = self.controller_target(p);
-                    let waited = self
-                        .segments
-                        .front()
-                        .is_some_and(|s| now.duration_since(s.2) >= p.packet_time);
                     if self.buf.len() >= target {
                         Some(target)
-                    } else if waited && !self.buf.is_empty() {
+                    } else if !self.buf.is_empty() && self.span_due(p, now) {
                         Some(self.buf.len())
                     } else {
                         None
@@ -534,15 +627,60 @@ impl<T: Timed + Clone> Batcher<T> {
                 }
             };
             match n {
-                Some(n) if n > 0 => self.form(n),
+                Some(n) if n > 0 => self.form(n, now),
                 _ => return,
             }
         }
     }
 
+    /// Controller: whether the held events close on time — their birth times span T, or the
+    /// oldest has waited T and no more input is queued upstream (more events coming at once
+    /// would fill the packet further).
+    fn span_due(&self, p: ControllerParams, now: Instant) -> bool {
+        let (Some(oldest), Some(newest)) = (self.segments.front(), self.segments.back()) else {
+            return false;
+        };
+        let backlog = self.controller.as_ref().map_or(0, |c| c.backlog);
+        newest.1.saturating_duration_since(oldest.1) >= p.packet_time
+            || (backlog == 0 && now.saturating_duration_since(oldest.1) >= p.packet_time)
+    }
+
+    /// When the held events must close on time if no more input arrives (the controller only;
+    /// the other modes close on event time or counts). A host calls [`poll`](Self::poll) then.
+    pub fn deadline(&self) -> Option<Instant> {
+        match self.mode {
+            BatchMode::Controller(p) if !self.buf.is_empty() => {
+                self.segments.front().map(|s| s.1 + p.packet_time)
+            }
+            _ => None,
+        }
+    }
+
+    /// Closes what is due at `now` with no input queued upstream (a host calls this when its
+    /// input stayed empty until [`deadline`](Self::deadline)); take the packets with
+    /// [`next_batch`](Self::next_batch).
+    pub fn poll(&mut self, now: Instant) {
+        if let Some(c) = self.controller.as_mut() {
+            c.backlog = 0;
+        }
+        self.close_ready(now);
+    }
+
+    /// Controller: input events per packet, `r·T` — but during the warm-up `s_min`, and while
+    /// not thinning at most what the host processes in T (`T/c`), so that the packets that
+    /// establish an overload are short and the backlog they leave small.
     fn controller_target(&self, p: ControllerParams) -> usize {
-        let rate = self.controller.as_ref().and_then(|c| c.rate).unwrap_or(0.0);
-        ((rate * p.packet_time.as_secs_f64()) as usize).clamp(p.s_min.max(1), p.s_max.max(1))
+        let Some(c) = self.controller.as_ref() else {
+            return p.s_min.max(1);
+        };
+        let t = p.packet_time.as_secs_f64();
+        let mut n = c.rate.unwrap_or(0.0) * t;
+        match c.cost {
+            _ if c.samples < WARM_UP_PACKETS => n = 0.0,
+            Some(cost) if !c.thinning && cost > 0.0 => n = n.min(t / cost),
+            _ => {}
+        }
+        (n as usize).clamp(p.s_min.max(1), p.s_max.max(1))
     }
 
     /// ASAP: how many held events make a packet of `size` kept events at the current γ, by
@@ -574,8 +712,8 @@ impl<T: Timed + Clone> Batcher<T> {
     }
 
     /// Moves the first `n` held events into a packet, thinning at the current γ.
-    fn form(&mut self, n: usize) {
-        let gamma = self.current_gamma();
+    fn form(&mut self, n: usize, now: Instant) {
+        let gamma = self.current_gamma(now);
         let born = self.segments.front().map_or_else(Instant::now, |s| s.1);
         let mut remaining = n;
         while remaining > 0 {
@@ -626,6 +764,10 @@ impl<T: Timed + Clone> Batcher<T> {
         if let Some(first) = span.0 {
             self.stats.trace(first, gamma);
         }
+        if let (Some(first), Some(last)) = span {
+            let us = (last - first).as_micros().max(0) as u64;
+            self.stats.spans.record(Duration::from_micros(us), 1);
+        }
         self.ready.push_back(Batch {
             items,
             born,
@@ -667,7 +809,7 @@ impl<T: Timed + Clone> Batcher<T> {
 
     /// The keep probability for the packet being formed (the controller computes it
     /// from its current estimates).
-    fn current_gamma(&mut self) -> f64 {
+    fn current_gamma(&mut self, now: Instant) -> f64 {
         match self.mode {
             BatchMode::Time(_) | BatchMode::Size(_) => 1.0,
             // The γ the cut was drawn with; the rate update follows the packet (`asap_rate`).
@@ -677,12 +819,16 @@ impl<T: Timed + Clone> Batcher<T> {
                 let c = self.controller.as_mut().expect("controller state");
                 let gamma = match c.cost {
                     Some(cost) if cost > 0.0 && c.samples >= WARM_UP_PACKETS => {
-                        // Before the first rate estimate, the backlog alone says how much
-                        // must be served.
+                        let rate = c.rate.unwrap_or(0.0);
                         let backlog = (c.backlog + queued) as f64;
-                        let need = c.rate.unwrap_or(0.0) + backlog / p.drain_horizon.as_secs_f64();
-                        if need > 0.0 {
-                            (p.target_utilisation / (cost * need)).clamp(p.gamma_floor, 1.0)
+                        // Demand: the utilisation if everything were kept, with the backlog
+                        // to be drained over τ.
+                        let demand = cost * (rate + backlog / p.drain_horizon.as_secs_f64());
+                        if c.decide(p, cost * rate, demand, c.backlog + queued, now) {
+                            self.stats.thinning_episodes += 1;
+                        }
+                        if c.thinning && demand > 0.0 {
+                            (p.target_utilisation / demand).clamp(p.gamma_floor, 1.0)
                         } else {
                             1.0
                         }
@@ -693,6 +839,63 @@ impl<T: Timed + Clone> Batcher<T> {
                 gamma
             }
         }
+    }
+}
+
+impl ControllerState {
+    /// The hysteresis: thinning starts when the arrival rate alone overloads the stage
+    /// (`c·r > engage`) over `engage_packets` consecutive decisions, or when a backlog keeps the
+    /// demand `c·(r + B/τ)` above `engage` for `engage_backlog_after` *and has not shrunk* over
+    /// that window — a backlog left by a preemption drains on its own, however long the
+    /// preemption was, while one that grows means the stage cannot keep up; it stops after
+    /// `release_packets` consecutive decisions with the demand at or below ρ.
+    fn decide(
+        &mut self,
+        p: ControllerParams,
+        offered: f64,
+        demand: f64,
+        backlog: usize,
+        now: Instant,
+    ) -> bool {
+        if self.thinning {
+            self.under = if demand <= p.target_utilisation {
+                self.under + 1
+            } else {
+                0
+            };
+            if self.under >= p.release_packets.max(1) {
+                self.thinning = false;
+                self.under = 0;
+            }
+            return false;
+        }
+        self.rate_over = if offered > p.engage_utilisation {
+            self.rate_over + 1
+        } else {
+            0
+        };
+        let mut backlog_sustained = false;
+        if demand > p.engage_utilisation {
+            let (since, then) = *self.backlog_over_since.get_or_insert((now, backlog));
+            if now.saturating_duration_since(since) >= p.engage_backlog_after {
+                if backlog >= then {
+                    backlog_sustained = true;
+                } else {
+                    // Draining: watch the next window.
+                    self.backlog_over_since = Some((now, backlog));
+                }
+            }
+        } else {
+            self.backlog_over_since = None;
+        }
+        if self.rate_over >= p.engage_packets.max(1) || backlog_sustained {
+            self.thinning = true;
+            self.rate_over = 0;
+            self.backlog_over_since = None;
+            self.under = 0;
+            return true;
+        }
+        false
     }
 }
 
