@@ -26,6 +26,18 @@
 //!
 //! Defaults: `κ = 100` (the paper's), `α = 0.7` (the paper: "typically α > 0.5"), `n^C = 100`
 //! and `r = 8` (Table 2 search spaces [20, 200] and [1, 50]).
+//!
+//! **Search** ([`ProximitySearch`]): `GetProximity` only has to look at clusters that can be
+//! close. Every cluster keeps a box `H_c` holding all its members (it only grows while the cluster
+//! lives), and `μ̂_c` lies in it (a convex combination of member positions, and merges average
+//! two points of boxes that the merged box holds). So a close cluster has `H_c` within Manhattan
+//! distance `< r` of `x`, hence `x` inside `H_c` grown by `r − 1` on every side (by `r` here, so that
+//! the rounding of `μ̂` a hair outside the box cannot matter). By default a coarse grid (cells of
+//! a power of two ≥ `2r` pixels) lists, per cell, the clusters whose grown box overlaps it (registrations only added as boxes grow; entries of removed clusters are
+//! dropped lazily). The event's cell gives the candidates, which are sorted by slot and
+//! deduplicated, then tested exactly as the linear scan over all of `Θ^C` tests them, in the same
+//! (slot) order — so the member draws consume the seeded generator identically and the output is
+//! the same event for event (checked against [`ProximitySearch::Linear`] in the tests).
 
 use alloc::collections::VecDeque;
 use alloc::vec::Vec;
@@ -88,6 +100,106 @@ struct Member {
     y: u16,
 }
 
+/// How [`Clusterer`] finds the clusters to test for proximity (the answer is the same; see the
+/// [module docs](self)).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ProximitySearch {
+    /// A coarse grid of cells listing the clusters whose box, grown by `r`, overlaps them.
+    #[default]
+    Grid,
+    /// Every live cluster, in slot order (the direct reading of Algorithm 3).
+    Linear,
+}
+
+/// Cell range `(cx0, cy0, cx1, cy1)` (inclusive) a cluster is registered in; `cx0 > cx1` for none.
+type CellRange = (u32, u32, u32, u32);
+
+const NO_CELLS: CellRange = (1, 1, 0, 0);
+
+/// The grid of [`ProximitySearch::Grid`]: cells of `1 << shift` pixels, row-major, grown on
+/// demand to cover every registered box.
+#[derive(Clone, Debug, Default)]
+struct Grid {
+    shift: u32,
+    cols: u32,
+    rows: u32,
+    /// `(slot, id)` of the clusters registered in each cell; stale entries (removed clusters,
+    /// reused slots) are skipped and dropped lazily.
+    cells: Vec<Vec<(u32, u32)>>,
+}
+
+impl Grid {
+    fn new(radius: u32) -> Self {
+        let size = (2 * radius).max(8).next_power_of_two();
+        Grid {
+            shift: size.trailing_zeros(),
+            ..Grid::default()
+        }
+    }
+
+    /// The cells covering the box `hull` grown by `grow` pixels on every side.
+    fn range(&self, hull: (u16, u16, u16, u16), grow: u32) -> CellRange {
+        let (x0, y0, x1, y1) = hull;
+        (
+            u32::from(x0).saturating_sub(grow) >> self.shift,
+            u32::from(y0).saturating_sub(grow) >> self.shift,
+            (u32::from(x1) + grow) >> self.shift,
+            (u32::from(y1) + grow) >> self.shift,
+        )
+    }
+
+    fn ensure(&mut self, cols: u32, rows: u32) {
+        if cols <= self.cols && rows <= self.rows {
+            return;
+        }
+        let (nc, nr) = (cols.max(self.cols), rows.max(self.rows));
+        let mut cells = Vec::with_capacity((nc * nr) as usize);
+        cells.resize_with((nc * nr) as usize, Vec::new);
+        let old = core::mem::take(&mut self.cells);
+        for (k, cell) in old.into_iter().enumerate() {
+            let (cx, cy) = (k as u32 % self.cols, k as u32 / self.cols);
+            cells[(cy * nc + cx) as usize] = cell;
+        }
+        (self.cols, self.rows, self.cells) = (nc, nr, cells);
+    }
+
+    /// Registers `(slot, id)` in the cells of `new` that are not in `old`.
+    fn register(&mut self, slot: usize, id: u32, old: CellRange, new: CellRange, probes: &[Probe]) {
+        self.ensure(new.2 + 1, new.3 + 1);
+        for cy in new.1..=new.3 {
+            for cx in new.0..=new.2 {
+                if cx >= old.0 && cx <= old.2 && cy >= old.1 && cy <= old.3 {
+                    continue;
+                }
+                let cell = &mut self.cells[(cy * self.cols + cx) as usize];
+                if cell.len() == cell.capacity() {
+                    // Before growing, drop the entries of removed clusters: a cell holds at most
+                    // about twice the live clusters registered in it.
+                    cell.retain(|&(s, i)| probes[s as usize].is_cluster(i));
+                }
+                cell.push((slot as u32, id));
+            }
+        }
+    }
+
+    /// The live clusters registered in the cell of `(x, y)`, into `out` (unsorted); drops stale
+    /// entries on the way.
+    fn candidates(&mut self, x: u16, y: u16, probes: &[Probe], out: &mut Vec<usize>) {
+        let (cx, cy) = (u32::from(x) >> self.shift, u32::from(y) >> self.shift);
+        if cx >= self.cols || cy >= self.rows {
+            return;
+        }
+        let cell = &mut self.cells[(cy * self.cols + cx) as usize];
+        cell.retain(|&(s, i)| {
+            let live = probes[s as usize].is_cluster(i);
+            if live {
+                out.push(s as usize);
+            }
+            live
+        });
+    }
+}
+
 /// One cluster of [`Clusterer`].
 #[derive(Clone, Debug, Default)]
 pub struct Cluster {
@@ -101,6 +213,8 @@ pub struct Cluster {
     /// A box holding every member (it grows with joins and merges and never shrinks while the
     /// cluster lives, so it may hold departed members too): a quick rejection test.
     hull: (u16, u16, u16, u16),
+    /// The grid cells it is registered in ([`ProximitySearch::Grid`]).
+    cells: CellRange,
     members: VecDeque<Member>,
 }
 
@@ -162,7 +276,15 @@ impl Cluster {
 struct Probe {
     mavg: (f64, f64),
     hull: (u16, u16, u16, u16),
+    id: u32,
     live: bool,
+}
+
+impl Probe {
+    #[inline]
+    fn is_cluster(&self, id: u32) -> bool {
+        self.live && self.id == id
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -175,12 +297,16 @@ struct Entry {
 #[derive(Clone, Debug)]
 pub struct Clusterer {
     params: ClusterParams,
+    search: ProximitySearch,
+    grid: Grid,
     buffer: VecDeque<Entry>,
     oldest_t: VecDeque<Timestamp>,
     slots: Vec<Cluster>,
     probes: Vec<Probe>,
     free: Vec<usize>,
     close: Vec<usize>,
+    /// Second buffer of `close` (scratch of the grid search).
+    scratch_close: Vec<usize>,
     /// Slots whose members are to be checked (scratch of `add`).
     maybe: Vec<usize>,
     scratch: VecDeque<Member>,
@@ -197,15 +323,24 @@ fn manhattan(ax: u16, ay: u16, bx: u16, by: u16) -> u32 {
 impl Clusterer {
     /// A clusterer; fails if `params` are out of range.
     pub fn new(params: ClusterParams) -> Result<Self, ParamError> {
+        Self::with_search(params, ProximitySearch::default())
+    }
+
+    /// A clusterer that finds proximity candidates by `search` (the output does not depend on
+    /// it); fails if `params` are out of range.
+    pub fn with_search(params: ClusterParams, search: ProximitySearch) -> Result<Self, ParamError> {
         params.validate()?;
         Ok(Clusterer {
             params,
+            search,
+            grid: Grid::new(params.radius),
             buffer: VecDeque::with_capacity(params.buffer + 1),
             oldest_t: VecDeque::with_capacity(params.buffer + 1),
             slots: Vec::new(),
             probes: Vec::new(),
             free: Vec::new(),
             close: Vec::new(),
+            scratch_close: Vec::new(),
             maybe: Vec::new(),
             scratch: VecDeque::new(),
             rng: SeededRng::new(params.seed),
@@ -218,6 +353,11 @@ impl Clusterer {
     /// The parameters in use.
     pub fn params(&self) -> ClusterParams {
         self.params
+    }
+
+    /// How proximity candidates are found.
+    pub fn search(&self) -> ProximitySearch {
+        self.search
     }
 
     /// `τ^C`: the time of the oldest event in the buffer.
@@ -354,19 +494,39 @@ impl Clusterer {
         let r = self.params.radius;
         let (fx, fy) = (f64::from(e.x), f64::from(e.y));
         let (x, y) = (e.x, e.y);
-        for (slot, p) in self.probes.iter().enumerate() {
-            if !p.live {
-                continue;
-            }
+        let test = |slot: usize, p: &Probe, close: &mut Vec<usize>, maybe: &mut Vec<usize>| {
             if libm::fabs(p.mavg.0 - fx) + libm::fabs(p.mavg.1 - fy) < f64::from(r) {
-                self.close.push(slot);
-                continue;
+                close.push(slot);
+                return;
             }
             let (x0, y0, x1, y1) = p.hull;
             let dx = u32::from(x0.saturating_sub(x)) + u32::from(x.saturating_sub(x1));
             let dy = u32::from(y0.saturating_sub(y)) + u32::from(y.saturating_sub(y1));
             if dx + dy < r {
-                self.maybe.push(slot);
+                maybe.push(slot);
+            }
+        };
+        match self.search {
+            ProximitySearch::Linear => {
+                for (slot, p) in self.probes.iter().enumerate() {
+                    if p.live {
+                        test(slot, p, &mut self.close, &mut self.maybe);
+                    }
+                }
+            }
+            ProximitySearch::Grid => {
+                // Candidates into `close`, then tested in slot order (as the linear scan).
+                let mut cand = core::mem::take(&mut self.close);
+                self.grid.candidates(x, y, &self.probes, &mut cand);
+                if cand.len() > 1 {
+                    cand.sort_unstable();
+                    cand.dedup();
+                }
+                for &slot in &cand {
+                    test(slot, &self.probes[slot], &mut self.scratch_close, &mut self.maybe);
+                }
+                cand.clear();
+                self.close = core::mem::replace(&mut self.scratch_close, cand);
             }
         }
         if !self.maybe.is_empty() {
@@ -408,6 +568,7 @@ impl Clusterer {
             c.members.clear();
             c.mavg = (fx, fy);
             c.hull = (e.x, e.y, e.x, e.y);
+            c.cells = NO_CELLS;
             slot
         } else {
             let mut close = core::mem::take(&mut self.close);
@@ -439,8 +600,17 @@ impl Clusterer {
         self.probes[slot] = Probe {
             mavg: c.mavg,
             hull: c.hull,
+            id: c.id,
             live: true,
         };
+        if self.search == ProximitySearch::Grid {
+            let cells = self.grid.range(c.hull, r);
+            if cells != c.cells {
+                let (old, id) = (c.cells, c.id);
+                c.cells = cells;
+                self.grid.register(slot, id, old, cells, &self.probes);
+            }
+        }
         self.buffer.push_back(Entry { seq, slot });
         self.oldest_t.push_back(e.t);
         slot
