@@ -116,13 +116,16 @@ type CellRange = (u32, u32, u32, u32);
 
 const NO_CELLS: CellRange = (1, 1, 0, 0);
 
-/// The grid of [`ProximitySearch::Grid`]: cells of `1 << shift` pixels, row-major, grown on
-/// demand to cover every registered box.
+/// Cells per side of the grid (a power of two). Cell coordinates wrap around: cells `GRID`
+/// apart share a list, which only adds candidates that the exact test then rejects (sensors up
+/// to `GRID` cells across — 1024 px at the default `r` — see no sharing).
+const GRID: u32 = 64;
+
+/// The grid of [`ProximitySearch::Grid`]: `GRID × GRID` cells of `1 << shift` pixels, wrapping
+/// around.
 #[derive(Clone, Debug, Default)]
 struct Grid {
     shift: u32,
-    cols: u32,
-    rows: u32,
     /// `(slot, id)` of the clusters registered in each cell; stale entries (removed clusters,
     /// reused slots) are skipped and dropped lazily.
     cells: Vec<Vec<(u32, u32)>>,
@@ -131,50 +134,46 @@ struct Grid {
 impl Grid {
     fn new(radius: u32) -> Self {
         let size = (2 * radius).max(8).next_power_of_two();
+        let mut cells = Vec::new();
+        cells.resize_with((GRID * GRID) as usize, Vec::new);
         Grid {
             shift: size.trailing_zeros(),
-            ..Grid::default()
+            cells,
         }
     }
 
-    /// The cells covering the box `hull` grown by `grow` pixels on every side.
+    /// The cells covering the box `hull` grown by `grow` pixels on every side, in unwrapped
+    /// cell coordinates, at most `GRID` cells across (that covers every wrapped cell).
     fn range(&self, hull: (u16, u16, u16, u16), grow: u32) -> CellRange {
         let (x0, y0, x1, y1) = hull;
-        (
+        let (cx0, cy0) = (
             u32::from(x0).saturating_sub(grow) >> self.shift,
             u32::from(y0).saturating_sub(grow) >> self.shift,
-            (u32::from(x1) + grow) >> self.shift,
-            (u32::from(y1) + grow) >> self.shift,
+        );
+        (
+            cx0,
+            cy0,
+            ((u32::from(x1) + grow) >> self.shift).min(cx0 + GRID - 1),
+            ((u32::from(y1) + grow) >> self.shift).min(cy0 + GRID - 1),
         )
     }
 
-    fn ensure(&mut self, cols: u32, rows: u32) {
-        if cols <= self.cols && rows <= self.rows {
-            return;
-        }
-        let (nc, nr) = (cols.max(self.cols), rows.max(self.rows));
-        let mut cells = Vec::with_capacity((nc * nr) as usize);
-        cells.resize_with((nc * nr) as usize, Vec::new);
-        let old = core::mem::take(&mut self.cells);
-        for (k, cell) in old.into_iter().enumerate() {
-            let (cx, cy) = (k as u32 % self.cols, k as u32 / self.cols);
-            cells[(cy * nc + cx) as usize] = cell;
-        }
-        (self.cols, self.rows, self.cells) = (nc, nr, cells);
+    #[inline]
+    fn cell(cx: u32, cy: u32) -> usize {
+        ((cy % GRID) * GRID + cx % GRID) as usize
     }
 
     /// Registers `(slot, id)` in the cells of `new` that are not in `old`.
     fn register(&mut self, slot: usize, id: u32, old: CellRange, new: CellRange, probes: &[Probe]) {
-        self.ensure(new.2 + 1, new.3 + 1);
         for cy in new.1..=new.3 {
             for cx in new.0..=new.2 {
                 if cx >= old.0 && cx <= old.2 && cy >= old.1 && cy <= old.3 {
                     continue;
                 }
-                let cell = &mut self.cells[(cy * self.cols + cx) as usize];
+                let cell = &mut self.cells[Self::cell(cx, cy)];
                 if cell.len() == cell.capacity() {
                     // Before growing, drop the entries of removed clusters: a cell holds at most
-                    // about twice the live clusters registered in it.
+                    // about twice the entries of live clusters registered in it.
                     cell.retain(|&(s, i)| probes[s as usize].is_cluster(i));
                 }
                 cell.push((slot as u32, id));
@@ -182,14 +181,12 @@ impl Grid {
         }
     }
 
-    /// The live clusters registered in the cell of `(x, y)`, into `out` (unsorted); drops stale
-    /// entries on the way.
+    /// The live clusters registered in the cell of `(x, y)`, into `out` (unsorted, possibly
+    /// repeated); drops stale entries on the way.
+    #[inline]
     fn candidates(&mut self, x: u16, y: u16, probes: &[Probe], out: &mut Vec<usize>) {
-        let (cx, cy) = (u32::from(x) >> self.shift, u32::from(y) >> self.shift);
-        if cx >= self.cols || cy >= self.rows {
-            return;
-        }
-        let cell = &mut self.cells[(cy * self.cols + cx) as usize];
+        let cell =
+            &mut self.cells[Self::cell(u32::from(x) >> self.shift, u32::from(y) >> self.shift)];
         cell.retain(|&(s, i)| {
             let live = probes[s as usize].is_cluster(i);
             if live {
@@ -523,7 +520,12 @@ impl Clusterer {
                     cand.dedup();
                 }
                 for &slot in &cand {
-                    test(slot, &self.probes[slot], &mut self.scratch_close, &mut self.maybe);
+                    test(
+                        slot,
+                        &self.probes[slot],
+                        &mut self.scratch_close,
+                        &mut self.maybe,
+                    );
                 }
                 cand.clear();
                 self.close = core::mem::replace(&mut self.scratch_close, cand);
