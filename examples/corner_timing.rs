@@ -8,7 +8,8 @@
 //! cargo run --release --example corner_timing -- fa_harris|arc_star|apm|intrusion EVENTS FLAGS WxH [REPEATS]
 //! ```
 //!
-//! Prints `ns_per_event_median <v>` (fresh detector per repeat) and `corners <n>`. Linux only
+//! Prints `ns_per_event_median <v>` and `ns_per_event_min <v>` (fresh detector per repeat; the
+//! minimum is the least disturbed by other work on a shared machine) and `corners <n>`. Linux only
 //! (thread CPU time through `clock_gettime`); elsewhere it falls back to wall time.
 
 use std::time::Instant;
@@ -117,8 +118,9 @@ fn main() {
     std::fs::write(&args[3], &flags).expect("flags file");
     let corners = flags.iter().filter(|&&f| f == 1).count();
     println!(
-        "events {}\ncorners {corners}\nns_per_event_median {:.3}",
+        "events {}\ncorners {corners}\nns_per_event_median {:.3}\nns_per_event_min {:.3}",
         events.len(),
-        ns[ns.len() / 2]
+        ns[ns.len() / 2],
+        ns[0]
     );
 }
