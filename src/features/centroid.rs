@@ -99,6 +99,8 @@ pub struct CentroidTracker {
     seen_deaths: Option<u64>,
     /// Earliest time after which an unbound track expires (`None`: no unbound track).
     next_expiry: Option<Timestamp>,
+    /// Index of the track last updated (a hint for the lookup by cluster).
+    hint: usize,
 }
 
 impl CentroidTracker {
@@ -111,6 +113,7 @@ impl CentroidTracker {
             next_id: 0,
             seen_deaths: None,
             next_expiry: None,
+            hint: 0,
         })
     }
 
@@ -159,7 +162,18 @@ impl CentroidTracker {
         };
         let (cx, cy) = c.centroid();
         let key = (slot, c.id());
-        if let Some(tr) = self.tracks.iter_mut().find(|tr| tr.cluster == Some(key)) {
+        // At most one track is bound to a cluster (a track only binds to a cluster no track
+        // holds), so the last one updated, if still bound to it, is the one `find` would return.
+        let hinted = self
+            .tracks
+            .get(self.hint)
+            .is_some_and(|tr| tr.cluster == Some(key));
+        if !hinted && let Some(k) = self.tracks.iter().position(|tr| tr.cluster == Some(key)) {
+            self.hint = k;
+        }
+        if let Some(tr) = self.tracks.get_mut(self.hint)
+            && tr.cluster == Some(key)
+        {
             (tr.cx, tr.cy, tr.t) = (cx, cy, t);
             return;
         }
