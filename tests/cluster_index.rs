@@ -11,17 +11,19 @@ use evstream::filter::apm::Apm;
 use evstream::sim::SceneParams;
 use proptest::prelude::*;
 
-/// Everything observable about the live clusters.
-fn state(
-    c: &Clusterer,
-) -> Vec<(
+/// What is observable about one live cluster: slot, id, size, centroid and moving average (as
+/// bits), bounding box.
+type ClusterState = (
     usize,
     u32,
     usize,
     (u64, u64),
     (u64, u64),
     (u16, u16, u16, u16),
-)> {
+);
+
+/// Everything observable about the live clusters.
+fn state(c: &Clusterer) -> Vec<ClusterState> {
     c.clusters()
         .map(|(slot, k)| {
             let (cx, cy) = k.centroid();
