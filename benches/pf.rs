@@ -44,6 +44,7 @@ fn observations(state: &NavState, m: usize, seed: u64) -> Vec<MatchedObservation
                 world_cov: Matrix3::identity() * 1e-4,
                 rel_r: Rotation3::new(Vector3::new(0.0, 0.0, 1e-4 * rng.unit())).into_inner(),
                 rel_p: Vector3::new(1e-3 * rng.unit(), 0.0, 0.0),
+                slot: None,
             }
         })
         .collect()

@@ -7,6 +7,8 @@
 //! cargo run --release --example vio_eval -- --tuning     # tuning flights: seeds 1001–1005
 //! cargo run --release --example vio_eval -- --seeds 1-3 --duration 10
 //! cargo run --release --example vio_eval -- --known-map     # localisation against the true map
+//! cargo run --release --example vio_eval -- --shared-map    # PF on the shared map (no per-particle maps)
+//! cargo run --release --example vio_eval -- --slam-likelihood gaussian  # per-particle maps, product weight
 //! cargo run --release --example vio_eval -- --from-events   # the whole event chain (see below)
 //! ```
 //!
@@ -28,6 +30,7 @@ use std::time::Instant;
 
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
+use evstream::estimate::pf::slam::{SlamLikelihood, SlamParams};
 use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
 use evstream::estimate::track::{TrackUpdate, merge_inputs};
 use evstream::estimate::vio::{PoseEstimate, VioParams};
@@ -62,7 +65,14 @@ struct Run {
     us_per_update: f64,
 }
 
-fn run(kind: Kind, flight: &Flight, tracks: &[TrackUpdate], seed: u64, known_map: bool) -> Run {
+fn run(
+    kind: Kind,
+    flight: &Flight,
+    tracks: &[TrackUpdate],
+    seed: u64,
+    known_map: bool,
+    slam: SlamParams,
+) -> Run {
     let inputs = merge_inputs(&flight.imu, tracks);
     let cam = flight.config.camera;
     let init = flight.initial_state();
@@ -76,6 +86,7 @@ fn run(kind: Kind, flight: &Flight, tracks: &[TrackUpdate], seed: u64, known_map
             let params = PfParams {
                 particles: n,
                 seed,
+                slam,
                 ..PfParams::default()
             };
             let mut s = pf_stage(params, vio, cam, init, t0).unwrap();
@@ -196,12 +207,22 @@ fn main() {
         Kind::ImuOnly,
     ];
     let mut known_map = false;
+    let mut slam = SlamParams::default();
     let mut from_events = false;
     let mut front = EventTrackerParams::default();
     let mut i = 0;
     while i < args.len() {
         match args[i].as_str() {
             "--known-map" => known_map = true,
+            "--shared-map" => slam.per_particle = false,
+            "--slam-likelihood" => {
+                i += 1;
+                slam.likelihood = match args[i].as_str() {
+                    "kde" => SlamLikelihood::Kde,
+                    "gaussian" => SlamLikelihood::Gaussian,
+                    o => panic!("--slam-likelihood kde|gaussian, not {o}"),
+                };
+            }
             "--from-events" => from_events = true,
             "--tracker-n" => {
                 i += 1;
@@ -237,8 +258,9 @@ fn main() {
         i += 1;
     }
     println!(
-        "flights: seeds {:?}, {duration} s each, warehouse seed 0, {}",
+        "flights: seeds {:?}, {duration} s each, warehouse seed 0, PF maps {:?}, {}",
         seeds,
+        slam,
         if known_map {
             "localisation against the known landmark map"
         } else {
@@ -285,7 +307,7 @@ fn main() {
             flight.tracks.clone()
         };
         for (k, kind) in kinds.iter().enumerate() {
-            let r = run(*kind, &flight, &tracks, seed, known_map);
+            let r = run(*kind, &flight, &tracks, seed, known_map, slam);
             println!(
                 "seed {seed:>4} {:<20} rmse {:>8.2} cm  rot {:>6.3}°  ate {:>8.2} cm  nees {:>9.2}  {:>7.1} µs/update",
                 kind.label(),

@@ -168,6 +168,8 @@ struct Landmark {
     /// From a known map: never refined.
     known: bool,
     last_seen: Timestamp,
+    /// Creation number: distinguishes the landmarks that have held this slot.
+    serial: u32,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -202,6 +204,7 @@ pub struct LandmarkMap {
     landmarks: Vec<Landmark>,
     tracks: Vec<TrackSlot>,
     stats: MapStats,
+    next_serial: u32,
 }
 
 impl LandmarkMap {
@@ -213,6 +216,7 @@ impl LandmarkMap {
             tracks: Vec::with_capacity(params.max_tracks),
             params,
             stats: MapStats::default(),
+            next_serial: 0,
         })
     }
 
@@ -232,6 +236,16 @@ impl LandmarkMap {
             .get(index)
             .filter(|l| l.alive)
             .map(|l| &l.view)
+    }
+
+    /// `(serial, known)` of the live landmark in slot `index`: the serial changes whenever the
+    /// slot is given to a new landmark (so that per-particle copies of a slot can tell a new
+    /// landmark from the one they hold); `known` marks landmarks of a known map.
+    pub fn slot_info(&self, index: usize) -> Option<(u32, bool)> {
+        self.landmarks
+            .get(index)
+            .filter(|l| l.alive)
+            .map(|l| (l.serial, l.known))
     }
 
     /// Every live landmark.
@@ -326,7 +340,9 @@ impl LandmarkMap {
             alive: true,
             known: true,
             last_seen: Timestamp::MIN,
+            serial: self.next_serial,
         });
+        self.next_serial = self.next_serial.wrapping_add(1);
         Some(self.landmarks.len() - 1)
     }
 
@@ -405,7 +421,9 @@ impl LandmarkMap {
             alive: true,
             known: false,
             last_seen: t,
+            serial: self.next_serial,
         };
+        self.next_serial = self.next_serial.wrapping_add(1);
         lm.refresh_world(p.anchor_sigma);
         self.stats.created += 1;
         if let Some(i) = self.landmarks.iter().position(|l| !l.alive) {

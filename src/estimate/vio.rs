@@ -51,6 +51,19 @@ pub struct MatchedObservation {
     pub rel_r: Matrix3<f64>,
     /// See `rel_r`: `Δp`, in the update-time camera frame, m.
     pub rel_p: Vector3<f64>,
+    /// The shared map's slot of the landmark (`None` for a landmark of a known map): what a
+    /// filter with its own landmark estimates ([`VioFilter::own_landmarks`]) keys them by.
+    pub slot: Option<LandmarkSlot>,
+}
+
+/// A landmark's slot in the shared [`LandmarkMap`] and the serial of the landmark holding it
+/// (a slot is reused when its landmark is deleted or evicted).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LandmarkSlot {
+    /// Slot index.
+    pub index: u32,
+    /// Serial of the landmark in the slot.
+    pub serial: u32,
 }
 
 impl MatchedObservation {
@@ -76,6 +89,13 @@ pub trait VioFilter {
     fn estimate(&self) -> (NavState, Matrix6<f64>);
     /// The filter's name in stats.
     fn name(&self) -> &'static str;
+    /// `true` if the filter keeps its own estimates of the landmarks (per particle, FastSLAM):
+    /// it is then handed every bound observation, mature in the shared map or not, each with
+    /// its [`LandmarkSlot`]; the shared map only associates tracks with landmarks. Default
+    /// `false`: only mature landmarks, used at the shared map's estimate.
+    fn own_landmarks(&self) -> bool {
+        false
+    }
 }
 
 /// A pose estimate: the filter's mean state and the covariance of its pose.
@@ -304,13 +324,17 @@ impl<F: VioFilter> VioStage<F> {
         let p_up = self.reference.p;
         self.matched.clear();
         self.bound.clear();
+        let own = self.filter.own_landmarks();
         for e in &self.frame {
             let index = self.map.bind(e.id, e.t, e.uv, &e.r, &e.p, focal);
             self.bound.push(index);
-            let Some(l) = index.and_then(|i| self.map.landmark(i)) else {
+            let Some((i, l)) = index.and_then(|i| Some((i, self.map.landmark(i)?))) else {
                 continue;
             };
-            if l.mature {
+            let Some((serial, known)) = self.map.slot_info(i) else {
+                continue;
+            };
+            if l.mature || (own && !known) {
                 self.matched.push(MatchedObservation {
                     uv: e.uv,
                     px: e.px,
@@ -318,6 +342,10 @@ impl<F: VioFilter> VioStage<F> {
                     world_cov: l.world_cov,
                     rel_r: r_up_t * e.r,
                     rel_p: r_up_t * (e.p - p_up),
+                    slot: (!known).then_some(LandmarkSlot {
+                        index: i as u32,
+                        serial,
+                    }),
                 });
             }
         }

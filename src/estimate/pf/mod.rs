@@ -29,9 +29,11 @@
 //! [`PfStage`] is the stage: the time-merged stream of IMU samples and track updates in,
 //! [`PoseEstimate`](super::vio::PoseEstimate)s out.
 
+pub mod cow;
 pub mod kde;
 pub mod proposal;
 pub mod resample;
+pub mod slam;
 
 use alloc::vec;
 use alloc::vec::Vec;
@@ -41,6 +43,7 @@ use nalgebra::{Matrix6, Quaternion, UnitQuaternion, Vector3, Vector6};
 use self::kde::{KdeParams, Kernel};
 use self::proposal::{FeaturePose, FeatureTerm, ProposalParams, feature_pose};
 use self::resample::{Resampling, effective_sample_size, resample};
+use self::slam::{ParticleMaps, SlamParams};
 use super::camera::PinholeCamera;
 use super::imu::{NavState, gravity_world};
 use super::vio::{MatchedObservation, VioFilter, VioParams, VioStage};
@@ -104,6 +107,8 @@ pub struct PfParams {
     pub max_observations: usize,
     /// Seed of the filter's random source. Default 1.
     pub seed: u64,
+    /// Per-particle landmark maps for SLAM ([`slam`]).
+    pub slam: SlamParams,
 }
 
 impl Default for PfParams {
@@ -122,6 +127,7 @@ impl Default for PfParams {
             proposal: ProposalParams::default(),
             max_observations: 256,
             seed: 1,
+            slam: SlamParams::default(),
         }
     }
 }
@@ -160,6 +166,7 @@ impl PfParams {
             return Err(ParamError::new("pf", "max_observations", 0, "> 0"));
         }
         self.kde.validate()?;
+        self.slam.validate()?;
         self.proposal.validate()
     }
 }
@@ -252,6 +259,7 @@ pub struct ParticleFilter {
     cov: Matrix6<f64>,
     feat_chol: Matrix6<f64>,
     stats: PfStats,
+    maps: Option<ParticleMaps>,
 }
 
 impl ParticleFilter {
@@ -279,6 +287,10 @@ impl ParticleFilter {
             cov: Matrix6::zeros(),
             feat_chol: Matrix6::zeros(),
             stats: PfStats::default(),
+            maps: params
+                .slam
+                .per_particle
+                .then(|| ParticleMaps::new(n, &params.slam)),
             params,
         };
         pf.reset(&NavState::default());
@@ -401,6 +413,9 @@ impl ParticleFilter {
         );
         for (dst, &src) in self.spare.iter_mut().zip(&self.parents) {
             *dst = self.particles[src];
+        }
+        if let Some(maps) = self.maps.as_mut() {
+            maps.store.resample(&self.parents);
         }
         core::mem::swap(&mut self.particles, &mut self.spare);
         let u = -libm::log(n as f64);
@@ -592,6 +607,9 @@ impl VioFilter for ParticleFilter {
             .for_each(|l| *l = -libm::log(n as f64));
         self.weights.iter_mut().for_each(|w| *w = 1.0 / n as f64);
         self.stats = PfStats::default();
+        if let Some(maps) = self.maps.as_mut() {
+            maps.store.clear();
+        }
         self.recompute_estimate();
     }
 
@@ -610,6 +628,8 @@ impl VioFilter for ParticleFilter {
                 x.q = perturb(&x.q, &na);
             }
             self.recompute_estimate();
+        } else if self.maps.is_some() && observations.iter().any(|o| o.slot.is_some()) {
+            self.weigh_slam(observations, dt);
         } else {
             self.weigh(observations, dt);
         }
@@ -621,6 +641,10 @@ impl VioFilter for ParticleFilter {
 
     fn name(&self) -> &'static str {
         "pf"
+    }
+
+    fn own_landmarks(&self) -> bool {
+        self.maps.is_some()
     }
 }
 

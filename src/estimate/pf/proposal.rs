@@ -285,6 +285,7 @@ mod tests {
                     world_cov: Matrix3::zeros(),
                     rel_r: Matrix3::identity(),
                     rel_p: Vector3::zeros(),
+                    slot: None,
                 }
             })
             .collect()
