@@ -8,7 +8,8 @@
 //! cargo run --release --example vio_eval -- --seeds 1-3 --duration 10
 //! cargo run --release --example vio_eval -- --known-map     # localisation against the true map
 //! cargo run --release --example vio_eval -- --shared-map    # PF on the shared map (no per-particle maps)
-//! cargo run --release --example vio_eval -- --slam-likelihood gaussian  # per-particle maps, product weight
+//! cargo run --release --example vio_eval -- --fastslam1    # per-particle maps, IMU proposal (KDE weight)
+//! cargo run --release --example vio_eval -- --fastslam1 --slam-likelihood gaussian  # ... product weight
 //! cargo run --release --example vio_eval -- --from-events   # the whole event chain (see below)
 //! ```
 //!
@@ -208,6 +209,19 @@ fn main() {
     ];
     let mut known_map = false;
     let mut slam = SlamParams::default();
+    // Tuning overrides (used on the tuning flights only): VIO_SLAM_PX, VIO_SLAM_WRS, VIO_SLAM_TEMP.
+    if let Ok(v) = std::env::var("VIO_SLAM_PX") {
+        slam.pixel_sigma = v.parse().expect("VIO_SLAM_PX");
+    }
+    if std::env::var("VIO_SLAM_NOMARGINAL").is_ok() {
+        slam.marginal_weight = false;
+    }
+    if let Ok(v) = std::env::var("VIO_SLAM_TEMP") {
+        slam.temperature = v.parse().expect("VIO_SLAM_TEMP");
+    }
+    if let Ok(v) = std::env::var("VIO_SLAM_WRS") {
+        slam.weigh_relative_sigma = v.parse().expect("VIO_SLAM_WRS");
+    }
     let mut from_events = false;
     let mut front = EventTrackerParams::default();
     let mut i = 0;
@@ -215,6 +229,7 @@ fn main() {
         match args[i].as_str() {
             "--known-map" => known_map = true,
             "--shared-map" => slam.per_particle = false,
+            "--fastslam1" => slam.pose_proposal = false,
             "--slam-likelihood" => {
                 i += 1;
                 slam.likelihood = match args[i].as_str() {

@@ -253,3 +253,160 @@ fn slam_builds_a_map_and_tracks_the_pose_on_a_short_flight() {
     assert!(e < 0.15, "{e} m over 3 s");
     assert!(ekf.vio_stats().updates > 200);
 }
+
+/// A camera accelerating back and forth past a static scene of 40 points (constant velocity
+/// would leave the scale unobservable), exact IMU and
+/// 0.3 px observations keyed by landmark slot: the per-particle maps must converge to the
+/// points, the pose must stay on the true trajectory, and resampling must share storage.
+#[test]
+fn per_particle_maps_converge_on_a_static_scene_and_share_storage() {
+    for (particles, pose_tol) in [(1usize, 0.02), (32, 0.08)] {
+        static_scene(particles, pose_tol);
+    }
+}
+
+fn static_scene(particles: usize, pose_tol: f64) {
+    use evstream::estimate::camera::PinholeCamera;
+    use evstream::estimate::imu::{NavState, gravity_world};
+    use evstream::estimate::pf::ParticleFilter;
+    use evstream::estimate::pf::slam::CHUNK;
+    use evstream::estimate::vio::{LandmarkSlot, MatchedObservation, VioFilter};
+    use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+    let cam = PinholeCamera::DVS240;
+    let mut rng = SeededRng::new(3);
+    // Camera looking along world +y (z forward), oscillating: p(t) = Σ a_k sin(ω_k t).
+    let r = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
+    let q = UnitQuaternion::from_matrix(&r);
+    let amp = Vector3::new(0.4, 0.1, 0.2);
+    let om = Vector3::new(3.0, 4.0, 2.2);
+    let pos = |t: f64| {
+        Vector3::new(
+            amp.x * (om.x * t).sin(),
+            amp.y * (om.y * t).sin(),
+            amp.z * (om.z * t).sin(),
+        )
+    };
+    let vel = |t: f64| {
+        Vector3::new(
+            amp.x * om.x * (om.x * t).cos(),
+            amp.y * om.y * (om.y * t).cos(),
+            amp.z * om.z * (om.z * t).cos(),
+        )
+    };
+    let acc = |t: f64| -pos(t).component_mul(&om.component_mul(&om));
+    let v = vel(0.0);
+    let points: Vec<Vector3<f64>> = (0..40)
+        .map(|_| {
+            Vector3::new(
+                rng.unit() * 4.0 - 1.0,
+                3.0 + rng.unit() * 3.0,
+                rng.unit() * 2.0 - 1.0,
+            )
+        })
+        .collect();
+    let start = NavState {
+        p: Vector3::zeros(),
+        v,
+        q,
+        ..NavState::default()
+    };
+    let mut pf = ParticleFilter::new(
+        PfParams {
+            particles,
+            ..PfParams::default()
+        },
+        cam,
+    )
+    .unwrap();
+    pf.reset(&start);
+    let f = |t: f64| q.inverse() * (acc(t) - gravity_world());
+    let mut obs = Vec::new();
+    for k in 1..=200 {
+        let t = 0.01 * f64::from(k);
+        pf.propagate(&f(t - 0.0075), &Vector3::zeros(), 0.005);
+        pf.propagate(&f(t - 0.0025), &Vector3::zeros(), 0.005);
+        let p = pos(t);
+        obs.clear();
+        for (i, x) in points.iter().enumerate() {
+            let c = r.transpose() * (x - p);
+            let (u, w) = (c.x / c.z, c.y / c.z);
+            let (px, py) = (cam.fx * u + cam.cx, cam.fy * w + cam.cy);
+            if !cam.contains(px, py, 2.0) {
+                continue;
+            }
+            let n = 0.3 / cam.fx;
+            obs.push(MatchedObservation {
+                uv: (u + rng.normal() * n, w + rng.normal() * n),
+                px: (px, py),
+                world: Vector3::zeros(),
+                world_cov: Matrix3::identity(),
+                rel_r: Matrix3::identity(),
+                rel_p: Vector3::zeros(),
+                slot: Some(LandmarkSlot {
+                    index: i as u32,
+                    serial: 0,
+                }),
+            });
+        }
+        pf.update(&obs, 0.01);
+    }
+    let truth = pos(2.0);
+    let (est, _) = pf.estimate();
+    let err = (est.p - truth).norm();
+    eprintln!("N={particles} pose error {err}");
+    assert!(err < pose_tol, "N={particles}: {:?} vs {truth:?}", est.p);
+    let maps = pf.particle_maps().unwrap();
+    let w = pf.weights();
+    let best = (0..w.len()).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap();
+    let mut converged = 0;
+    let mut close = 0;
+    for (i, x) in points.iter().enumerate() {
+        let l = maps.store.get(best, i);
+        if l.valid && l.relative_sigma() < 0.05 {
+            converged += 1;
+            if (l.world() - x).norm() < 0.1 {
+                close += 1;
+            }
+        }
+    }
+    eprintln!(
+        "N={particles}: {close} of {converged} within 10 cm; best particle pose error {} w {}",
+        (pf.particles()[best].p - truth).norm(),
+        w[best]
+    );
+    for k in 0..particles.min(8) {
+        let e: Vec<f64> = points
+            .iter()
+            .enumerate()
+            .filter_map(|(i, x)| {
+                let l = maps.store.get(k, i);
+                l.valid.then(|| (l.world() - x).norm())
+            })
+            .collect();
+        eprintln!(
+            "  particle {k} pose err {:.3} w {:.3} lm err mean {:.3}",
+            (pf.particles()[k].p - truth).norm(),
+            w[k],
+            e.iter().sum::<f64>() / e.len() as f64
+        );
+    }
+    assert!(converged >= 20, "{converged} converged");
+    assert!(
+        close * 10 >= converged * 8,
+        "{close} of {converged} within 10 cm"
+    );
+    // Copy-on-write: after resampling the particles share most chunks.
+    let total = w.len() * maps.store.slots() / CHUNK;
+    eprintln!(
+        "N={particles}: {} of {total} chunks",
+        maps.store.chunks_in_use()
+    );
+    if particles > 1 {
+        assert!(pf.stats().resamples > 0);
+        assert!(
+            maps.store.chunks_in_use() * 2 < total,
+            "{} of {total}",
+            maps.store.chunks_in_use()
+        );
+    }
+}

@@ -205,6 +205,7 @@ pub struct LandmarkMap {
     tracks: Vec<TrackSlot>,
     stats: MapStats,
     next_serial: u32,
+    known: usize,
 }
 
 impl LandmarkMap {
@@ -217,6 +218,7 @@ impl LandmarkMap {
             params,
             stats: MapStats::default(),
             next_serial: 0,
+            known: 0,
         })
     }
 
@@ -246,6 +248,11 @@ impl LandmarkMap {
             .get(index)
             .filter(|l| l.alive)
             .map(|l| (l.serial, l.known))
+    }
+
+    /// `true` if landmarks of a known map were inserted (localisation).
+    pub fn has_known(&self) -> bool {
+        self.known > 0
     }
 
     /// Every live landmark.
@@ -343,6 +350,7 @@ impl LandmarkMap {
             serial: self.next_serial,
         });
         self.next_serial = self.next_serial.wrapping_add(1);
+        self.known += 1;
         Some(self.landmarks.len() - 1)
     }
 

@@ -90,9 +90,10 @@ pub trait VioFilter {
     /// The filter's name in stats.
     fn name(&self) -> &'static str;
     /// `true` if the filter keeps its own estimates of the landmarks (per particle, FastSLAM):
-    /// it is then handed every bound observation, mature in the shared map or not, each with
-    /// its [`LandmarkSlot`]; the shared map only associates tracks with landmarks. Default
-    /// `false`: only mature landmarks, used at the shared map's estimate.
+    /// unless the map holds known landmarks (localisation), it is then handed every bound
+    /// observation, mature in the shared map or not, each with its [`LandmarkSlot`]; the
+    /// shared map only associates tracks with landmarks. Default `false`: only mature
+    /// landmarks, used at the shared map's estimate.
     fn own_landmarks(&self) -> bool {
         false
     }
@@ -324,7 +325,8 @@ impl<F: VioFilter> VioStage<F> {
         let p_up = self.reference.p;
         self.matched.clear();
         self.bound.clear();
-        let own = self.filter.own_landmarks();
+        // Against a known map the filter localises on the shared map's estimates.
+        let own = self.filter.own_landmarks() && !self.map.has_known();
         for e in &self.frame {
             let index = self.map.bind(e.id, e.t, e.uv, &e.r, &e.p, focal);
             self.bound.push(index);

@@ -146,6 +146,17 @@ impl Eskf {
         &self.p
     }
 
+    /// The full 15 × 15 error covariance, for a filter that applies its own corrections (the
+    /// particle filter's shared vehicle covariance, [`pf::slam`](crate::estimate::pf::slam)).
+    pub fn covariance_mut(&mut self) -> &mut SMatrix<f64, 15, 15> {
+        &mut self.p
+    }
+
+    /// Replaces the nominal state (the covariance is kept).
+    pub fn set_nominal(&mut self, x: &NavState) {
+        self.x = *x;
+    }
+
     /// Update counts.
     pub fn stats(&self) -> EkfStats {
         self.stats

@@ -290,7 +290,7 @@ impl ParticleFilter {
             maps: params
                 .slam
                 .per_particle
-                .then(|| ParticleMaps::new(n, &params.slam)),
+                .then(|| ParticleMaps::new(n, &params.slam, m)),
             params,
         };
         pf.reset(&NavState::default());
@@ -609,6 +609,7 @@ impl VioFilter for ParticleFilter {
         self.stats = PfStats::default();
         if let Some(maps) = self.maps.as_mut() {
             maps.store.clear();
+            maps.vehicle_reset(state);
         }
         self.recompute_estimate();
     }
@@ -616,6 +617,9 @@ impl VioFilter for ParticleFilter {
     fn propagate(&mut self, accel: &Vector3<f64>, gyro: &Vector3<f64>, dt: f64) {
         for x in &mut self.particles {
             x.propagate(accel, gyro, dt, &self.g_w);
+        }
+        if let Some(maps) = self.maps.as_mut() {
+            maps.vehicle_propagate(accel, gyro, dt);
         }
     }
 
@@ -628,8 +632,14 @@ impl VioFilter for ParticleFilter {
                 x.q = perturb(&x.q, &na);
             }
             self.recompute_estimate();
-        } else if self.maps.is_some() && observations.iter().any(|o| o.slot.is_some()) {
-            self.weigh_slam(observations, dt);
+        } else if self.maps.is_some() && observations.iter().all(|o| o.slot.is_some()) {
+            // SLAM on the per-particle maps; with any known landmark (localisation) the
+            // shared map's estimates below.
+            if self.params.slam.pose_proposal {
+                self.weigh_slam2(observations, dt);
+            } else {
+                self.weigh_slam(observations, dt);
+            }
         } else {
             self.weigh(observations, dt);
         }

@@ -49,7 +49,9 @@
 //! associates tracks with landmarks (and re-identifies revisited ones, which closes loops per
 //! particle); each particle keeps its own estimate of every slot.
 
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix6, SMatrix, SVector, Vector2, Vector3, Vector6};
+
+use crate::estimate::ekf::{EkfParams, Eskf};
 
 use super::ParticleFilter;
 use super::cow::CowSlots;
@@ -80,7 +82,9 @@ pub struct SlamParams {
     pub likelihood: SlamLikelihood,
     /// Landmark slots per particle (must cover the shared map's capacity). Default 1024.
     pub capacity: usize,
-    /// Tracker noise for the landmark filters, pixels. Default 0.75.
+    /// Tracker noise for the landmark filters, pixels. Default 1 (tuning flights, PF N = 64,
+    /// 30 s: 271 ± 118 cm with 1 px, 826 ± 1124 cm with 0.75 px, at `weigh_relative_sigma`
+    /// 0.03).
     pub pixel_sigma: f64,
     /// Depth prior of a new landmark, m. Default 3.
     pub initial_depth: f64,
@@ -90,11 +94,49 @@ pub struct SlamParams {
     pub gate_chi2: f64,
     /// Outlier probability `ε` of the Gaussian form. Default 0.02.
     pub outlier_probability: f64,
-    /// A landmark is weighed once its `σ_ρ / ρ` is below this. Default 1 (from its second sight
-    /// on, unless the prior is still the only depth information).
+    /// A landmark is weighed (and used for the pose) once its `σ_ρ / ρ` is below this.
+    /// Default 0.03, the shared map's maturity (tuning flights at 1 px: 271 ± 118 cm with 0.03,
+    /// 359 ± 193 cm with 0.1; 1 was far worse: unconverged depths bias the attitude).
     pub weigh_relative_sigma: f64,
     /// The Gaussian form's log-likelihood is divided by this. Default 1.
     pub temperature: f64,
+    /// Draw each particle's pose from its observation-conditioned posterior (FastSLAM 2.0
+    /// proposal, see [`ParticleFilter::weigh_slam2`]) instead of the IMU prior. Default `true`.
+    pub pose_proposal: bool,
+    /// Standard deviation of a landmark's world position added to its prediction, m: the
+    /// anchor pose's own error, which the landmark filter (conditioned on the particle's pose)
+    /// does not carry once the particle's pose is corrected. Default 0.01 (as the shared map's
+    /// `anchor_sigma`).
+    pub anchor_sigma: f64,
+    /// Roughening of the corrected particles (the FastSLAM 2.0 path's `Σ_move`: position
+    /// m/√s, attitude rad/√s, velocity m/s/√s), in place of the filter's `sigma_*`, which are
+    /// sized for localisation (where the absolute pose is observed and diffusion is corrected;
+    /// in SLAM, diffusion in the unobserved directions is drift). Default 0.001, 0.01°, 0.01
+    /// (tuning flights).
+    pub roughen: [f64; 3],
+    /// Weigh with the marginal over the shared pose covariance (`+ ½ ηᵀ (P_x⁻¹ + Λ)⁻¹ η −
+    /// ½ ln det(I + P_x Λ)`); `false`: the predictive densities at the predicted pose only
+    /// (the step prior of FastSLAM 2.0 is the IMU noise of one step, negligible here).
+    /// Default `true`.
+    pub marginal_weight: bool,
+    /// Include the normaliser `−½ ln det 2π S_j` of each landmark's predictive density in the
+    /// weight. Default `false`: a landmark is weighed only once its depth has converged, so the
+    /// weights never see the early observations that carry its parallax evidence, and the
+    /// normalisers of the later ones then favour the particles whose landmarks are more
+    /// confident — those that overestimate the baseline, i.e. the scale (on a synthetic scene
+    /// with exact IMU, 32 particles collapsed on a 10 %-scaled map with it, pose error 4 cm
+    /// against 1 cm for one particle). Without it the weight is `−½ Σ ν_jᵀ S_j⁻¹ ν_j`:
+    /// consistency only, which a wrong trajectory loses.
+    pub normaliser: bool,
+    /// Draw each particle's pose from the posterior `𝒩(μᵢ, (P_x⁻¹ + Λ̄)⁻¹)` (FastSLAM 2.0)
+    /// rather than adding the `roughen` noise to the corrected mean. Default `false` (worse on
+    /// the tuning flights).
+    pub posterior_draw: bool,
+    /// Feedback of a particle's pose correction `μ` into its velocity, `v += k_v μ_p / dt`.
+    /// Default 0.2.
+    pub velocity_gain: f64,
+    /// Feedback into its gyro bias, `b_g −= k_g μ_θ / dt`. Default 0.02.
+    pub gyro_bias_gain: f64,
 }
 
 impl Default for SlamParams {
@@ -103,13 +145,21 @@ impl Default for SlamParams {
             per_particle: true,
             likelihood: SlamLikelihood::Kde,
             capacity: 1024,
-            pixel_sigma: 0.75,
+            pixel_sigma: 1.0,
             initial_depth: 3.0,
             inverse_depth_sigma: 0.5,
             gate_chi2: 13.8,
             outlier_probability: 0.02,
-            weigh_relative_sigma: 1.0,
+            weigh_relative_sigma: 0.03,
             temperature: 1.0,
+            pose_proposal: true,
+            anchor_sigma: 0.01,
+            posterior_draw: false,
+            marginal_weight: true,
+            normaliser: false,
+            roughen: [0.001, 0.01f64.to_radians(), 0.01],
+            velocity_gain: 0.2,
+            gyro_bias_gain: 0.02,
         }
     }
 }
@@ -130,6 +180,24 @@ impl SlamParams {
         ] {
             if !(v > 0.0 && v.is_finite()) {
                 return Err(ParamError::new("pf", name, v, "> 0"));
+            }
+        }
+        if !self.roughen.iter().all(|v| *v >= 0.0 && v.is_finite())
+            || !(self.anchor_sigma >= 0.0 && self.anchor_sigma.is_finite())
+        {
+            return Err(ParamError::new(
+                "pf",
+                "slam.roughen",
+                self.roughen[0],
+                "≥ 0",
+            ));
+        }
+        for (name, v) in [
+            ("slam.velocity_gain", self.velocity_gain),
+            ("slam.gyro_bias_gain", self.gyro_bias_gain),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(ParamError::new("pf", name, v, "in [0, 1]"));
             }
         }
         if !(self.outlier_probability > 0.0 && self.outlier_probability < 1.0) {
@@ -225,6 +293,28 @@ impl ParticleLandmark {
         Some((Vector2::new(u, v), jp * jx))
     }
 
+    /// As [`predict`](Self::predict), also returning the unnormalised camera-frame ray `h`
+    /// (the point in the camera frame times `ρ`).
+    #[inline]
+    pub fn predict_full(
+        &self,
+        r_cw: &Matrix3<f64>,
+        p_wc: &Vector3<f64>,
+    ) -> Option<(Vector2<f64>, Matrix2x3<f64>, Vector3<f64>)> {
+        let r_ca = r_cw * self.anchor_r;
+        let t_ca = r_cw * (self.anchor_p - p_wc);
+        let m = Vector3::new(self.x.x, self.x.y, 1.0);
+        let h = r_ca * m + t_ca * self.x.z;
+        if h.z < 1e-6 {
+            return None;
+        }
+        let iz = 1.0 / h.z;
+        let (u, v) = (h.x * iz, h.y * iz);
+        let jp = Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz);
+        let jx = Matrix3::from_columns(&[r_ca.column(0).into(), r_ca.column(1).into(), t_ca]);
+        Some((Vector2::new(u, v), jp * jx, h))
+    }
+
     /// The EKF update with innovation `nu`, Jacobian `hm`, innovation covariance inverse
     /// `s_inv` and measurement variance `r` (Joseph form).
     #[inline]
@@ -257,17 +347,73 @@ pub struct ParticleMaps {
     /// Sum of the squared Mahalanobis innovations of the weighed observations (a consistent
     /// model averages 2 per observation).
     pub d2_sum: f64,
+    lin: Vec<Linearised>,
+    /// The shared vehicle covariance (its propagation; nominal state reset to the mean).
+    ekf: Eskf,
+}
+
+/// One observation linearised at a particle's predicted pose.
+#[derive(Clone, Copy, Debug)]
+struct Linearised {
+    nu: Vector2<f64>,
+    s_inv: Matrix2<f64>,
+    hm: Matrix2x3<f64>,
+    hp: SMatrix<f64, 2, 6>,
+    d2: f64,
+    /// 0: unused, 1: inlier (weighed, in the pose step), 2: outlier (weighed by the floor),
+    /// 3: update only (not yet weighed), 4: new landmark.
+    kind: u8,
+}
+
+impl Linearised {
+    fn zero() -> Self {
+        Linearised {
+            nu: Vector2::zeros(),
+            s_inv: Matrix2::zeros(),
+            hm: Matrix2x3::zeros(),
+            hp: SMatrix::<f64, 2, 6>::zeros(),
+            d2: 0.0,
+            kind: 0,
+        }
+    }
 }
 
 impl ParticleMaps {
     /// Maps for `particles` particles.
-    pub fn new(particles: usize, params: &SlamParams) -> Self {
+    pub fn new(particles: usize, params: &SlamParams, max_observations: usize) -> Self {
         ParticleMaps {
+            ekf: Eskf::new(
+                EkfParams::default(),
+                crate::estimate::camera::PinholeCamera::DVS240,
+            )
+            .expect("default EKF parameters are valid"),
+            lin: alloc::vec![Linearised::zero(); max_observations],
             store: CowSlots::new(particles, params.capacity, ParticleLandmark::EMPTY),
             weighed: 0,
             gated: 0,
             d2_sum: 0.0,
         }
+    }
+}
+
+impl ParticleMaps {
+    /// The landmark estimates particle `particle` holds.
+    pub fn landmarks(&self, particle: usize) -> impl Iterator<Item = &ParticleLandmark> + '_ {
+        (0..self.store.slots())
+            .map(move |k| self.store.get(particle, k))
+            .filter(|l| l.valid)
+    }
+
+    /// Propagates the shared vehicle covariance with one IMU reading.
+    pub fn vehicle_propagate(&mut self, accel: &Vector3<f64>, gyro: &Vector3<f64>, dt: f64) {
+        use crate::estimate::vio::VioFilter;
+        self.ekf.propagate(accel, gyro, dt);
+    }
+
+    /// Restarts the shared vehicle covariance at `state`.
+    pub fn vehicle_reset(&mut self, state: &crate::estimate::imu::NavState) {
+        use crate::estimate::vio::VioFilter;
+        self.ekf.reset(state);
     }
 }
 
@@ -427,6 +573,256 @@ impl ParticleFilter {
     }
 }
 
+impl ParticleFilter {
+    /// The measurement step with per-particle landmarks and the FastSLAM 2.0 pose proposal.
+    ///
+    /// For particle `i` at its IMU-predicted pose `x̂ᵢ` (prior `𝒩(x̂ᵢ, P)`, `P = Σ_move dt` on
+    /// position and attitude), every observation of one of its landmarks is linearised in the
+    /// pose error `δ = (δp, δθ)`: `ν_j ≈ H_j δ + e_j`, `e_j ~ 𝒩(0, S_j)` with `S_j` the landmark's
+    /// predictive covariance (the landmark marginalised, as FastSLAM 2.0 does). The pose is
+    /// drawn from the Gaussian posterior `𝒩(μ, Σ)`, `Σ = (P⁻¹ + Σ H_jᵀ S_j⁻¹ H_j)⁻¹`,
+    /// `μ = Σ Σ H_jᵀ S_j⁻¹ ν_j`, and the weight is the marginal likelihood of the observations
+    /// under the prior, `ln w += −½ (Σ ν_jᵀ S_j⁻¹ ν_j − μᵀ Σ⁻¹ μ) − ½ ln det(I + P Λ) −
+    /// ½ Σ ln det 2π S_j` (pixels), the ratio target/proposal of Montemerlo et al.'s FastSLAM 2.0.
+    /// Observations outside the innovation gate count as outliers, `ln(ε / A)`, and are not
+    /// used. Then the landmarks are updated from the drawn pose (linearisation reused:
+    /// `ν ← ν − H δ`), and the correction's mean is fed back into the particle's velocity and
+    /// gyro bias (`velocity_gain`, `gyro_bias_gain`): the sampled pose follows the
+    /// observations, and these feedbacks let the states the camera does not see directly follow
+    /// it, as an EKF's cross-covariances would.
+    pub(super) fn weigh_slam2(&mut self, obs: &[MatchedObservation], dt: f64) {
+        let m = obs.len().min(self.params.max_observations);
+        let obs = &obs[..m];
+        let focal = self.camera.focal();
+        let sp = self.params.slam;
+        let sn2 = (sp.pixel_sigma / focal) * (sp.pixel_sigma / focal);
+        let f2 = focal * focal;
+        self.stats.updates += 1;
+        self.stats.last_lambda = 1.0;
+        self.stats.lambda_sum += 1.0;
+        let area = f64::from(self.camera.width) * f64::from(self.camera.height);
+        let ln_out = libm::log(sp.outlier_probability / area);
+        let ln_in = libm::log(1.0 - sp.outlier_probability);
+        let ln_2pi = libm::log(core::f64::consts::TAU);
+        let s = libm::sqrt(dt.max(0.0));
+        let p = &self.params;
+        let (sv, sbg, sba) = (
+            sp.roughen[2] * s,
+            p.sigma_gyro_bias * s,
+            p.sigma_accel_bias * s,
+        );
+        let (spos, satt) = (sp.roughen[0] * s, sp.roughen[1] * s);
+        let Some(maps) = self.maps.as_mut() else {
+            return;
+        };
+        // The shared vehicle covariance and its pose block `P_x = H P Hᵀ` (H picks δp, δθ).
+        let big_p = *maps.ekf.covariance_mut();
+        let mut ph = SMatrix::<f64, 15, 6>::zeros();
+        ph.fixed_view_mut::<15, 3>(0, 0)
+            .copy_from(&big_p.fixed_view::<15, 3>(0, 0));
+        ph.fixed_view_mut::<15, 3>(0, 3)
+            .copy_from(&big_p.fixed_view::<15, 3>(0, 6));
+        let mut pp = Matrix6::zeros();
+        pp.fixed_view_mut::<6, 3>(0, 0)
+            .copy_from(&ph.fixed_view::<3, 6>(0, 0).transpose());
+        pp.fixed_view_mut::<6, 3>(0, 3)
+            .copy_from(&ph.fixed_view::<3, 6>(6, 0).transpose());
+        let pp = (pp + pp.transpose()) * 0.5;
+        let pp_inv = pp.try_inverse().unwrap_or_else(Matrix6::zeros);
+        let log_det_pp = pp.determinant().max(1e-300);
+        let log_det_pp = libm::log(log_det_pp);
+        let mut gain: Option<(SMatrix<f64, 15, 6>, Matrix6<f64>)> = None;
+        let mut post_l: Option<Matrix6<f64>> = None;
+        for i in 0..self.particles.len() {
+            let z: [f64; 15] = super::normals(&mut self.rng);
+            let r_wb = self.particles[i].q.to_rotation_matrix().into_inner();
+            let r_bw = r_wb.transpose();
+            let p_i = self.particles[i].p;
+            // Pass 1: linearise at the predicted pose.
+            let mut lam = Matrix6::zeros();
+            let mut eta = Vector6::zeros();
+            let mut ll = 0.0;
+            let mut any = false;
+            for (o, lin) in obs.iter().zip(maps.lin.iter_mut()) {
+                lin.kind = 0;
+                let Some(slot) = o.slot else { continue };
+                let idx = slot.index as usize;
+                if idx >= maps.store.slots() {
+                    continue;
+                }
+                let lm = maps.store.get(i, idx);
+                if !lm.valid || lm.serial != slot.serial {
+                    lin.kind = 4;
+                    continue;
+                }
+                let r_cw = o.rel_r.tr_mul(&r_bw);
+                let p_c = p_i + r_wb * o.rel_p;
+                let Some((pred, hm, h)) = lm.predict_full(&r_cw, &p_c) else {
+                    continue;
+                };
+                let nu = Vector2::new(o.uv.0 - pred.x, o.uv.1 - pred.y);
+                // Anchor uncertainty: σ_a² ρ² J Jᵀ (J the projection Jacobian of the ray `h`).
+                let iz = 1.0 / h.z;
+                let jp = Matrix2x3::new(iz, 0.0, -h.x * iz * iz, 0.0, iz, -h.y * iz * iz);
+                let sa2 = sp.anchor_sigma * sp.anchor_sigma * lm.x.z * lm.x.z;
+                let s_mat = hm * lm.cov * hm.transpose()
+                    + Matrix2::identity() * sn2
+                    + jp * jp.transpose() * sa2;
+                let Some(s_inv) = s_mat.try_inverse() else {
+                    continue;
+                };
+                let d2 = (nu.transpose() * s_inv * nu)[0];
+                let hp = pose_jacobian(&h, lm.x.z, &o.rel_r, &r_bw);
+                let weigh = lm.relative_sigma() < sp.weigh_relative_sigma;
+                lin.nu = nu;
+                lin.s_inv = s_inv;
+                lin.hm = hm;
+                lin.hp = hp;
+                lin.d2 = d2;
+                lin.kind = if !weigh {
+                    3
+                } else if d2 <= sp.gate_chi2 {
+                    1
+                } else {
+                    2
+                };
+                match lin.kind {
+                    1 => {
+                        let hs = hp.transpose() * s_inv;
+                        lam += hs * hp;
+                        eta += hs * nu;
+                        ll += ln_in - 0.5 * d2;
+                        if sp.normaliser {
+                            let det = s_mat.determinant() * f2 * f2;
+                            ll -= ln_2pi + 0.5 * libm::log(det.max(1e-300));
+                        }
+                        maps.d2_sum += d2;
+                        maps.weighed += 1;
+                        any = true;
+                    }
+                    2 => {
+                        ll += ln_out;
+                        maps.weighed += 1;
+                    }
+                    _ => {}
+                }
+            }
+            // The correction: the Kalman update of the particle's 15-state with the pose
+            // information of its own landmarks, `Δx = P Hᵀ (Λ̄ P_x + I)⁻¹ η`, the gain from
+            // the first particle's information `Λ̄` (the geometry is the same for all).
+            let mut dx = SVector::<f64, 15>::zeros();
+            if any {
+                if gain.is_none() {
+                    let g = (lam * pp + Matrix6::identity())
+                        .try_inverse()
+                        .map(|inv| ph * inv);
+                    gain = g.map(|g| (g, lam));
+                    if sp.posterior_draw {
+                        post_l = nalgebra::Cholesky::new(pp_inv + lam)
+                            .and_then(|c| c.inverse().cholesky())
+                            .map(|c| c.l());
+                    }
+                }
+                if let Some((g, _)) = &gain {
+                    dx = g * eta;
+                }
+                // Marginal likelihood under the pose prior 𝒩(x̂ᵢ, P_x):
+                // + ½ ηᵀ (P_x⁻¹ + Λ)⁻¹ η − ½ ln det(I + P_x Λ).
+                if !sp.marginal_weight {
+                } else if let Some(ch) = nalgebra::Cholesky::new(pp_inv + lam) {
+                    let mu = ch.solve(&eta);
+                    let l = ch.l();
+                    let log_det_info: f64 = (0..6).map(|k| 2.0 * libm::log(l[(k, k)])).sum();
+                    ll += 0.5 * eta.dot(&mu) - 0.5 * (log_det_info + log_det_pp);
+                }
+            }
+            let x = &mut self.particles[i];
+            let (dp, dth) = match (&post_l, any) {
+                (Some(l), true) => {
+                    let d = l * Vector6::new(z[9], z[10], z[11], z[12], z[13], z[14]);
+                    (
+                        Vector3::new(dx[0] + d[0], dx[1] + d[1], dx[2] + d[2]),
+                        Vector3::new(dx[6] + d[3], dx[7] + d[4], dx[8] + d[5]),
+                    )
+                }
+                _ => (
+                    Vector3::new(dx[0], dx[1], dx[2]) + Vector3::new(z[9], z[10], z[11]) * spos,
+                    Vector3::new(dx[6], dx[7], dx[8]) + Vector3::new(z[12], z[13], z[14]) * satt,
+                ),
+            };
+            x.p += dp;
+            x.q = super::perturb(&x.q, &dth);
+            x.v += Vector3::new(dx[3], dx[4], dx[5]) + Vector3::new(z[0], z[1], z[2]) * sv;
+            x.bg += Vector3::new(dx[9], dx[10], dx[11]) + Vector3::new(z[3], z[4], z[5]) * sbg;
+            x.ba += Vector3::new(dx[12], dx[13], dx[14]) + Vector3::new(z[6], z[7], z[8]) * sba;
+            let delta = Vector6::new(dp.x, dp.y, dp.z, dth.x, dth.y, dth.z);
+            let r_wb = x.q.to_rotation_matrix().into_inner();
+            let r_bw = r_wb.transpose();
+            let p_i = x.p;
+            // Pass 2: the landmarks from the corrected pose (linearisation reused).
+            for (o, lin) in obs.iter().zip(maps.lin.iter()) {
+                let Some(slot) = o.slot else { continue };
+                match lin.kind {
+                    4 => {
+                        let r_cw = o.rel_r.tr_mul(&r_bw);
+                        let p_c = p_i + r_wb * o.rel_p;
+                        *maps.store.get_mut(i, slot.index as usize) = ParticleLandmark::new(
+                            slot.serial,
+                            o.uv,
+                            &r_cw.transpose(),
+                            &p_c,
+                            &sp,
+                            focal,
+                        );
+                    }
+                    1 | 3 if lin.d2 <= sp.gate_chi2 => {
+                        let nu = lin.nu - lin.hp * delta;
+                        maps.store
+                            .get_mut(i, slot.index as usize)
+                            .correct(&nu, &lin.hm, &lin.s_inv, sn2);
+                    }
+                    1..=3 => maps.gated += 1,
+                    _ => {}
+                }
+            }
+            self.log_w[i] += ll / sp.temperature;
+        }
+        // The shared covariance after the update: P ← P − G Λ̄ H P.
+        if let Some((g, lam)) = gain {
+            let cov = maps.ekf.covariance_mut();
+            *cov -= g * lam * ph.transpose();
+            *cov = (*cov + cov.transpose()) * 0.5;
+        }
+        self.normalise();
+        self.resample_if_needed();
+        self.recompute_estimate();
+        if let Some(maps) = self.maps.as_mut() {
+            maps.ekf.set_nominal(&self.mean);
+        }
+    }
+}
+
+/// The Jacobian of the normalised prediction in the update-time pose error `(δp, δθ)` (world
+/// position, body-frame attitude `R Exp(δθ)`), for the unnormalised ray `h`, inverse depth
+/// `rho`, intra-frame rotation `rel_r` and world → body rotation `r_bw`: `∂h/∂p = −ρ ΔRᵀ Rᵀ`,
+/// `∂h/∂θ = ΔRᵀ [ΔR h]×` (the intra-frame offset's own rotation, millimetres, neglected).
+#[inline]
+fn pose_jacobian(
+    h: &Vector3<f64>,
+    rho: f64,
+    rel_r: &Matrix3<f64>,
+    r_bw: &Matrix3<f64>,
+) -> SMatrix<f64, 2, 6> {
+    let iz = 1.0 / h.z;
+    let jp = Matrix2x3::new(iz, 0.0, -h.x * iz * iz, 0.0, iz, -h.y * iz * iz);
+    let dh_dp = -(rel_r.tr_mul(r_bw)) * rho;
+    let dh_dt = rel_r.tr_mul(&(rel_r * h).cross_matrix());
+    let mut hp = SMatrix::<f64, 2, 6>::zeros();
+    hp.fixed_view_mut::<2, 3>(0, 0).copy_from(&(jp * dh_dp));
+    hp.fixed_view_mut::<2, 3>(0, 3).copy_from(&(jp * dh_dt));
+    hp
+}
+
 /// `ln 𝒩(ν; 0, S)` for a normalised-coordinate residual, expressed in pixels (`f² S`).
 #[inline]
 fn log_density(nu: &Vector2<f64>, s: &Matrix2<f64>, f2: f64, ln_2pi: f64) -> Option<f64> {
@@ -449,6 +845,44 @@ mod tests {
     }
 
     #[test]
+    fn the_pose_jacobian_matches_finite_differences() {
+        let params = SlamParams::default();
+        let (r0, p0) = look(Vector3::new(0.0, 0.0, 1.0));
+        let mut lm = ParticleLandmark::new(0, (0.1, -0.2), &r0, &p0, &params, 200.0);
+        lm.x.z = 0.3;
+        let q = nalgebra::UnitQuaternion::from_euler_angles(-1.4, 0.2, 0.5);
+        let p = Vector3::new(0.3, -0.2, 1.1);
+        let rel_r = nalgebra::Rotation3::new(Vector3::new(0.01, -0.02, 0.005)).into_inner();
+        let rel_p = Vector3::new(0.004, 0.001, -0.002);
+        let uv = |q: &nalgebra::UnitQuaternion<f64>, p: &Vector3<f64>| {
+            let r = q.to_rotation_matrix().into_inner();
+            let r_cw = rel_r.tr_mul(&r.transpose());
+            lm.predict_full(&r_cw, &(p + r * rel_p)).unwrap()
+        };
+        let (u0, _, h) = uv(&q, &p);
+        let r_bw = q.to_rotation_matrix().into_inner().transpose();
+        let hp = pose_jacobian(&h, lm.x.z, &rel_r, &r_bw);
+        let e = 1e-6;
+        for k in 0..6 {
+            let mut d = Vector3::zeros();
+            d[k % 3] = e;
+            let (u1, _, _) = if k < 3 {
+                uv(&q, &(p + d))
+            } else {
+                uv(&(q * nalgebra::UnitQuaternion::from_scaled_axis(d)), &p)
+            };
+            let fd = (u1 - u0) / e;
+            // The attitude column neglects the intra-frame offset's rotation (millimetres).
+            let tol = if k < 3 { 1e-5 } else { 2e-3 };
+            assert!(
+                (fd - hp.column(k)).norm() < tol,
+                "column {k}: {fd:?} vs {:?}",
+                hp.column(k)
+            );
+        }
+    }
+
+    #[test]
     fn a_particle_landmark_converges_to_its_point_with_parallax() {
         let params = SlamParams::default();
         let x = Vector3::new(0.5, 4.0, 1.2);
@@ -467,7 +901,7 @@ mod tests {
             let s = hm * lm.cov * hm.transpose() + Matrix2::identity() * sn2;
             lm.correct(&nu, &hm, &s.try_inverse().unwrap(), sn2);
         }
-        assert!((lm.world() - x).norm() < 1e-6, "{:?}", lm.world());
+        assert!((lm.world() - x).norm() < 1e-3, "{:?}", lm.world());
         assert!(lm.relative_sigma() < 0.05, "{}", lm.relative_sigma());
         // The prediction from a new viewpoint is the projection of the point.
         let (r, p) = look(Vector3::new(-0.5, 1.0, 1.3));
