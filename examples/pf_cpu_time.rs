@@ -8,14 +8,21 @@
 //! ```text
 //! cargo run --release --example pf_cpu_time [-- ITERATIONS]
 //! ```
+//!
+//! Then the same frames in SLAM mode: every observation carries a landmark slot, each
+//! particle keeps its own landmark filters (`pf::slam`, FastSLAM 2.0 path) and is weighed on
+//! them. With a hovering camera the landmarks never gain parallax, so the weighing threshold
+//! `weigh_relative_sigma` is raised to 10 for this timing: every observation is linearised,
+//! weighed, enters the pose step and updates its landmark — the full per-update cost.
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use evstream::estimate::camera::PinholeCamera;
 use evstream::estimate::ekf::{EkfParams, Eskf};
 use evstream::estimate::imu::{NavState, gravity_world};
+use evstream::estimate::pf::slam::SlamParams;
 use evstream::estimate::pf::{ParticleFilter, PfParams};
-use evstream::estimate::vio::{MatchedObservation, VioFilter};
+use evstream::estimate::vio::{LandmarkSlot, MatchedObservation, VioFilter};
 use evstream::rng::SeededRng;
 
 /// 50 landmarks 2–6 m in front of a camera at `state`, observed with 0.5 px noise and 1 %
@@ -119,6 +126,42 @@ fn main() {
         println!(
             "PF N={n:<3} cpu {cpu:8.2} µs  wall {wall:8.2} µs  ({:.1}× the EKF's CPU time)",
             cpu / ekf_cpu
+        );
+    }
+    let slam_obs: Vec<MatchedObservation> = obs
+        .iter()
+        .enumerate()
+        .map(|(k, o)| MatchedObservation {
+            slot: Some(LandmarkSlot {
+                index: k as u32,
+                serial: 0,
+            }),
+            ..*o
+        })
+        .collect();
+    println!("SLAM mode (per-particle landmark maps, 50 landmarks each):");
+    for n in [16usize, 32, 64, 128] {
+        let mut pf = ParticleFilter::new(
+            PfParams {
+                particles: n,
+                slam: SlamParams {
+                    weigh_relative_sigma: 10.0,
+                    ..SlamParams::default()
+                },
+                ..PfParams::default()
+            },
+            PinholeCamera::DVS240,
+        )
+        .unwrap();
+        pf.reset(&state);
+        let (cpu, wall) = time_filter(&mut pf, &hover, &slam_obs, iters).unwrap();
+        let maps = pf.particle_maps().unwrap();
+        println!(
+            "PF N={n:<3} cpu {cpu:8.2} µs  wall {wall:8.2} µs  ({:.1}× the EKF's CPU time; {} resamplings, {} chunk copies, {} chunks in use)",
+            cpu / ekf_cpu,
+            pf.stats().resamples,
+            maps.store.copies(),
+            maps.store.chunks_in_use()
         );
     }
 }

@@ -369,27 +369,7 @@ fn static_scene(particles: usize, pose_tol: f64) {
             }
         }
     }
-    eprintln!(
-        "N={particles}: {close} of {converged} within 10 cm; best particle pose error {} w {}",
-        (pf.particles()[best].p - truth).norm(),
-        w[best]
-    );
-    for k in 0..particles.min(8) {
-        let e: Vec<f64> = points
-            .iter()
-            .enumerate()
-            .filter_map(|(i, x)| {
-                let l = maps.store.get(k, i);
-                l.valid.then(|| (l.world() - x).norm())
-            })
-            .collect();
-        eprintln!(
-            "  particle {k} pose err {:.3} w {:.3} lm err mean {:.3}",
-            (pf.particles()[k].p - truth).norm(),
-            w[k],
-            e.iter().sum::<f64>() / e.len() as f64
-        );
-    }
+    eprintln!("N={particles}: {close} of {converged} within 10 cm");
     assert!(converged >= 20, "{converged} converged");
     assert!(
         close * 10 >= converged * 8,

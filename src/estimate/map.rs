@@ -3,19 +3,17 @@
 //! corner is re-detected under a new track id, and evicted when the store is full. `no_std`,
 //! fixed capacity, no allocation after construction.
 //!
-//! # Shared map, not one map per particle — and why
+//! # What the shared map is for
 //!
-//! FastSLAM (paper 001 §2.2.3, eq. 2.8) conditions every landmark on each particle's trajectory
-//! and so keeps N × L landmark filters (copy-on-write on resampling). Its cost per update is
-//! N × M landmark EKF updates (M features): at N = 64, M = 50 that is 3 200 3×3 filter updates
-//! plus tree copies, several times the 100 µs budget of one update on this machine, and it buys
-//! little here: the IMU makes metric structure observable and the pose posterior is tight
-//! (millimetres), so the per-particle maps would differ by far less than their own uncertainty.
-//! This map is therefore **shared**: one set of landmarks, refined with the estimator's
-//! posterior mean pose after each update (the "map-mean" approximation), whose uncertainty
-//! (3×3 world covariance) is handed to the estimators with each match. The particles then cost
-//! one projection and one kernel per feature. The price is that pose–map correlations are not
-//! represented; the cost of that is visible in the measured drift (README, `vio_eval`).
+//! Data association for every estimator (track → landmark slot, re-identification of revisited
+//! landmarks) and, for the EKF baseline and for localisation, the landmark estimates
+//! themselves: one set of landmarks refined with the estimator's posterior mean pose after each
+//! update (the "map-mean" approximation), whose uncertainty (3×3 world covariance) is handed to
+//! the estimators with each match. Pose–map correlations are not represented, which is why the
+//! particle filter, whose particles all share such a map's errors, diverged in SLAM (130–240 m).
+//! The particle filter therefore keeps its own landmark estimates per particle (FastSLAM, paper
+//! 001 §2.2.3 eq. 2.8; [`pf::slam`](super::pf::slam)), keyed by this map's slots and serials
+//! ([`LandmarkMap::slot_info`]).
 //!
 //! # A landmark
 //!

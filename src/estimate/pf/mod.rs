@@ -18,6 +18,11 @@
 //! 4. **Resampling** (§3.2 eq. 3, [`resample`]) when `N_eff = 1/Σw² < N_thr`: systematic by
 //!    default; stratified, residual and multinomial on request.
 //!
+//! In SLAM (no known map) the filter keeps **per-particle landmark maps** ([`slam`], FastSLAM,
+//! paper 001 §2.2.3) instead of using the shared map's estimates, in a copy-on-write pool
+//! ([`cow`]); steps 2–3 are then [`slam`]'s. Against a known map (localisation) it is the
+//! filter above.
+//!
 //! With `use_features = false` in the front end the same filter is the IMU-only particle filter
 //! of the paper's baselines (§4.1): prediction and noise, no weighting.
 //!

@@ -24,22 +24,30 @@
 //! carries no information on the particle's pose (the landmark is placed from that pose) and is
 //! not weighed.
 //!
-//! # Weight
+//! # The update (default: FastSLAM 2.0 path, `ParticleFilter::weigh_slam2`)
 //!
-//! For every later observation the predictive density of the landmark EKF is the likelihood,
-//! `ν ~ 𝒩(0, S)`, `S = H Σ Hᵀ + σ² I` (FastSLAM 1.0's weight), evaluated **before** the landmark
-//! is updated with the observation. Two forms ([`SlamLikelihood`]):
+//! Each particle's observations of its own converged landmarks (`σ_ρ/ρ < weigh_relative_sigma`)
+//! are linearised in its pose error; their information `Λᵢ, ηᵢ` corrects the particle's whole
+//! 15-state with the Kalman gain of a **shared vehicle covariance** `P` (one 15 × 15 error-state
+//! covariance propagated with the IMU like the EKF baseline's, updated once per frame): the
+//! correction reaches velocity and biases through `P`'s cross-covariances, which is what sampling
+//! alone could not do — with velocity and biases only sampled, resampling lost their diversity
+//! and the gyro bias drifted (genetic drift) while every particle's map followed its own error.
+//! The particles then differ by their roughening noise (`roughen`) and their maps, and are
+//! weighed by the consistency of their observations with their own landmarks,
+//! `ln w += Σ_j ln((1 − ε) e^{−d²_j/2} + ε')` plus the marginal over `P`'s pose block
+//! (`marginal_weight`); the landmarks' `−½ ln det S_j` normalisers are left out by default
+//! (`normaliser`, which explains why).
 //!
-//! - `Gaussian` (default): the product over features of `(1 − ε) 𝒩(ν; 0, S) + ε / A` (an outlier
-//!   mixture with the image area `A`, so that one wrong match cannot zero a particle), tempered
-//!   by `1 / temperature`.
-//! - `Kde`: paper 000 §3.4's mean of kernels over the features, with each kernel the anisotropic
-//!   Gaussian `h_j² I + f² H Σ Hᵀ` (the §3.4 kernel marginalised over the particle's landmark —
-//!   [`Kernel::widened`](super::kde::Kernel::widened) with the full projected covariance).
+//! # The FastSLAM 1.0 path (`pose_proposal = false`)
 //!
-//! The default is the product: the KDE's mean of kernels rewards a particle for fitting any one
-//! feature well, which against a known map is robust but here lets a particle whose map slowly
-//! drifts keep its weight; measured on the tuning flights (README, `vio_eval`).
+//! The IMU proposal, then the predictive density of each landmark EKF as the likelihood,
+//! `ν ~ 𝒩(0, S)`, `S = H Σ Hᵀ + σ² I`, evaluated before the landmark is updated. Two forms
+//! ([`SlamLikelihood`]): `Kde` (default there) — paper 000 §3.4's mean of kernels over the
+//! features, each kernel the anisotropic Gaussian `h_j² I + f² H Σ Hᵀ` (the §3.4 kernel
+//! marginalised over the particle's landmark); `Gaussian` — the product with an outlier floor.
+//! On the tuning flights both diverged (30 s, N = 64: 38 ± 24 m with the KDE, worse with the
+//! product): the particles cannot find velocity and biases by sampling alone.
 //!
 //! # Storage
 //!
@@ -101,7 +109,7 @@ pub struct SlamParams {
     /// The Gaussian form's log-likelihood is divided by this. Default 1.
     pub temperature: f64,
     /// Draw each particle's pose from its observation-conditioned posterior (FastSLAM 2.0
-    /// proposal, see [`ParticleFilter::weigh_slam2`]) instead of the IMU prior. Default `true`.
+    /// proposal, see `ParticleFilter::weigh_slam2`) instead of the IMU prior. Default `true`.
     pub pose_proposal: bool,
     /// Standard deviation of a landmark's world position added to its prediction, m: the
     /// anchor pose's own error, which the landmark filter (conditioned on the particle's pose)
@@ -132,11 +140,6 @@ pub struct SlamParams {
     /// rather than adding the `roughen` noise to the corrected mean. Default `false` (worse on
     /// the tuning flights).
     pub posterior_draw: bool,
-    /// Feedback of a particle's pose correction `μ` into its velocity, `v += k_v μ_p / dt`.
-    /// Default 0.2.
-    pub velocity_gain: f64,
-    /// Feedback into its gyro bias, `b_g −= k_g μ_θ / dt`. Default 0.02.
-    pub gyro_bias_gain: f64,
 }
 
 impl Default for SlamParams {
@@ -158,8 +161,6 @@ impl Default for SlamParams {
             marginal_weight: true,
             normaliser: false,
             roughen: [0.001, 0.01f64.to_radians(), 0.01],
-            velocity_gain: 0.2,
-            gyro_bias_gain: 0.02,
         }
     }
 }
@@ -182,23 +183,14 @@ impl SlamParams {
                 return Err(ParamError::new("pf", name, v, "> 0"));
             }
         }
-        if !self.roughen.iter().all(|v| *v >= 0.0 && v.is_finite())
-            || !(self.anchor_sigma >= 0.0 && self.anchor_sigma.is_finite())
-        {
+        let finite = |v: f64| v >= 0.0 && v.is_finite();
+        if !(self.roughen.iter().all(|v| finite(*v)) && finite(self.anchor_sigma)) {
             return Err(ParamError::new(
                 "pf",
                 "slam.roughen",
                 self.roughen[0],
                 "≥ 0",
             ));
-        }
-        for (name, v) in [
-            ("slam.velocity_gain", self.velocity_gain),
-            ("slam.gyro_bias_gain", self.gyro_bias_gain),
-        ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(ParamError::new("pf", name, v, "in [0, 1]"));
-            }
         }
         if !(self.outlier_probability > 0.0 && self.outlier_probability < 1.0) {
             return Err(ParamError::new(
@@ -574,22 +566,22 @@ impl ParticleFilter {
 }
 
 impl ParticleFilter {
-    /// The measurement step with per-particle landmarks and the FastSLAM 2.0 pose proposal.
+    /// The measurement step with per-particle landmarks, FastSLAM 2.0 path.
     ///
-    /// For particle `i` at its IMU-predicted pose `x̂ᵢ` (prior `𝒩(x̂ᵢ, P)`, `P = Σ_move dt` on
-    /// position and attitude), every observation of one of its landmarks is linearised in the
-    /// pose error `δ = (δp, δθ)`: `ν_j ≈ H_j δ + e_j`, `e_j ~ 𝒩(0, S_j)` with `S_j` the landmark's
-    /// predictive covariance (the landmark marginalised, as FastSLAM 2.0 does). The pose is
-    /// drawn from the Gaussian posterior `𝒩(μ, Σ)`, `Σ = (P⁻¹ + Σ H_jᵀ S_j⁻¹ H_j)⁻¹`,
-    /// `μ = Σ Σ H_jᵀ S_j⁻¹ ν_j`, and the weight is the marginal likelihood of the observations
-    /// under the prior, `ln w += −½ (Σ ν_jᵀ S_j⁻¹ ν_j − μᵀ Σ⁻¹ μ) − ½ ln det(I + P Λ) −
-    /// ½ Σ ln det 2π S_j` (pixels), the ratio target/proposal of Montemerlo et al.'s FastSLAM 2.0.
-    /// Observations outside the innovation gate count as outliers, `ln(ε / A)`, and are not
-    /// used. Then the landmarks are updated from the drawn pose (linearisation reused:
-    /// `ν ← ν − H δ`), and the correction's mean is fed back into the particle's velocity and
-    /// gyro bias (`velocity_gain`, `gyro_bias_gain`): the sampled pose follows the
-    /// observations, and these feedbacks let the states the camera does not see directly follow
-    /// it, as an EKF's cross-covariances would.
+    /// For particle `i` at its IMU-predicted state, every observation of one of its converged
+    /// landmarks is linearised in the pose error `δ = (δp, δθ)` (world position, body-frame
+    /// attitude): `ν_j ≈ H_j δ + e_j`, `e_j ~ 𝒩(0, S_j)`, `S_j = H_m Σ_m H_mᵀ + σ² I + σ_a² ρ² J Jᵀ`
+    /// (the landmark marginalised as in FastSLAM 2.0, plus the anchor term). With
+    /// `Λᵢ = Σ H_jᵀ S_j⁻¹ H_j`, `ηᵢ = Σ H_jᵀ S_j⁻¹ ν_j` and the shared vehicle covariance `P`
+    /// (pose block `P_x`), the particle's 15-state moves by the Kalman correction
+    /// `Δx = P Hᵀ (Λ̄ P_x + I)⁻¹ ηᵢ` (`Λ̄` the first particle's information: the geometry is
+    /// the same for all), then `roughen` noise is added (or, with `posterior_draw`, the pose is
+    /// drawn from `𝒩(·, (P_x⁻¹ + Λ̄)⁻¹)`). Weight: `ln w += Σ_inliers (ln(1 − ε) − d²_j / 2)
+    /// + Σ_outliers ln(ε / A)` (`d²_j = ν_jᵀ S_j⁻¹ ν_j`, gate `gate_chi2`), with the marginal
+    /// over `P_x`, `+ ½ ηᵀ (P_x⁻¹ + Λ)⁻¹ η − ½ ln det(I + P_x Λ)` (`marginal_weight`), and
+    /// `−½ ln det 2π S_j` only with `normaliser`. Then every landmark is updated from the
+    /// corrected pose (linearisation reused, `ν ← ν − H δ`), new ones are initialised from it,
+    /// and `P ← P − G Λ̄ H P`.
     pub(super) fn weigh_slam2(&mut self, obs: &[MatchedObservation], dt: f64) {
         let m = obs.len().min(self.params.max_observations);
         let obs = &obs[..m];
@@ -827,7 +819,7 @@ fn pose_jacobian(
 #[inline]
 fn log_density(nu: &Vector2<f64>, s: &Matrix2<f64>, f2: f64, ln_2pi: f64) -> Option<f64> {
     let det = s.determinant();
-    if !(det > 0.0) {
+    if det.is_nan() || det <= 0.0 {
         return None;
     }
     let s_inv = s.try_inverse()?;
