@@ -59,6 +59,8 @@
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix6, SMatrix, SVector, Vector2, Vector3, Vector6};
 
+use alloc::vec::Vec;
+
 use crate::estimate::ekf::{EkfParams, Eskf};
 
 use super::ParticleFilter;
@@ -895,10 +897,12 @@ mod tests {
         }
         assert!((lm.world() - x).norm() < 1e-3, "{:?}", lm.world());
         assert!(lm.relative_sigma() < 0.05, "{}", lm.relative_sigma());
-        // The prediction from a new viewpoint is the projection of the point.
+        // The prediction from a new viewpoint is the projection of the estimated point.
         let (r, p) = look(Vector3::new(-0.5, 1.0, 1.3));
         let (pred, _) = lm.predict(&r.transpose(), &p).unwrap();
+        let c = r.transpose() * (lm.world() - p);
+        assert!((pred.x - c.x / c.z).abs() < 1e-12 && (pred.y - c.y / c.z).abs() < 1e-12);
         let (u, v) = obs(&r, &p);
-        assert!((pred.x - u).abs() < 1e-6 && (pred.y - v).abs() < 1e-6);
+        assert!((pred.x - u).abs() < 1e-3 && (pred.y - v).abs() < 1e-3);
     }
 }
