@@ -92,7 +92,11 @@ fn main() {
             ("apm boxes l=7".to_string(), &boxes[..], Some(7)),
             ("baf shapes".to_string(), &shapes[..], None),
         ])
-        .filter(|(name, _, _)| std::env::args().nth(2).is_none_or(|only| name.contains(&only)))
+        .filter(|(name, _, _)| {
+            std::env::args()
+                .nth(2)
+                .is_none_or(|only| name.contains(&only))
+        })
         .collect();
     let mut ns = vec![Vec::new(); cases.len()];
     let mut info = vec![(0usize, 0u64, 0usize); cases.len()];

@@ -163,30 +163,35 @@ pub struct Apm {
     height: usize,
     /// Half-width of the window.
     r: usize,
-    /// Eq. (1) weights of the full window, row-major, `side` rows of `kstride` values: the
-    /// `side` weights, then zeros (so a row can be added in whole 8-lane chunks).
+    /// Side of the window, `2r + 1`.
+    side: usize,
+    /// 8-lane chunks per window row, `⌈side / 8⌉`.
+    chunks: usize,
+    /// Eq. (1) weights of the full window, row-major, `side` rows of `8 · chunks` values: the
+    /// `side` weights, then zeros (a row is added in whole 8-lane chunks).
     kernel: Vec<i16>,
-    /// Row length of `kernel`: `side + chunk`.
-    kstride: usize,
-    /// `side` rounded up to a multiple of 8: the width of the chunked row update.
-    chunk: usize,
-    /// Row length of `map`: room for a chunked row update starting at any pixel, a multiple
-    /// of 8. The padding (columns from `width`) stays 0.
+    /// Row length of `map` (a multiple of [`BLOCK`]).
     stride: usize,
-    /// `Ω`, row-major, `stride × height`; every value in `0 ..= max_possible`.
+    /// `Ω` on a padded grid, row-major, `stride` columns: sensor pixel `(x, y)` is cell
+    /// `(y + r) · stride + x + r`, so the window of any event lies inside the grid and is never
+    /// clipped. Sensor cells hold `0 ..= max_possible`; every other cell started at [`PAD`] and
+    /// holds `PAD ..= PAD + max_possible`, which is negative: padding never reaches the maximum.
     map: Vec<i16>,
+    /// `thr[m]`: the smallest integer `v` with `v ≥ ω · m` in `f64`, for `m ∈ 0 ..= max_possible`;
+    /// so `Ω(u, v) ≥ ω · m ⇔ Ω(u, v) ≥ thr[m]`, and `thr` is non-decreasing.
+    thr: Vec<i16>,
     /// Upper bound of `max Ω`: no cell exceeds it. Equal to `max Ω` whenever `at_hi > 0`.
     hi: i16,
     /// The number of cells equal to `hi`, or 0 when it is not known (then `hi` is only an
     /// upper bound: `max Ω ≤ hi`).
     at_hi: u32,
-    /// Index of a cell of `map`: `map[witness]` is a lower bound of `max Ω`.
+    /// Index of a sensor cell of `map`: `map[witness]` is a lower bound of `max Ω`.
     witness: usize,
-    /// Maximum of each block of [`BLOCK`]` × `[`BLOCK`] cells (columns of the whole row
-    /// `stride`, so blocks per row = `stride / BLOCK`), row-major; exact for the blocks not
-    /// marked in `dirty`, which a window touched since.
-    block_max: Vec<i16>,
-    /// One bit per block: touched since its maximum was computed.
+    /// Per block of [`BLOCK`]` × `[`BLOCK`] cells of `map` (row-major, `stride / BLOCK` per
+    /// row; padded with [`PAD`] to whole 8-lane chunks): an upper bound of the block's maximum,
+    /// exact for the blocks not marked in `dirty`.
+    block_ub: Vec<i16>,
+    /// One bit per block: a window touched it since its maximum was computed.
     dirty: Vec<u64>,
     /// Blocks per row of blocks, `stride / BLOCK`.
     blocks_per_row: usize,
@@ -200,41 +205,64 @@ pub struct Apm {
     outside_sensor: u64,
 }
 
+/// Initial value of the padding cells of the map: `PAD + max_possible ≤ −32 768 + 20 500 < 0`,
+/// so a padding cell never exceeds a sensor cell (all ≥ 0) and never overflows.
+const PAD: i16 = i16::MIN;
+
+/// Side of the square blocks whose maxima the recomputation of the maximum keeps (one 8-lane
+/// chunk wide).
+const BLOCK: usize = 8;
+
 impl Apm {
     /// An APM for events from `sensor`; fails if `params` are out of range.
     pub fn new(sensor: SensorSize, params: ApmParams) -> Result<Self, ParamError> {
         params.validate()?;
         let r = usize::from(params.radius());
         let side = 2 * r + 1;
-        let chunk = side.div_ceil(8) * 8;
-        let kstride = side + chunk;
-        let mut kernel = vec![0i16; side * kstride];
+        let chunks = side.div_ceil(8);
+        let lanes = 8 * chunks;
+        let mut kernel = vec![0i16; side * lanes];
         for dy in 0..side {
             for dx in 0..side {
                 let d = dy.abs_diff(r) + dx.abs_diff(r);
                 // d ≤ 2r ≤ l − 1, so the weight is at least 2.
-                kernel[dy * kstride + dx] = params.weight(d as u16) as i16;
+                kernel[dy * lanes + dx] = params.weight(d as u16) as i16;
             }
         }
         let (width, height) = (usize::from(sensor.width()), usize::from(sensor.height()));
-        let stride = (width + chunk).div_ceil(8) * 8;
+        // Columns: r padding, the sensor, r padding, and the zero-weight lanes of the last chunk.
+        let stride = (width + 2 * r + lanes - side).div_ceil(BLOCK) * BLOCK;
+        let rows = (height + 2 * r).div_ceil(BLOCK) * BLOCK;
+        let blocks_per_row = stride / BLOCK;
+        let blocks = blocks_per_row * (rows / BLOCK);
+        let omega = params.omega;
+        // ω ≤ 1, so ω · m ≤ m (rounding is monotone): every threshold fits.
+        let thr = (0..=params.max_possible())
+            .map(|m| {
+                let p = omega * f64::from(m);
+                // The smallest integer ≥ p (0 ≤ p ≤ m ≤ i16::MAX, truncation is exact).
+                let t = p as i16;
+                t + i16::from(f64::from(t) < p)
+            })
+            .collect();
         let mut apm = Apm {
             params,
             sensor,
             width,
             height,
             r,
+            side,
+            chunks,
             kernel,
-            kstride,
-            chunk,
             stride,
-            map: vec![0; stride * height],
-            block_max: vec![0; stride / BLOCK * height.div_ceil(BLOCK)],
-            dirty: vec![0; (stride / BLOCK * height.div_ceil(BLOCK)).div_ceil(64)],
-            blocks_per_row: stride / BLOCK,
+            map: vec![PAD; stride * rows],
+            thr,
             hi: 0,
             at_hi: 0,
             witness: 0,
+            block_ub: vec![PAD; blocks.div_ceil(8) * 8],
+            dirty: vec![0; blocks.div_ceil(64)],
+            blocks_per_row,
             rescans: 0,
             ring: Vec::with_capacity(params.n_a as usize),
             head: 0,
@@ -245,19 +273,38 @@ impl Apm {
         Ok(apm)
     }
 
+    /// Map index of sensor pixel `(x, y)`.
+    #[inline(always)]
+    fn cell(&self, x: usize, y: usize) -> usize {
+        (y + self.r) * self.stride + x + self.r
+    }
+
     /// Empties the buffer and the map (all zero) and forgets the counts.
     pub fn reset(&mut self) {
-        self.map.fill(0);
+        self.map.fill(PAD);
+        for y in 0..self.height {
+            let c = self.cell(0, y);
+            self.map[c..c + self.width].fill(0);
+        }
         self.hi = 0;
         self.at_hi = 0;
-        self.witness = 0;
+        self.witness = self.cell(0, 0);
         self.rescans = 0;
-        self.block_max.fill(0);
+        self.block_ub.fill(PAD);
+        for b in 0..self.blocks_per_row * (self.map.len() / self.stride / BLOCK) {
+            self.block_ub[b] = lanes::block_max(&self.map[self.block_start(b)..], self.stride);
+        }
         self.dirty.fill(0);
         self.ring.clear();
         self.head = 0;
         self.stats = StageStats::default();
         self.outside_sensor = 0;
+    }
+
+    /// Map index of the first cell of block `b`.
+    fn block_start(&self, b: usize) -> usize {
+        let (by, bx) = (b / self.blocks_per_row, b % self.blocks_per_row);
+        by * BLOCK * self.stride + bx * BLOCK
     }
 
     /// The parameters in use.
@@ -275,7 +322,7 @@ impl Apm {
         self.outside_sensor
     }
 
-    /// How many times `max Ω` had to be recomputed by a pass over the map because a decision
+    /// How many times `max Ω` had to be recomputed (from the block maxima) because a decision
     /// needed it and the bounds kept per event did not settle it (see the
     /// [module docs](self#cost)); for measurement.
     pub fn rescans(&self) -> u64 {
@@ -287,14 +334,16 @@ impl Apm {
         if !self.sensor.contains(x, y) {
             return 0;
         }
-        self.map[usize::from(y) * self.stride + usize::from(x)] as u32
+        self.map[self.cell(usize::from(x), usize::from(y))] as u32
     }
 
     /// `Ω` over the whole sensor, row-major, `width × height` (a copy, for inspection).
     pub fn omega_map(&self) -> Vec<u32> {
-        self.map
-            .chunks_exact(self.stride)
-            .flat_map(|row| &row[..self.width])
+        (0..self.height)
+            .flat_map(|y| {
+                let c = self.cell(0, y);
+                &self.map[c..c + self.width]
+            })
             .map(|&v| v as u32)
             .collect()
     }
@@ -306,16 +355,17 @@ impl Apm {
         if self.at_hi > 0 || self.hi == 0 {
             self.hi as u32
         } else {
+            // Padding cells are negative and the sensor cells ≥ 0.
             lanes::max_of(&self.map) as u32
         }
     }
 
-    /// Makes `max Ω` known exactly (a pass over the map if only bounds of it are kept), so that
-    /// [`Apm::max_omega`] and [`Apm::priority`] are O(1). [`Stage::process`] does this at the
-    /// end of every packet.
+    /// Makes `max Ω` known exactly (from the block maxima if only bounds of it are kept), so
+    /// that [`Apm::max_omega`] and [`Apm::priority`] are O(1). [`Stage::process`] does this at
+    /// the end of every packet.
     pub fn settle(&mut self) {
         if self.at_hi == 0 && self.hi > 0 {
-            self.rescan();
+            self.rescan(self.map[self.witness]);
         }
     }
 
@@ -342,87 +392,47 @@ impl Apm {
         self.ring.len()
     }
 
-    /// The clipped window of an event at `(x, y)`: the map offset of its first cell, the
-    /// kernel offset of the weight that falls there, its rows and the width of the row update
-    /// (a whole chunk, whose cells past the window get `± 0`, unless the window is cut by the
-    /// right edge: then exactly the window's width).
+    /// Marks the blocks of the window of the event at `(x, y)` as touched and, with `RAISE`,
+    /// raises their upper bounds to `largest` (the largest cell of the window just added).
     #[inline(always)]
-    fn window(&self, x: usize, y: usize) -> (usize, usize, usize, usize) {
-        let r = self.r;
-        let x0 = x.saturating_sub(r);
-        let x1 = (x + r).min(self.width - 1);
-        let y0 = y.saturating_sub(r);
-        let y1 = (y + r).min(self.height - 1);
-        let span = if x + r < self.width {
-            self.chunk
-        } else {
-            x1 - x0 + 1
-        };
-        (
-            y0 * self.stride + x0,
-            (y0 + r - y) * self.kstride + (x0 + r - x),
-            y1 - y0 + 1,
-            span,
-        )
-    }
-
-    /// Marks the blocks of the window of an event at `(x, y)` as touched.
-    #[inline(always)]
-    fn touch(&mut self, x: usize, y: usize) {
-        let r = self.r;
-        let (bx0, bx1) = (
-            x.saturating_sub(r) / BLOCK,
-            (x + r).min(self.width - 1) / BLOCK,
-        );
-        let (by0, by1) = (
-            y.saturating_sub(r) / BLOCK,
-            (y + r).min(self.height - 1) / BLOCK,
-        );
+    fn touch<const RAISE: bool>(&mut self, x: usize, y: usize, largest: i16) {
+        // The window's top-left cell is `(y, x)` of the padded grid.
+        let last = self.side - 1;
+        let (bx0, bx1) = (x / BLOCK, (x + last) / BLOCK);
+        let (by0, by1) = (y / BLOCK, (y + last) / BLOCK);
         for by in by0..=by1 {
-            for b in by * self.blocks_per_row + bx0..=by * self.blocks_per_row + bx1 {
+            let row = by * self.blocks_per_row;
+            for b in row + bx0..=row + bx1 {
                 self.dirty[b / 64] |= 1 << (b % 64);
+                if RAISE {
+                    self.block_ub[b] = self.block_ub[b].max(largest);
+                }
             }
         }
     }
 
-    /// Subtracts the window of the event leaving `B^A`, keeping `hi` / `at_hi` true.
+    /// Subtracts the window of the event leaving `B^A` (sensor pixel `(x, y)`), keeping `hi` /
+    /// `at_hi` true.
     #[inline(always)]
     fn remove(&mut self, x: usize, y: usize) {
-        self.touch(x, y);
-        let (m, k, rows, span) = self.window(x, y);
-        let (stride, kstride) = (self.stride, self.kstride);
+        self.touch::<false>(x, y, 0);
+        let m = y * self.stride + x;
+        let (stride, side, chunks) = (self.stride, self.side, self.chunks);
+        let map = &mut self.map[m..];
         if self.at_hi == 0 {
             // Only an upper bound is kept: subtracting cannot break it.
-            sub_window::<false>(
-                &mut self.map[m..],
-                stride,
-                &self.kernel[k..],
-                kstride,
-                rows,
-                span,
-                0,
-            );
+            sub_window::<false>(map, stride, &self.kernel, side, chunks, 0);
             return;
         }
-        let touched = sub_window::<true>(
-            &mut self.map[m..],
-            stride,
-            &self.kernel[k..],
-            kstride,
-            rows,
-            span,
-            self.hi,
-        );
-        if touched {
+        if sub_window::<true>(map, stride, &self.kernel, side, chunks, self.hi) {
             // Some cell of the chunks was at `hi` before: count the window's cells that were
             // (their value is now `hi − w`, `w > 0` their weight).
             let left = count_window(
-                &self.map[m..],
+                map,
                 stride,
-                &self.kernel[k..],
-                kstride,
-                rows,
-                span,
+                &self.kernel,
+                side,
+                chunks,
                 self.hi,
                 Count::WasBeforeSub,
             );
@@ -434,45 +444,30 @@ impl Apm {
         }
     }
 
-    /// Adds the window of the incoming event, keeping `hi` / `at_hi` true. Returns the largest
-    /// value of the chunks it updated (a cell value: a lower bound of `max Ω`).
+    /// Adds the window of the incoming event (sensor pixel `(x, y)`), keeping `hi` / `at_hi`
+    /// and the block bounds true. Returns the largest value of the chunks it updated (a cell
+    /// value: a lower bound of `max Ω`).
     #[inline(always)]
     fn add(&mut self, x: usize, y: usize) -> i16 {
-        self.touch(x, y);
-        let (m, k, rows, span) = self.window(x, y);
-        let (stride, kstride) = (self.stride, self.kstride);
-        let largest = add_window(
-            &mut self.map[m..],
-            stride,
-            &self.kernel[k..],
-            kstride,
-            rows,
-            span,
-        );
+        let m = y * self.stride + x;
+        let (stride, side, chunks) = (self.stride, self.side, self.chunks);
+        let largest = add_window(&mut self.map[m..], stride, &self.kernel, side, chunks);
+        self.touch::<true>(x, y, largest);
+        let map = &self.map[m..];
         if largest > self.hi {
             // A new maximum: every other cell is at most the old `hi`, so the cells at
             // `largest` are in this window.
             self.hi = largest;
-            self.at_hi = count_window(
-                &self.map[m..],
-                stride,
-                &self.kernel[k..],
-                kstride,
-                rows,
-                span,
-                largest,
-                Count::All,
-            );
+            self.at_hi = count_window(map, stride, &self.kernel, side, chunks, largest, Count::All);
         } else if largest == self.hi && self.at_hi > 0 {
             // Cells of the window that reached `hi` (those already there before would now
             // exceed it, so every window cell at `hi` is new).
             self.at_hi += count_window(
-                &self.map[m..],
+                map,
                 stride,
-                &self.kernel[k..],
-                kstride,
-                rows,
-                span,
+                &self.kernel,
+                side,
+                chunks,
                 largest,
                 Count::InWindow,
             );
@@ -480,46 +475,47 @@ impl Apm {
         largest
     }
 
-    /// Recomputes `max Ω` and the number of cells at it: the maxima of the blocks touched since
-    /// the last time, the largest block maximum, the cells at it in the blocks that hold it.
+    /// Recomputes `max Ω` and the number of cells at it, given `lower ≤ max Ω`: refreshes the
+    /// maxima of the touched blocks whose upper bound reaches the running lower bound (a block
+    /// below it cannot hold the maximum), takes the largest block maximum and counts the cells
+    /// at it in the blocks that hold it.
     #[cold]
     #[inline(never)]
-    fn rescan(&mut self) {
+    fn rescan(&mut self, lower: i16) {
         self.rescans += 1;
-        let (stride, height) = (self.stride, self.height);
-        for w in 0..self.dirty.len() {
-            let mut bits = core::mem::take(&mut self.dirty[w]);
-            while bits != 0 {
-                let b = w * 64 + bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                let (by, bx) = (b / self.blocks_per_row, b % self.blocks_per_row);
-                let y0 = by * BLOCK;
-                let rows = BLOCK.min(height - y0);
-                self.block_max[b] =
-                    lanes::block_max(&self.map[y0 * stride + bx * BLOCK..], stride, rows);
+        let mut lower = lower.max(0);
+        for chunk in 0..self.block_ub.len() / 8 {
+            let mut mask = lanes::ge_mask(&self.block_ub[8 * chunk..], lower);
+            while mask != 0 {
+                let b = 8 * chunk + mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                let bit = 1u64 << (b % 64);
+                if self.dirty[b / 64] & bit != 0 && self.block_ub[b] >= lower {
+                    self.dirty[b / 64] &= !bit;
+                    let m = lanes::block_max(&self.map[self.block_start(b)..], self.stride);
+                    self.block_ub[b] = m;
+                    lower = lower.max(m);
+                }
             }
         }
-        let max = lanes::max_of(&self.block_max);
+        // Every block that can hold the maximum is exact now; the others' bounds are below it.
+        let max = lanes::max_of(&self.block_ub);
         self.hi = max;
         if max == 0 {
             self.at_hi = 0;
             return;
         }
         let (mut count, mut first) = (0, usize::MAX);
-        for (b, _) in self
-            .block_max
-            .iter()
-            .enumerate()
-            .filter(|&(_, &m)| m == max)
-        {
-            let (by, bx) = (b / self.blocks_per_row, b % self.blocks_per_row);
-            for y in by * BLOCK..((by + 1) * BLOCK).min(height) {
-                let start = y * stride + bx * BLOCK;
-                for (i, &v) in self.map[start..start + BLOCK].iter().enumerate() {
-                    if v == max {
-                        count += 1;
-                        first = first.min(start + i);
-                    }
+        for chunk in 0..self.block_ub.len() / 8 {
+            let mut mask = lanes::eq_mask(&self.block_ub[8 * chunk..], max);
+            while mask != 0 {
+                let b = 8 * chunk + mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                let start = self.block_start(b);
+                let (n, at) = lanes::block_count(&self.map[start..], self.stride, max);
+                count += n;
+                if first == usize::MAX {
+                    first = start + at;
                 }
             }
         }
@@ -537,54 +533,53 @@ impl Apm {
             self.outside_sensor += 1;
             return false;
         }
+        let (x, y) = (usize::from(e.x), usize::from(e.y));
+        let at = self.cell(x, y);
         let cap = self.params.n_a as usize;
-        if self.ring.len() == cap {
-            let (ox, oy) = self.ring[self.head];
-            self.remove(usize::from(ox), usize::from(oy));
-            self.ring[self.head] = (e.x, e.y);
+        let largest = if self.ring.len() == cap {
+            let old = core::mem::replace(&mut self.ring[self.head], (e.x, e.y));
+            if old == (e.x, e.y) {
+                // The leaving window equals the entering one: the map does not change.
+                self.map[at]
+            } else {
+                self.remove(usize::from(old.0), usize::from(old.1));
+                self.add(x, y)
+            }
         } else {
             self.ring.push((e.x, e.y));
-        }
+            self.add(x, y)
+        };
         self.head = if self.head + 1 == cap {
             0
         } else {
             self.head + 1
         };
-        let (x, y) = (usize::from(e.x), usize::from(e.y));
-        let largest = self.add(x, y);
-        let at = y * self.stride + x;
         let own = self.map[at];
         if own > self.map[self.witness] {
             self.witness = at;
         }
-        let omega = self.params.omega;
-        let own = f64::from(own);
-        // `ω · m` rounded is non-decreasing in `m`, so a bound of `max Ω` on the right side
-        // settles the test whenever it settles it for the bound.
-        let upper = omega * f64::from(self.hi);
-        if self.at_hi > 0 || own >= upper {
-            // `hi` is the maximum, or `Ω(u, v) ≥ ω · hi ≥ ω · max Ω`.
-            return own >= upper;
+        // `thr` is non-decreasing, so a bound of `max Ω` on the right side settles the test
+        // whenever it settles it for the bound.
+        if own >= self.thr[self.hi as usize] {
+            // `Ω(u, v) ≥ ω · hi ≥ ω · max Ω`.
+            return true;
+        }
+        if self.at_hi > 0 {
+            // `hi` is the maximum.
+            return false;
         }
         let lower = largest.max(self.map[self.witness]);
-        if lower == self.hi {
+        if lower == self.hi || own < self.thr[lower as usize] {
+            // `lower = max Ω`, or `Ω(u, v) < ω · lower ≤ ω · max Ω`.
             return false;
         }
-        if own < omega * f64::from(lower) {
-            // `Ω(u, v) < ω · lower ≤ ω · max Ω`.
-            return false;
-        }
-        self.rescan();
-        own >= omega * f64::from(self.hi)
+        self.rescan(lower);
+        own >= self.thr[self.hi as usize]
     }
 }
 
-/// Side of the square blocks whose maxima the recomputation of the maximum keeps (one 8-lane
-/// chunk wide).
-const BLOCK: usize = 8;
-
 /// What [`count_window`] counts.
-#[derive(Clone, Copy, PartialEq)]
+#[derive(Clone, Copy, PartialEq, Debug)]
 enum Count {
     /// Cells of the chunks equal to the value.
     All,
@@ -594,119 +589,66 @@ enum Count {
     WasBeforeSub,
 }
 
-/// Subtracts `rows` kernel rows of `span` weights, `kernel` rows `kstride` apart, from the map
-/// cells starting at `map[0]`, rows `stride` apart: whole 8-lane chunks as SIMD, the rest (a
-/// window cut by the right edge) one cell at a time. With `TRACK`, tells whether any updated
-/// cell was equal to `hi` before (a superset test: cells past the window count too).
+/// Subtracts the `side` kernel rows (`8 · chunks` weights each, contiguous) from the map rows
+/// starting at `map[0]`, `stride` apart, in 8-lane chunks. With `TRACK`, tells whether any
+/// updated cell was equal to `hi` before (a superset test: zero-weight lanes count too).
 #[inline(always)]
 fn sub_window<const TRACK: bool>(
     map: &mut [i16],
     stride: usize,
     kernel: &[i16],
-    kstride: usize,
-    rows: usize,
-    span: usize,
+    side: usize,
+    chunks: usize,
     hi: i16,
 ) -> bool {
-    match span {
-        8 => return sub_chunks::<1, TRACK>(map, stride, kernel, kstride, rows, hi),
-        16 => return sub_chunks::<2, TRACK>(map, stride, kernel, kstride, rows, hi),
-        24 => return sub_chunks::<3, TRACK>(map, stride, kernel, kstride, rows, hi),
-        32 => return sub_chunks::<4, TRACK>(map, stride, kernel, kstride, rows, hi),
-        40 => return sub_chunks::<5, TRACK>(map, stride, kernel, kstride, rows, hi),
-        _ => {}
+    match chunks {
+        1 => sub_chunks::<1, TRACK>(map, stride, kernel, side, hi),
+        2 => sub_chunks::<2, TRACK>(map, stride, kernel, side, hi),
+        3 => sub_chunks::<3, TRACK>(map, stride, kernel, side, hi),
+        4 => sub_chunks::<4, TRACK>(map, stride, kernel, side, hi),
+        _ => sub_chunks::<5, TRACK>(map, stride, kernel, side, hi),
     }
-    let mut seen = lanes::Flag::default();
-    let mut any = false;
-    for row in 0..rows {
-        let cells = &mut map[row * stride..][..span];
-        let k = &kernel[row * kstride..][..span];
-        let mut chunks = cells.chunks_exact_mut(8);
-        let mut weights = k.chunks_exact(8);
-        for (c, w) in (&mut chunks).zip(&mut weights) {
-            // Never leaves 0 ..= max_possible: a subtracted window was added when its event
-            // arrived, and at most n^A windows are in the map.
-            lanes::sub::<TRACK>(c, w, hi, &mut seen);
-        }
-        for (c, &w) in chunks.into_remainder().iter_mut().zip(weights.remainder()) {
-            any |= TRACK && *c == hi;
-            *c -= w;
-        }
-    }
-    any || (TRACK && seen.any())
 }
 
-/// Adds `rows` kernel rows of `span` weights to the map cells (layout as [`sub_window`]).
-/// Returns the largest updated cell (cells past the window included).
+/// Adds the kernel to the map (layout as [`sub_window`]). Returns the largest updated cell
+/// (zero-weight lanes included).
 #[inline(always)]
-fn add_window(
-    map: &mut [i16],
-    stride: usize,
-    kernel: &[i16],
-    kstride: usize,
-    rows: usize,
-    span: usize,
-) -> i16 {
-    match span {
-        8 => return add_chunks::<1>(map, stride, kernel, kstride, rows),
-        16 => return add_chunks::<2>(map, stride, kernel, kstride, rows),
-        24 => return add_chunks::<3>(map, stride, kernel, kstride, rows),
-        32 => return add_chunks::<4>(map, stride, kernel, kstride, rows),
-        40 => return add_chunks::<5>(map, stride, kernel, kstride, rows),
-        _ => {}
+fn add_window(map: &mut [i16], stride: usize, kernel: &[i16], side: usize, chunks: usize) -> i16 {
+    match chunks {
+        1 => add_chunks::<1>(map, stride, kernel, side),
+        2 => add_chunks::<2>(map, stride, kernel, side),
+        3 => add_chunks::<3>(map, stride, kernel, side),
+        4 => add_chunks::<4>(map, stride, kernel, side),
+        _ => add_chunks::<5>(map, stride, kernel, side),
     }
-    let mut acc = lanes::Max::default();
-    let mut largest = 0i16;
-    for row in 0..rows {
-        let cells = &mut map[row * stride..][..span];
-        let k = &kernel[row * kstride..][..span];
-        let mut chunks = cells.chunks_exact_mut(8);
-        let mut weights = k.chunks_exact(8);
-        for (c, w) in (&mut chunks).zip(&mut weights) {
-            lanes::add(c, w, &mut acc);
-        }
-        for (c, &w) in chunks.into_remainder().iter_mut().zip(weights.remainder()) {
-            *c += w;
-            largest = largest.max(*c);
-        }
-    }
-    largest.max(acc.reduce())
 }
 
-/// [`sub_window`] for a span of `N` whole chunks (every window not cut by the right edge).
+/// [`sub_window`] for rows of `N` chunks (`l ≤ 40` needs at most 5).
 #[inline(always)]
 fn sub_chunks<const N: usize, const TRACK: bool>(
     map: &mut [i16],
     stride: usize,
     kernel: &[i16],
-    kstride: usize,
-    rows: usize,
+    side: usize,
     hi: i16,
 ) -> bool {
     let mut seen = lanes::Flag::default();
-    for row in 0..rows {
+    for (row, w) in kernel.chunks_exact(8 * N).take(side).enumerate() {
         let c = &mut map[row * stride..][..8 * N];
-        let w = &kernel[row * kstride..][..8 * N];
         for j in 0..N {
+            // Never leaves its range: a subtracted window was added when its event arrived.
             lanes::sub::<TRACK>(&mut c[8 * j..], &w[8 * j..], hi, &mut seen);
         }
     }
     TRACK && seen.any()
 }
 
-/// [`add_window`] for a span of `N` whole chunks.
+/// [`add_window`] for rows of `N` chunks.
 #[inline(always)]
-fn add_chunks<const N: usize>(
-    map: &mut [i16],
-    stride: usize,
-    kernel: &[i16],
-    kstride: usize,
-    rows: usize,
-) -> i16 {
+fn add_chunks<const N: usize>(map: &mut [i16], stride: usize, kernel: &[i16], side: usize) -> i16 {
     let mut acc = lanes::Max::default();
-    for row in 0..rows {
+    for (row, w) in kernel.chunks_exact(8 * N).take(side).enumerate() {
         let c = &mut map[row * stride..][..8 * N];
-        let w = &kernel[row * kstride..][..8 * N];
         for j in 0..N {
             lanes::add(&mut c[8 * j..], &w[8 * j..], &mut acc);
         }
@@ -714,29 +656,24 @@ fn add_chunks<const N: usize>(
     acc.reduce()
 }
 
-/// Counts cells of the block (layout as [`sub_window`]) as `what` says, against `value`.
-#[allow(clippy::too_many_arguments)]
+/// Counts cells of the window's chunks (layout as [`sub_window`]) as `what` says, against
+/// `value`.
 #[cold]
+#[inline(never)]
 fn count_window(
     map: &[i16],
     stride: usize,
     kernel: &[i16],
-    kstride: usize,
-    rows: usize,
-    span: usize,
+    side: usize,
+    chunks: usize,
     value: i16,
     what: Count,
 ) -> u32 {
     let mut n = 0;
-    for row in 0..rows {
-        let cells = &map[row * stride..][..span];
-        let k = &kernel[row * kstride..][..span];
-        for (&c, &w) in cells.iter().zip(k) {
-            n += u32::from(match what {
-                Count::All => c == value,
-                Count::InWindow => w > 0 && c == value,
-                Count::WasBeforeSub => w > 0 && c + w == value,
-            });
+    for (row, w) in kernel.chunks_exact(8 * chunks).take(side).enumerate() {
+        let c = &map[row * stride..][..8 * chunks];
+        for j in 0..chunks {
+            n += lanes::count(&c[8 * j..], &w[8 * j..], value, what);
         }
     }
     n
@@ -747,10 +684,12 @@ fn count_window(
 /// `lanes_match_plain_loops`).
 #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 mod lanes {
+    use super::Count;
     use core::arch::x86_64::{
-        __m128i, _mm_add_epi16, _mm_cmpeq_epi16, _mm_cvtsi128_si32, _mm_loadu_si128, _mm_max_epi16,
-        _mm_movemask_epi8, _mm_or_si128, _mm_set1_epi16, _mm_setzero_si128, _mm_shuffle_epi32,
-        _mm_srli_epi32, _mm_storeu_si128, _mm_sub_epi16,
+        __m128i, _mm_add_epi16, _mm_and_si128, _mm_cmpeq_epi16, _mm_cmpgt_epi16, _mm_cmplt_epi16,
+        _mm_cvtsi128_si32, _mm_loadu_si128, _mm_max_epi16, _mm_movemask_epi8, _mm_or_si128,
+        _mm_packs_epi16, _mm_set1_epi16, _mm_setzero_si128, _mm_shuffle_epi32, _mm_srli_epi32,
+        _mm_storeu_si128, _mm_sub_epi16,
     };
 
     /// An 8-lane "some lane was equal" accumulator.
@@ -773,7 +712,7 @@ mod lanes {
         }
     }
 
-    /// An 8-lane running maximum (of non-negative values).
+    /// An 8-lane running maximum (starting at 0).
     #[derive(Clone, Copy)]
     pub(super) struct Max(__m128i);
 
@@ -805,61 +744,130 @@ mod lanes {
         }
     }
 
+    /// The first 8 lanes of `c` (8 `i16`, checked by the slice index).
+    #[inline(always)]
+    fn load(c: &[i16]) -> __m128i {
+        let c = &c[..8];
+        // SAFETY: SSE2 is enabled (the module's cfg); `c` is 8 `i16` = 16 readable bytes, and
+        // the unaligned load has no alignment requirement.
+        unsafe { _mm_loadu_si128(c.as_ptr().cast()) }
+    }
+
+    /// Stores `v` into the first 8 lanes of `c`.
+    #[inline(always)]
+    fn store(c: &mut [i16], v: __m128i) {
+        let c = &mut c[..8];
+        // SAFETY: SSE2 is enabled; `c` is 8 `i16` = 16 writable bytes borrowed mutably, and
+        // the unaligned store has no alignment requirement.
+        unsafe { _mm_storeu_si128(c.as_mut_ptr().cast(), v) }
+    }
+
+    /// One bit per lane (bit `i` for lane `i`) of a lane-wise comparison result.
+    #[inline(always)]
+    fn lane_bits(m: __m128i) -> u32 {
+        // SAFETY: SSE2 is enabled (the module's cfg); register-only operations. Comparison
+        // lanes are 0 or −1, which `packs` keeps as bytes 0 / −1.
+        unsafe { _mm_movemask_epi8(_mm_packs_epi16(m, _mm_setzero_si128())) as u32 }
+    }
+
     /// `c[i] −= w[i]` for the first 8 lanes; with `TRACK`, flags lanes where `c[i]` was `hi`.
     #[inline(always)]
     pub(super) fn sub<const TRACK: bool>(c: &mut [i16], w: &[i16], hi: i16, seen: &mut Flag) {
-        let (c, w) = (&mut c[..8], &w[..8]);
-        // SAFETY: SSE2 is enabled (the module's cfg). `c` and `w` are 8 `i16` (16 bytes) each,
-        // `c` borrowed mutably; the unaligned load/store intrinsics have no alignment
-        // requirement.
+        let (a, b) = (load(c), load(w));
+        // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
         unsafe {
-            let a = _mm_loadu_si128(c.as_ptr().cast());
-            let b = _mm_loadu_si128(w.as_ptr().cast());
             if TRACK {
                 seen.0 = _mm_or_si128(seen.0, _mm_cmpeq_epi16(a, _mm_set1_epi16(hi)));
             }
-            _mm_storeu_si128(c.as_mut_ptr().cast(), _mm_sub_epi16(a, b));
+            store(c, _mm_sub_epi16(a, b));
         }
     }
 
     /// `c[i] += w[i]` for the first 8 lanes, folding the results into `acc`.
     #[inline(always)]
     pub(super) fn add(c: &mut [i16], w: &[i16], acc: &mut Max) {
-        let (c, w) = (&mut c[..8], &w[..8]);
-        // SAFETY: as in `sub`.
+        let (a, b) = (load(c), load(w));
+        // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
         unsafe {
-            let a = _mm_loadu_si128(c.as_ptr().cast());
-            let b = _mm_loadu_si128(w.as_ptr().cast());
             let v = _mm_add_epi16(a, b);
             acc.0 = _mm_max_epi16(acc.0, v);
-            _mm_storeu_si128(c.as_mut_ptr().cast(), v);
+            store(c, v);
         }
     }
 
-    /// The largest of the first 8 cells of `rows` rows `stride` apart from `map[0]`.
+    /// How many of the first 8 lanes match `value` as `what` says (`w` the weights).
     #[inline(always)]
-    pub(super) fn block_max(map: &[i16], stride: usize, rows: usize) -> i16 {
-        let mut acc = Max::default();
-        for row in 0..rows {
-            let c = &map[row * stride..][..8];
-            // SAFETY: SSE2 is enabled (the module's cfg); `c` is 8 `i16`, unaligned load.
-            acc.0 = unsafe { _mm_max_epi16(acc.0, _mm_loadu_si128(c.as_ptr().cast())) };
-        }
-        acc.reduce()
+    pub(super) fn count(c: &[i16], w: &[i16], value: i16, what: Count) -> u32 {
+        let (a, b) = (load(c), load(w));
+        // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
+        let eq = unsafe {
+            let v = _mm_set1_epi16(value);
+            let window = _mm_cmpgt_epi16(b, _mm_setzero_si128());
+            match what {
+                Count::All => _mm_cmpeq_epi16(a, v),
+                Count::InWindow => _mm_and_si128(_mm_cmpeq_epi16(a, v), window),
+                Count::WasBeforeSub => {
+                    _mm_and_si128(_mm_cmpeq_epi16(_mm_add_epi16(a, b), v), window)
+                }
+            }
+        };
+        lane_bits(eq).count_ones()
     }
 
-    /// The largest value of `map` (values ≥ 0).
+    /// Lanes (bit `i` for lane `i`) of the first 8 of `c` that are `≥ v`.
+    #[inline(always)]
+    pub(super) fn ge_mask(c: &[i16], v: i16) -> u32 {
+        // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
+        !lane_bits(unsafe { _mm_cmplt_epi16(load(c), _mm_set1_epi16(v)) }) & 0xff
+    }
+
+    /// Lanes of the first 8 of `c` equal to `v`.
+    #[inline(always)]
+    pub(super) fn eq_mask(c: &[i16], v: i16) -> u32 {
+        // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
+        lane_bits(unsafe { _mm_cmpeq_epi16(load(c), _mm_set1_epi16(v)) })
+    }
+
+    /// The largest of the first 8 cells of 8 rows `stride` apart from `map[0]` (at least 0...
+    /// unless every cell is negative: then the largest cell).
+    #[inline(always)]
+    pub(super) fn block_max(map: &[i16], stride: usize) -> i16 {
+        let mut acc = load(map);
+        for row in 1..8 {
+            // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
+            acc = unsafe { _mm_max_epi16(acc, load(&map[row * stride..])) };
+        }
+        // SAFETY: as above.
+        unsafe { hmax(acc) }
+    }
+
+    /// The number of cells equal to `v` among the first 8 of 8 rows `stride` apart from
+    /// `map[0]`, and the offset of the first of them (0 if none).
+    #[inline(always)]
+    pub(super) fn block_count(map: &[i16], stride: usize, v: i16) -> (u32, usize) {
+        let (mut n, mut first) = (0, None);
+        for row in 0..8 {
+            let bits = eq_mask(&map[row * stride..], v);
+            n += bits.count_ones();
+            if bits != 0 && first.is_none() {
+                first = Some(row * stride + bits.trailing_zeros() as usize);
+            }
+        }
+        (n, first.unwrap_or(0))
+    }
+
+    /// The largest value of `map`, or 0 if larger (the map's sensor cells are ≥ 0).
     pub(super) fn max_of(map: &[i16]) -> i16 {
         let mut acc = [Max::default(); 4];
         let mut blocks = map.chunks_exact(32);
         for b in &mut blocks {
             for (a, c) in acc.iter_mut().zip(b.chunks_exact(8)) {
-                // SAFETY: SSE2 is enabled (the module's cfg); `c` is 8 `i16`, unaligned load.
-                a.0 = unsafe { _mm_max_epi16(a.0, _mm_loadu_si128(c.as_ptr().cast())) };
+                // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
+                a.0 = unsafe { _mm_max_epi16(a.0, load(c)) };
             }
         }
-        let tail = blocks.remainder().iter().copied().max().unwrap_or(0);
-        acc.iter().map(|a| a.reduce()).max().unwrap_or(0).max(tail)
+        let tail = blocks.remainder().iter().copied().fold(0, i16::max);
+        acc.iter().map(|a| a.reduce()).fold(tail, i16::max)
     }
 }
 
@@ -870,6 +878,8 @@ use plain as lanes;
 /// the two against each other).
 #[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
 mod plain {
+    use super::Count;
+
     #[derive(Clone, Copy, Default)]
     pub(super) struct Flag(bool);
 
@@ -906,14 +916,49 @@ mod plain {
         }
     }
 
-    pub(super) fn block_max(map: &[i16], stride: usize, rows: usize) -> i16 {
-        (0..rows)
+    #[inline(always)]
+    pub(super) fn count(c: &[i16], w: &[i16], value: i16, what: Count) -> u32 {
+        c[..8]
+            .iter()
+            .zip(&w[..8])
+            .filter(|&(&c, &w)| match what {
+                Count::All => c == value,
+                Count::InWindow => w > 0 && c == value,
+                Count::WasBeforeSub => w > 0 && c + w == value,
+            })
+            .count() as u32
+    }
+
+    #[inline(always)]
+    pub(super) fn ge_mask(c: &[i16], v: i16) -> u32 {
+        (0..8).filter(|&i| c[i] >= v).map(|i| 1 << i).sum()
+    }
+
+    #[inline(always)]
+    pub(super) fn eq_mask(c: &[i16], v: i16) -> u32 {
+        (0..8).filter(|&i| c[i] == v).map(|i| 1 << i).sum()
+    }
+
+    pub(super) fn block_max(map: &[i16], stride: usize) -> i16 {
+        (0..8)
             .flat_map(|row| &map[row * stride..][..8])
-            .fold(0, |m, &v| m.max(v))
+            .copied()
+            .fold(i16::MIN, i16::max)
+    }
+
+    pub(super) fn block_count(map: &[i16], stride: usize, v: i16) -> (u32, usize) {
+        let mut at = (0..8)
+            .flat_map(|row| (0..8).map(move |i| row * stride + i))
+            .filter(|&i| map[i] == v);
+        let first = at.next();
+        (
+            u32::from(first.is_some()) + at.count() as u32,
+            first.unwrap_or(0),
+        )
     }
 
     pub(super) fn max_of(map: &[i16]) -> i16 {
-        map.iter().copied().max().unwrap_or(0)
+        map.iter().copied().fold(0, i16::max)
     }
 }
 
@@ -963,34 +1008,56 @@ mod tests {
 
     /// Checks the invariants the maximum logic rests on against the map itself: no cell above
     /// `hi`; when `at_hi > 0`, `hi` is the maximum and `at_hi` the number of cells at it; the
-    /// witness is a cell; values in range, padding 0; `max_omega` exact.
+    /// witness is a sensor cell; every block bound at least the block's maximum and equal to it
+    /// for a block not marked touched; sensor cells in range, padding cells negative and within
+    /// `PAD ..= PAD + max_possible`; `max_omega` exact.
     fn assert_consistent(a: &Apm) {
-        let max = a.map.iter().copied().max().unwrap();
-        assert!(max <= a.hi, "a cell ({max}) above hi ({})", a.hi);
+        let sensor: Vec<i16> = (0..a.height)
+            .flat_map(|y| &a.map[a.cell(0, y)..][..a.width])
+            .copied()
+            .collect();
+        let max = sensor.iter().copied().max().unwrap();
+        assert!(
+            a.map.iter().all(|&v| v <= a.hi),
+            "a cell above hi ({})",
+            a.hi
+        );
         if a.at_hi > 0 {
             assert_eq!(a.hi, max);
             let n = a.map.iter().filter(|&&v| v == max).count() as u32;
             assert_eq!(a.at_hi, n, "cells at the maximum {max}");
         }
-        assert!(a.witness < a.map.len());
-        for (b, &m) in a.block_max.iter().enumerate() {
+        let (wy, wx) = (a.witness / a.stride, a.witness % a.stride);
+        assert!((a.r..a.r + a.height).contains(&wy) && (a.r..a.r + a.width).contains(&wx));
+        let blocks = a.blocks_per_row * (a.map.len() / a.stride / BLOCK);
+        for (b, &ub) in a.block_ub.iter().enumerate() {
+            if b >= blocks {
+                assert_eq!(ub, PAD, "bound of the filler block {b}");
+                continue;
+            }
+            let start = a.block_start(b);
+            let exact = (0..BLOCK)
+                .flat_map(|row| &a.map[start + row * a.stride..][..BLOCK])
+                .copied()
+                .fold(i16::MIN, i16::max);
+            assert!(
+                ub >= exact,
+                "block {b}: bound {ub} below its maximum {exact}"
+            );
             if a.dirty[b / 64] & (1 << (b % 64)) == 0 {
-                let (by, bx) = (b / a.blocks_per_row, b % a.blocks_per_row);
-                let exact = (by * BLOCK..((by + 1) * BLOCK).min(a.height))
-                    .flat_map(|y| &a.map[y * a.stride + bx * BLOCK..][..BLOCK])
-                    .fold(0, |m, &v| m.max(v));
-                assert_eq!(m, exact, "maximum of the untouched block {b}");
+                assert_eq!(ub, exact, "maximum of the untouched block {b}");
             }
         }
         assert_eq!(a.max_omega(), max as u32);
-        assert!(
-            a.map
-                .iter()
-                .all(|&v| (0..=a.params.max_possible() as i16).contains(&v))
-        );
-        for (y, row) in a.map.chunks_exact(a.stride).enumerate() {
-            assert!(row[a.width..].iter().all(|&v| v == 0), "padding of row {y}");
-        }
+        let top = a.params.max_possible() as i16;
+        assert!(sensor.iter().all(|&v| (0..=top).contains(&v)));
+        let padding = a.map.len() - sensor.len();
+        let in_range = a
+            .map
+            .iter()
+            .filter(|&&v| (PAD..=PAD + top).contains(&v))
+            .count();
+        assert_eq!(in_range, padding, "padding cells out of their range");
     }
 
     /// Feeds `points` one by one through [`Apm::attend`] (no settling between events), checking
@@ -1062,13 +1129,16 @@ mod tests {
             check_stream(13, 7, l, n_a, omega, &points);
         }
 
-        /// The SIMD lane operations equal the plain loops.
+        /// The SIMD lane operations equal the plain loops (and the plain loops what they
+        /// mean).
         #[test]
         fn lanes_match_plain_loops(
-            cells in proptest::collection::vec(0i16..300, 8),
+            cells in proptest::collection::vec(-300i16..300, 8),
             weights in proptest::collection::vec(0i16..41, 8),
-            hi in 0i16..300,
-            map in proptest::collection::vec(0i16..40, 0..200),
+            hi in -300i16..300,
+            map in proptest::collection::vec(-40i16..40, 0..200),
+            block in proptest::collection::vec(-5i16..5, 64..=96),
+            stride in 8usize..=12,
         ) {
             let (mut c1, mut c2) = (cells.clone(), cells.clone());
             let (mut f1, mut f2) = (lanes::Flag::default(), plain::Flag::default());
@@ -1077,20 +1147,54 @@ mod tests {
             proptest::prop_assert_eq!(&c1, &c2);
             proptest::prop_assert_eq!(f1.any(), f2.any());
             proptest::prop_assert_eq!(f1.any(), cells.contains(&hi));
+            for what in [Count::All, Count::InWindow, Count::WasBeforeSub] {
+                proptest::prop_assert_eq!(
+                    lanes::count(&c1, &weights, hi, what),
+                    plain::count(&c2, &weights, hi, what)
+                );
+            }
+            let was = (0..8).filter(|&i| weights[i] > 0 && cells[i] == hi).count() as u32;
+            proptest::prop_assert_eq!(plain::count(&c2, &weights, hi, Count::WasBeforeSub), was);
             let (mut m1, mut m2) = (lanes::Max::default(), plain::Max::default());
             lanes::add(&mut c1, &weights, &mut m1);
             plain::add(&mut c2, &weights, &mut m2);
             proptest::prop_assert_eq!(&c1, &cells);
             proptest::prop_assert_eq!(&c2, &cells);
             proptest::prop_assert_eq!(m1.reduce(), m2.reduce());
-            proptest::prop_assert_eq!(m1.reduce(), *cells.iter().max().unwrap());
+            proptest::prop_assert_eq!(m1.reduce(), cells.iter().copied().fold(0, i16::max));
+            for what in [Count::All, Count::InWindow] {
+                let n = (0..8)
+                    .filter(|&i| cells[i] == hi && (what == Count::All || weights[i] > 0))
+                    .count() as u32;
+                proptest::prop_assert_eq!(lanes::count(&cells, &weights, hi, what), n);
+                proptest::prop_assert_eq!(plain::count(&cells, &weights, hi, what), n);
+            }
+            let ge: u32 = (0..8).filter(|&i| cells[i] >= hi).map(|i| 1 << i).sum();
+            let eq: u32 = (0..8).filter(|&i| cells[i] == hi).map(|i| 1 << i).sum();
+            proptest::prop_assert_eq!(lanes::ge_mask(&cells, hi), ge);
+            proptest::prop_assert_eq!(plain::ge_mask(&cells, hi), ge);
+            proptest::prop_assert_eq!(lanes::eq_mask(&cells, hi), eq);
+            proptest::prop_assert_eq!(plain::eq_mask(&cells, hi), eq);
             proptest::prop_assert_eq!(lanes::max_of(&map), plain::max_of(&map));
-            let map = &map[..map.len() / 8 * 8];
-            proptest::prop_assert_eq!(
-                lanes::block_max(map, 8, map.len() / 8),
-                plain::block_max(map, 8, map.len() / 8)
-            );
-            proptest::prop_assert_eq!(lanes::max_of(map), map.iter().copied().max().unwrap_or(0));
+            proptest::prop_assert_eq!(lanes::max_of(&map), map.iter().copied().fold(0, i16::max));
+            if block.len() >= 7 * stride + 8 {
+                proptest::prop_assert_eq!(
+                    lanes::block_max(&block, stride),
+                    plain::block_max(&block, stride)
+                );
+                let v = block[3 * stride + 5];
+                proptest::prop_assert_eq!(
+                    lanes::block_count(&block, stride, v),
+                    plain::block_count(&block, stride, v)
+                );
+                let cells: Vec<usize> =
+                    (0..8).flat_map(|r| (0..8).map(move |i| r * stride + i)).collect();
+                let n = cells.iter().filter(|&&i| block[i] == v).count() as u32;
+                let first = cells.iter().copied().find(|&i| block[i] == v).unwrap();
+                proptest::prop_assert_eq!(plain::block_count(&block, stride, v), (n, first));
+                let m = cells.iter().map(|&i| block[i]).max().unwrap();
+                proptest::prop_assert_eq!(plain::block_max(&block, stride), m);
+            }
         }
     }
 
