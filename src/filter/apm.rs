@@ -191,8 +191,6 @@ pub struct Apm {
     /// row; padded with [`PAD`] to whole 8-lane chunks): an upper bound of the block's maximum,
     /// exact for the blocks not marked in `dirty`.
     block_ub: Vec<i16>,
-    /// One bit per block: a window touched it since its maximum was computed.
-    dirty: Vec<u64>,
     /// Blocks per row of blocks, `stride / BLOCK`.
     blocks_per_row: usize,
     /// How many times the maximum was recomputed (from the block maxima).
@@ -261,7 +259,6 @@ impl Apm {
             at_hi: 0,
             witness: 0,
             block_ub: vec![PAD; blocks.div_ceil(8) * 8],
-            dirty: vec![0; blocks.div_ceil(64)],
             blocks_per_row,
             rescans: 0,
             ring: Vec::with_capacity(params.n_a as usize),
@@ -294,7 +291,6 @@ impl Apm {
         for b in 0..self.blocks_per_row * (self.map.len() / self.stride / BLOCK) {
             self.block_ub[b] = lanes::block_max(&self.map[self.block_start(b)..], self.stride);
         }
-        self.dirty.fill(0);
         self.ring.clear();
         self.head = 0;
         self.stats = StageStats::default();
@@ -392,21 +388,18 @@ impl Apm {
         self.ring.len()
     }
 
-    /// Marks the blocks of the window of the event at `(x, y)` as touched and, with `RAISE`,
-    /// raises their upper bounds to `largest` (the largest cell of the window just added).
+    /// Raises the upper bounds of the blocks of the window just added for the event at
+    /// `(x, y)` to `largest`, the window's largest cell (a subtraction keeps every bound true).
     #[inline(always)]
-    fn touch<const RAISE: bool>(&mut self, x: usize, y: usize, largest: i16) {
+    fn raise(&mut self, x: usize, y: usize, largest: i16) {
         // The window's top-left cell is `(y, x)` of the padded grid.
         let last = self.side - 1;
         let (bx0, bx1) = (x / BLOCK, (x + last) / BLOCK);
         let (by0, by1) = (y / BLOCK, (y + last) / BLOCK);
         for by in by0..=by1 {
             let row = by * self.blocks_per_row;
-            for b in row + bx0..=row + bx1 {
-                self.dirty[b / 64] |= 1 << (b % 64);
-                if RAISE {
-                    self.block_ub[b] = self.block_ub[b].max(largest);
-                }
+            for ub in &mut self.block_ub[row + bx0..=row + bx1] {
+                *ub = (*ub).max(largest);
             }
         }
     }
@@ -415,7 +408,6 @@ impl Apm {
     /// `at_hi` true.
     #[inline(always)]
     fn remove(&mut self, x: usize, y: usize) {
-        self.touch::<false>(x, y, 0);
         let m = y * self.stride + x;
         let (stride, side, chunks) = (self.stride, self.side, self.chunks);
         let map = &mut self.map[m..];
@@ -452,7 +444,7 @@ impl Apm {
         let m = y * self.stride + x;
         let (stride, side, chunks) = (self.stride, self.side, self.chunks);
         let largest = add_window(&mut self.map[m..], stride, &self.kernel, side, chunks);
-        self.touch::<true>(x, y, largest);
+        self.raise(x, y, largest);
         let map = &self.map[m..];
         if largest > self.hi {
             // A new maximum: every other cell is at most the old `hi`, so the cells at
@@ -489,9 +481,7 @@ impl Apm {
             while mask != 0 {
                 let b = 8 * chunk + mask.trailing_zeros() as usize;
                 mask &= mask - 1;
-                let bit = 1u64 << (b % 64);
-                if self.dirty[b / 64] & bit != 0 && self.block_ub[b] >= lower {
-                    self.dirty[b / 64] &= !bit;
+                if self.block_ub[b] >= lower {
                     let m = lanes::block_max(&self.map[self.block_start(b)..], self.stride);
                     self.block_ub[b] = m;
                     lower = lower.max(m);
@@ -633,11 +623,25 @@ fn sub_chunks<const N: usize, const TRACK: bool>(
     hi: i16,
 ) -> bool {
     let mut seen = lanes::Flag::default();
-    for (row, w) in kernel.chunks_exact(8 * N).take(side).enumerate() {
-        let c = &mut map[row * stride..][..8 * N];
+    // One bounds check for the whole window (the last row ends at `(side − 1) · stride + 8N`).
+    let (c, w) = (
+        map[..(side - 1) * stride + 8 * N].as_mut_ptr(),
+        kernel[..side * 8 * N].as_ptr(),
+    );
+    for row in 0..side {
         for j in 0..N {
-            // Never leaves its range: a subtracted window was added when its event arrived.
-            lanes::sub::<TRACK>(&mut c[8 * j..], &w[8 * j..], hi, &mut seen);
+            // SAFETY: `row · stride + 8j + 8 ≤ (side − 1) · stride + 8N` and
+            // `row · 8N + 8j + 8 ≤ side · 8N`: 8 cells of the map slice (borrowed mutably) and 8
+            // weights of the kernel slice checked above. The values never leave their range: a
+            // subtracted window was added when its event arrived.
+            unsafe {
+                lanes::sub_raw::<TRACK>(
+                    c.add(row * stride + 8 * j),
+                    w.add(row * 8 * N + 8 * j),
+                    hi,
+                    &mut seen,
+                )
+            };
         }
     }
     TRACK && seen.any()
@@ -647,10 +651,22 @@ fn sub_chunks<const N: usize, const TRACK: bool>(
 #[inline(always)]
 fn add_chunks<const N: usize>(map: &mut [i16], stride: usize, kernel: &[i16], side: usize) -> i16 {
     let mut acc = lanes::Max::default();
-    for (row, w) in kernel.chunks_exact(8 * N).take(side).enumerate() {
-        let c = &mut map[row * stride..][..8 * N];
+    // One bounds check for the whole window, as in `sub_chunks`.
+    let (c, w) = (
+        map[..(side - 1) * stride + 8 * N].as_mut_ptr(),
+        kernel[..side * 8 * N].as_ptr(),
+    );
+    for row in 0..side {
         for j in 0..N {
-            lanes::add(&mut c[8 * j..], &w[8 * j..], &mut acc);
+            // SAFETY: as in `sub_chunks`: 8 cells of the checked map slice and 8 weights of the
+            // checked kernel slice. No overflow: see `PAD` and `ApmParams::max_possible`.
+            unsafe {
+                lanes::add_raw(
+                    c.add(row * stride + 8 * j),
+                    w.add(row * 8 * N + 8 * j),
+                    &mut acc,
+                )
+            };
         }
     }
     acc.reduce()
@@ -753,15 +769,6 @@ mod lanes {
         unsafe { _mm_loadu_si128(c.as_ptr().cast()) }
     }
 
-    /// Stores `v` into the first 8 lanes of `c`.
-    #[inline(always)]
-    fn store(c: &mut [i16], v: __m128i) {
-        let c = &mut c[..8];
-        // SAFETY: SSE2 is enabled; `c` is 8 `i16` = 16 writable bytes borrowed mutably, and
-        // the unaligned store has no alignment requirement.
-        unsafe { _mm_storeu_si128(c.as_mut_ptr().cast(), v) }
-    }
-
     /// One bit per lane (bit `i` for lane `i`) of a lane-wise comparison result.
     #[inline(always)]
     fn lane_bits(m: __m128i) -> u32 {
@@ -771,27 +778,55 @@ mod lanes {
     }
 
     /// `c[i] −= w[i]` for the first 8 lanes; with `TRACK`, flags lanes where `c[i]` was `hi`.
-    #[inline(always)]
+    #[cfg(test)]
     pub(super) fn sub<const TRACK: bool>(c: &mut [i16], w: &[i16], hi: i16, seen: &mut Flag) {
-        let (a, b) = (load(c), load(w));
-        // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
+        let (c, w) = (&mut c[..8], &w[..8]);
+        // SAFETY: 8 writable cells (borrowed mutably) and 8 readable weights.
+        unsafe { sub_raw::<TRACK>(c.as_mut_ptr(), w.as_ptr(), hi, seen) }
+    }
+
+    /// [`sub`] on pointers.
+    ///
+    /// # Safety
+    /// `c` must be valid for reads and writes of 8 `i16`, `w` for reads of 8 `i16`.
+    #[inline(always)]
+    pub(super) unsafe fn sub_raw<const TRACK: bool>(
+        c: *mut i16,
+        w: *const i16,
+        hi: i16,
+        seen: &mut Flag,
+    ) {
+        // SAFETY: SSE2 is enabled (the module's cfg); 16 bytes at `c` (read, written) and at
+        // `w` (read) by the caller's contract; unaligned loads and stores need no alignment.
         unsafe {
+            let a = _mm_loadu_si128(c.cast());
+            let b = _mm_loadu_si128(w.cast());
             if TRACK {
                 seen.0 = _mm_or_si128(seen.0, _mm_cmpeq_epi16(a, _mm_set1_epi16(hi)));
             }
-            store(c, _mm_sub_epi16(a, b));
+            _mm_storeu_si128(c.cast(), _mm_sub_epi16(a, b));
         }
     }
 
     /// `c[i] += w[i]` for the first 8 lanes, folding the results into `acc`.
-    #[inline(always)]
+    #[cfg(test)]
     pub(super) fn add(c: &mut [i16], w: &[i16], acc: &mut Max) {
-        let (a, b) = (load(c), load(w));
-        // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
+        let (c, w) = (&mut c[..8], &w[..8]);
+        // SAFETY: 8 writable cells (borrowed mutably) and 8 readable weights.
+        unsafe { add_raw(c.as_mut_ptr(), w.as_ptr(), acc) }
+    }
+
+    /// [`add`] on pointers.
+    ///
+    /// # Safety
+    /// As [`sub_raw`].
+    #[inline(always)]
+    pub(super) unsafe fn add_raw(c: *mut i16, w: *const i16, acc: &mut Max) {
+        // SAFETY: as in `sub_raw`.
         unsafe {
-            let v = _mm_add_epi16(a, b);
+            let v = _mm_add_epi16(_mm_loadu_si128(c.cast()), _mm_loadu_si128(w.cast()));
             acc.0 = _mm_max_epi16(acc.0, v);
-            store(c, v);
+            _mm_storeu_si128(c.cast(), v);
         }
     }
 
@@ -908,12 +943,51 @@ mod plain {
         }
     }
 
+    /// [`sub`] on pointers.
+    ///
+    /// # Safety
+    /// `c` must be valid for reads and writes of 8 `i16`, `w` for reads of 8 `i16`.
+    #[allow(dead_code)]
+    #[inline(always)]
+    pub(super) unsafe fn sub_raw<const TRACK: bool>(
+        c: *mut i16,
+        w: *const i16,
+        hi: i16,
+        seen: &mut Flag,
+    ) {
+        // SAFETY: the caller's contract; the two ranges do not overlap (map and kernel).
+        let (c, w) = unsafe {
+            (
+                core::slice::from_raw_parts_mut(c, 8),
+                core::slice::from_raw_parts(w, 8),
+            )
+        };
+        sub::<TRACK>(c, w, hi, seen)
+    }
+
     #[inline(always)]
     pub(super) fn add(c: &mut [i16], w: &[i16], acc: &mut Max) {
         for (c, &w) in c[..8].iter_mut().zip(&w[..8]) {
             *c += w;
             acc.0 = acc.0.max(*c);
         }
+    }
+
+    /// [`add`] on pointers.
+    ///
+    /// # Safety
+    /// As [`sub_raw`].
+    #[allow(dead_code)]
+    #[inline(always)]
+    pub(super) unsafe fn add_raw(c: *mut i16, w: *const i16, acc: &mut Max) {
+        // SAFETY: the caller's contract; the two ranges do not overlap (map and kernel).
+        let (c, w) = unsafe {
+            (
+                core::slice::from_raw_parts_mut(c, 8),
+                core::slice::from_raw_parts(w, 8),
+            )
+        };
+        add(c, w, acc)
     }
 
     #[inline(always)]
@@ -1044,9 +1118,6 @@ mod tests {
                 ub >= exact,
                 "block {b}: bound {ub} below its maximum {exact}"
             );
-            if a.dirty[b / 64] & (1 << (b % 64)) == 0 {
-                assert_eq!(ub, exact, "maximum of the untouched block {b}");
-            }
         }
         assert_eq!(a.max_omega(), max as u32);
         let top = a.params.max_possible() as i16;
