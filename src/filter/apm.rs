@@ -187,12 +187,15 @@ pub struct Apm {
     at_hi: u32,
     /// Index of a sensor cell of `map`: `map[witness]` is a lower bound of `max Ω`.
     witness: usize,
-    /// Per block of [`BLOCK`]` × `[`BLOCK`] cells of `map` (row-major, `stride / BLOCK` per
-    /// row; padded with [`PAD`] to whole 8-lane chunks): an upper bound of the block's maximum,
-    /// exact for the blocks not marked in `dirty`.
+    /// Per block of [`BLOCK`]` × `[`BLOCK`] cells of `map`: an upper bound of the block's
+    /// maximum. Row-major, `block_stride` per row of blocks (the `stride / BLOCK` blocks, then
+    /// [`PAD`] up to whole 8-lane chunks).
     block_ub: Vec<i16>,
-    /// Blocks per row of blocks, `stride / BLOCK`.
-    blocks_per_row: usize,
+    /// Per row of blocks: an upper bound of its `block_ub` values (then [`PAD`] up to whole
+    /// 8-lane chunks).
+    row_ub: Vec<i16>,
+    /// Row length of `block_ub`, `stride / BLOCK` rounded up to a multiple of 8.
+    block_stride: usize,
     /// How many times the maximum was recomputed (from the block maxima).
     rescans: u64,
     /// `B^A`: coordinates of the buffered events, a ring of capacity `n^A`.
@@ -231,8 +234,8 @@ impl Apm {
         // Columns: r padding, the sensor, r padding, and the zero-weight lanes of the last chunk.
         let stride = (width + 2 * r + lanes - side).div_ceil(BLOCK) * BLOCK;
         let rows = (height + 2 * r).div_ceil(BLOCK) * BLOCK;
-        let blocks_per_row = stride / BLOCK;
-        let blocks = blocks_per_row * (rows / BLOCK);
+        let block_stride = (stride / BLOCK).div_ceil(8) * 8;
+        let block_rows = rows / BLOCK;
         let omega = params.omega;
         // ω ≤ 1, so ω · m ≤ m (rounding is monotone): every threshold fits.
         let thr = (0..=params.max_possible())
@@ -258,8 +261,9 @@ impl Apm {
             hi: 0,
             at_hi: 0,
             witness: 0,
-            block_ub: vec![PAD; blocks.div_ceil(8) * 8],
-            blocks_per_row,
+            block_ub: vec![PAD; block_rows * block_stride],
+            row_ub: vec![PAD; block_rows.div_ceil(8) * 8],
+            block_stride,
             rescans: 0,
             ring: Vec::with_capacity(params.n_a as usize),
             head: 0,
@@ -288,8 +292,13 @@ impl Apm {
         self.witness = self.cell(0, 0);
         self.rescans = 0;
         self.block_ub.fill(PAD);
-        for b in 0..self.blocks_per_row * (self.map.len() / self.stride / BLOCK) {
-            self.block_ub[b] = lanes::block_max(&self.map[self.block_start(b)..], self.stride);
+        self.row_ub.fill(PAD);
+        for by in 0..self.map.len() / self.stride / BLOCK {
+            for bx in 0..self.stride / BLOCK {
+                let m = lanes::block_max(&self.map[self.block_start(by, bx)..], self.stride);
+                self.block_ub[by * self.block_stride + bx] = m;
+                self.row_ub[by] = self.row_ub[by].max(m);
+            }
         }
         self.ring.clear();
         self.head = 0;
@@ -297,9 +306,9 @@ impl Apm {
         self.outside_sensor = 0;
     }
 
-    /// Map index of the first cell of block `b`.
-    fn block_start(&self, b: usize) -> usize {
-        let (by, bx) = (b / self.blocks_per_row, b % self.blocks_per_row);
+    /// Map index of the first cell of block `bx` of block row `by`.
+    #[inline(always)]
+    fn block_start(&self, by: usize, bx: usize) -> usize {
         by * BLOCK * self.stride + bx * BLOCK
     }
 
@@ -397,10 +406,11 @@ impl Apm {
         let (bx0, bx1) = (x / BLOCK, (x + last) / BLOCK);
         let (by0, by1) = (y / BLOCK, (y + last) / BLOCK);
         for by in by0..=by1 {
-            let row = by * self.blocks_per_row;
+            let row = by * self.block_stride;
             for ub in &mut self.block_ub[row + bx0..=row + bx1] {
                 *ub = (*ub).max(largest);
             }
+            self.row_ub[by] = self.row_ub[by].max(largest);
         }
     }
 
@@ -468,44 +478,62 @@ impl Apm {
     }
 
     /// Recomputes `max Ω` and the number of cells at it, given `lower ≤ max Ω`: refreshes the
-    /// maxima of the touched blocks whose upper bound reaches the running lower bound (a block
-    /// below it cannot hold the maximum), takes the largest block maximum and counts the cells
-    /// at it in the blocks that hold it.
+    /// maxima of the blocks whose upper bound reaches the running lower bound (a block below it
+    /// cannot hold the maximum; rows of blocks whose bound is below it are skipped whole), takes
+    /// the largest block maximum and counts the cells at it in the blocks that hold it.
     #[cold]
     #[inline(never)]
     fn rescan(&mut self, lower: i16) {
         self.rescans += 1;
         let mut lower = lower.max(0);
-        for chunk in 0..self.block_ub.len() / 8 {
-            let mut mask = lanes::ge_mask(&self.block_ub[8 * chunk..], lower);
-            while mask != 0 {
-                let b = 8 * chunk + mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                if self.block_ub[b] >= lower {
-                    let m = lanes::block_max(&self.map[self.block_start(b)..], self.stride);
-                    self.block_ub[b] = m;
-                    lower = lower.max(m);
+        let bs = self.block_stride;
+        for rows in 0..self.row_ub.len() / 8 {
+            let mut candidates = lanes::ge_mask(&self.row_ub[8 * rows..], lower);
+            while candidates != 0 {
+                let by = 8 * rows + candidates.trailing_zeros() as usize;
+                candidates &= candidates - 1;
+                if self.row_ub[by] < lower {
+                    continue;
                 }
+                let mut row_max = PAD;
+                for chunk in 0..bs / 8 {
+                    let at = by * bs + 8 * chunk;
+                    let mut mask = lanes::ge_mask(&self.block_ub[at..], lower);
+                    while mask != 0 {
+                        let bx = 8 * chunk + mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        if self.block_ub[by * bs + bx] >= lower {
+                            let start = self.block_start(by, bx);
+                            let m = lanes::block_max(&self.map[start..], self.stride);
+                            self.block_ub[by * bs + bx] = m;
+                            lower = lower.max(m);
+                        }
+                    }
+                    row_max = row_max.max(lanes::max_of(&self.block_ub[at..at + 8]));
+                }
+                self.row_ub[by] = row_max;
             }
         }
         // Every block that can hold the maximum is exact now; the others' bounds are below it.
-        let max = lanes::max_of(&self.block_ub);
+        let max = lanes::max_of(&self.row_ub);
         self.hi = max;
         if max == 0 {
             self.at_hi = 0;
             return;
         }
         let (mut count, mut first) = (0, usize::MAX);
-        for chunk in 0..self.block_ub.len() / 8 {
-            let mut mask = lanes::eq_mask(&self.block_ub[8 * chunk..], max);
-            while mask != 0 {
-                let b = 8 * chunk + mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                let start = self.block_start(b);
-                let (n, at) = lanes::block_count(&self.map[start..], self.stride, max);
-                count += n;
-                if first == usize::MAX {
-                    first = start + at;
+        for (by, _) in self.row_ub.iter().enumerate().filter(|&(_, &m)| m == max) {
+            for chunk in 0..bs / 8 {
+                let mut mask = lanes::eq_mask(&self.block_ub[by * bs + 8 * chunk..], max);
+                while mask != 0 {
+                    let bx = 8 * chunk + mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let start = self.block_start(by, bx);
+                    let (n, at) = lanes::block_count(&self.map[start..], self.stride, max);
+                    count += n;
+                    if first == usize::MAX {
+                        first = start + at;
+                    }
                 }
             }
         }
@@ -1103,13 +1131,14 @@ mod tests {
         }
         let (wy, wx) = (a.witness / a.stride, a.witness % a.stride);
         assert!((a.r..a.r + a.height).contains(&wy) && (a.r..a.r + a.width).contains(&wx));
-        let blocks = a.blocks_per_row * (a.map.len() / a.stride / BLOCK);
+        let block_rows = a.map.len() / a.stride / BLOCK;
         for (b, &ub) in a.block_ub.iter().enumerate() {
-            if b >= blocks {
+            let (by, bx) = (b / a.block_stride, b % a.block_stride);
+            if bx >= a.stride / BLOCK {
                 assert_eq!(ub, PAD, "bound of the filler block {b}");
                 continue;
             }
-            let start = a.block_start(b);
+            let start = a.block_start(by, bx);
             let exact = (0..BLOCK)
                 .flat_map(|row| &a.map[start + row * a.stride..][..BLOCK])
                 .copied()
@@ -1118,7 +1147,9 @@ mod tests {
                 ub >= exact,
                 "block {b}: bound {ub} below its maximum {exact}"
             );
+            assert!(a.row_ub[by] >= ub, "row {by}: bound below block {b}'s");
         }
+        assert!(a.row_ub[block_rows..].iter().all(|&v| v == PAD));
         assert_eq!(a.max_omega(), max as u32);
         let top = a.params.max_possible() as i16;
         assert!(sensor.iter().all(|&v| (0..=top).contains(&v)));
