@@ -498,18 +498,21 @@ impl Apm {
                 let mut row_max = PAD;
                 for chunk in 0..bs / 8 {
                     let at = by * bs + 8 * chunk;
-                    let mut mask = lanes::ge_mask(&self.block_ub[at..], lower);
+                    // The bounds below `lower` stay as they are: take their maximum now, and
+                    // the others' one by one (no vector reload of values just stored).
+                    let (mut mask, below) = lanes::split_at(&self.block_ub[at..], lower);
+                    row_max = row_max.max(below);
                     while mask != 0 {
-                        let bx = 8 * chunk + mask.trailing_zeros() as usize;
+                        let b = at + mask.trailing_zeros() as usize;
                         mask &= mask - 1;
-                        if self.block_ub[by * bs + bx] >= lower {
-                            let start = self.block_start(by, bx);
+                        if self.block_ub[b] >= lower {
+                            let start = self.block_start(by, b - by * bs);
                             let m = lanes::block_max(&self.map[start..], self.stride);
-                            self.block_ub[by * bs + bx] = m;
+                            self.block_ub[b] = m;
                             lower = lower.max(m);
                         }
+                        row_max = row_max.max(self.block_ub[b]);
                     }
-                    row_max = row_max.max(lanes::max_of(&self.block_ub[at..at + 8]));
                 }
                 self.row_ub[by] = row_max;
             }
@@ -730,10 +733,10 @@ fn count_window(
 mod lanes {
     use super::Count;
     use core::arch::x86_64::{
-        __m128i, _mm_add_epi16, _mm_and_si128, _mm_cmpeq_epi16, _mm_cmpgt_epi16, _mm_cmplt_epi16,
-        _mm_cvtsi128_si32, _mm_loadu_si128, _mm_max_epi16, _mm_movemask_epi8, _mm_or_si128,
-        _mm_packs_epi16, _mm_set1_epi16, _mm_setzero_si128, _mm_shuffle_epi32, _mm_srli_epi32,
-        _mm_storeu_si128, _mm_sub_epi16,
+        __m128i, _mm_add_epi16, _mm_and_si128, _mm_andnot_si128, _mm_cmpeq_epi16, _mm_cmpgt_epi16,
+        _mm_cmplt_epi16, _mm_cvtsi128_si32, _mm_loadu_si128, _mm_max_epi16, _mm_movemask_epi8,
+        _mm_or_si128, _mm_packs_epi16, _mm_set1_epi16, _mm_setzero_si128, _mm_shuffle_epi32,
+        _mm_srli_epi32, _mm_storeu_si128, _mm_sub_epi16,
     };
 
     /// An 8-lane "some lane was equal" accumulator.
@@ -882,6 +885,22 @@ mod lanes {
     pub(super) fn ge_mask(c: &[i16], v: i16) -> u32 {
         // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
         !lane_bits(unsafe { _mm_cmplt_epi16(load(c), _mm_set1_epi16(v)) }) & 0xff
+    }
+
+    /// Lanes (bits) of the first 8 of `c` that are `≥ v`, and the largest of the other lanes
+    /// ([`PAD`](super::PAD) if none).
+    #[inline(always)]
+    pub(super) fn split_at(c: &[i16], v: i16) -> (u32, i16) {
+        let a = load(c);
+        // SAFETY: SSE2 is enabled (the module's cfg); register-only operations.
+        unsafe {
+            let below = _mm_cmplt_epi16(a, _mm_set1_epi16(v));
+            let kept = _mm_or_si128(
+                _mm_and_si128(below, a),
+                _mm_andnot_si128(below, _mm_set1_epi16(super::PAD)),
+            );
+            (!lane_bits(below) & 0xff, hmax(kept))
+        }
     }
 
     /// Lanes of the first 8 of `c` equal to `v`.
@@ -1034,6 +1053,12 @@ mod plain {
     #[inline(always)]
     pub(super) fn ge_mask(c: &[i16], v: i16) -> u32 {
         (0..8).filter(|&i| c[i] >= v).map(|i| 1 << i).sum()
+    }
+
+    #[inline(always)]
+    pub(super) fn split_at(c: &[i16], v: i16) -> (u32, i16) {
+        let below = c[..8].iter().copied().filter(|&x| x < v);
+        (ge_mask(c, v), below.fold(super::PAD, i16::max))
     }
 
     #[inline(always)]
@@ -1276,6 +1301,9 @@ mod tests {
             proptest::prop_assert_eq!(lanes::ge_mask(&cells, hi), ge);
             proptest::prop_assert_eq!(plain::ge_mask(&cells, hi), ge);
             proptest::prop_assert_eq!(lanes::eq_mask(&cells, hi), eq);
+            let below = cells.iter().copied().filter(|&v| v < hi).max().unwrap_or(PAD);
+            proptest::prop_assert_eq!(lanes::split_at(&cells, hi), (ge, below));
+            proptest::prop_assert_eq!(plain::split_at(&cells, hi), (ge, below));
             proptest::prop_assert_eq!(plain::eq_mask(&cells, hi), eq);
             proptest::prop_assert_eq!(lanes::max_of(&map), plain::max_of(&map));
             proptest::prop_assert_eq!(lanes::max_of(&map), map.iter().copied().fold(0, i16::max));
