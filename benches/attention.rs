@@ -9,10 +9,15 @@
 //! - `baf/real_shapes_5m`: the background-activity filter on the same stream, measured in the
 //!   same run as a reference point (see `benches/baf.rs`).
 //!
+//! - `apm_cpu/...`, `baf_cpu/real_shapes_5m`: APM at `l = 5, 7, 15, 40` and BAF on the same
+//!   stream, timed in **thread CPU time** (`common::ThreadCpu`) instead of wall time: on the
+//!   shared 2-core machine wall time mostly measures how often the thread was descheduled.
+//!
 //! Events go through in packets of 4096, as a reader delivers them; a fresh stage per iteration.
 
 mod common;
 
+use criterion::measurement::Measurement;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use evstream::event::{Event, SensorSize};
 use evstream::filter::apm::{Apm, ApmParams};
@@ -100,5 +105,45 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
+/// APM and BAF side by side in thread CPU time.
+fn bench_cpu<M: Measurement>(c: &mut Criterion<M>) {
+    let sensor = SensorSize::DAVIS240;
+    let shapes = common::real_5m().1;
+    let mut out = Vec::with_capacity(shapes.len());
+    let mut group = c.benchmark_group("apm_cpu");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(shapes.len() as u64));
+    for l in [5u16, 7, 15, 40] {
+        let params = ApmParams {
+            l,
+            ..ApmParams::default()
+        };
+        group.bench_function(format!("real_shapes_5m/l={l}"), |b| {
+            b.iter_batched_ref(
+                || Apm::new(sensor, params).unwrap(),
+                |apm| run(apm, &shapes, &mut out),
+                BatchSize::PerIteration,
+            )
+        });
+    }
+    group.finish();
+    let mut group = c.benchmark_group("baf_cpu");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(shapes.len() as u64));
+    group.bench_function("real_shapes_5m", |b| {
+        b.iter_batched_ref(
+            || BackgroundActivity::new(sensor, BafParams::default()).unwrap(),
+            |f| run(f, &shapes, &mut out),
+            BatchSize::PerIteration,
+        )
+    });
+    group.finish();
+}
+
 criterion_group!(benches, bench);
-criterion_main!(benches);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default().with_measurement(common::ThreadCpu);
+    targets = bench_cpu
+}
+criterion_main!(benches, cpu);

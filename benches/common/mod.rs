@@ -66,3 +66,56 @@ pub fn synthetic_346() -> (SensorSize, Vec<Event>) {
     .collect();
     (sensor, events)
 }
+
+/// A criterion measurement of the calling thread's CPU time
+/// (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`), formatted like wall time: on a machine shared with
+/// other work, wall time mostly measures how often the thread was descheduled. Elsewhere than
+/// unix, wall time.
+pub struct ThreadCpu;
+
+/// CPU time consumed by the calling thread.
+#[cfg(unix)]
+pub fn thread_cpu_time() -> std::time::Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_THREAD_CPUTIME_ID is supported on every
+    // unix this crate builds for (Linux, macOS, the BSDs). On failure `ts` stays zero.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    std::time::Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+/// Elsewhere, a monotonic clock (wall time).
+#[cfg(not(unix))]
+pub fn thread_cpu_time() -> std::time::Duration {
+    use std::sync::OnceLock;
+    use std::time::Instant;
+    static START: OnceLock<Instant> = OnceLock::new();
+    START.get_or_init(Instant::now).elapsed()
+}
+
+static WALL: criterion::measurement::WallTime = criterion::measurement::WallTime;
+
+impl criterion::measurement::Measurement for ThreadCpu {
+    type Intermediate = std::time::Duration;
+    type Value = std::time::Duration;
+    fn start(&self) -> std::time::Duration {
+        thread_cpu_time()
+    }
+    fn end(&self, start: std::time::Duration) -> std::time::Duration {
+        thread_cpu_time().saturating_sub(start)
+    }
+    fn add(&self, a: &std::time::Duration, b: &std::time::Duration) -> std::time::Duration {
+        *a + *b
+    }
+    fn zero(&self) -> std::time::Duration {
+        std::time::Duration::ZERO
+    }
+    fn to_f64(&self, v: &std::time::Duration) -> f64 {
+        v.as_nanos() as f64
+    }
+    fn formatter(&self) -> &dyn criterion::measurement::ValueFormatter {
+        WALL.formatter()
+    }
+}

@@ -44,10 +44,17 @@
 //! # Cost
 //!
 //! `Ω` holds integers, stored as `i16` (the largest possible value, `n^A · (l + 1) ≤ 500 · 41 =
-//! 20 500`, fits, and signed 16-bit maxima are SIMD instructions on every x86-64).
-//! One event updates at most two windows — `O(l²)`, 8-lane SIMD row updates — and nothing
-//! else: no pass over the map. The decision needs `max Ω` only through `Ω(u, v) ≥ ω · max Ω`,
-//! and the stage keeps just enough to settle that test exactly:
+//! 20 500`, fits, and signed 16-bit maxima are SIMD instructions on every x86-64) on a padded
+//! grid: `⌊(l − 1)/2⌋` cells of padding on every side, so no window is ever clipped and a row
+//! update is whole 8-lane chunks with no edge test. The padding cells start at `i16::MIN` and
+//! stay in `i16::MIN ..= i16::MIN + 20 500 < 0`, below every sensor cell (`≥ 0`): they take no
+//! part in any maximum without being masked out, and what an event added is exactly what its
+//! removal subtracts on the sensor too. One event updates at most two windows — `O(l²)`, SSE2
+//! row updates, one bounds check per window — and nothing else: no pass over the map (when the
+//! leaving event is at the entering event's pixel the map does not change and neither window
+//! is written). The decision needs `max Ω` only through `Ω(u, v) ≥ ω · max Ω`, an integer
+//! compare against a precomputed threshold per value of the maximum, and the stage keeps just
+//! enough to settle that test exactly:
 //!
 //! - an upper bound `hi` of `max Ω` (no cell exceeds it) and `at_hi`, the number of cells equal
 //!   to `hi`, or 0 when that is not known. While `at_hi > 0`, `hi` *is* the maximum. The window
@@ -63,20 +70,25 @@
 //! `Ω(u, v) ≥ ω · hi` (pass) or `Ω(u, v) < ω · lower` (fail): `ω · m`, rounded once in `f64`, is
 //! non-decreasing in `m`, so a bound on the right side gives the exact decision. Only an event
 //! between the two makes the stage recompute the maximum, and that does not rescan the map
-//! either: the map is cut into blocks of 8 × 8 cells whose maxima are kept lazily (a window
-//! marks the blocks it touches, one bit each; the recomputation refreshes the marked blocks'
-//! maxima, takes the largest of all block maxima — `1/64` of the map — and counts the cells at
-//! it in the blocks that hold it). On the ECD recordings this happens for ≈ 2 % of the events
-//! ([`Apm::rescans`] counts it). [`Stage::process`] settles the maximum at the end of every
-//! packet, so [`Apm::max_omega`] and [`Apm::priority`] are exact and O(1) after it; after a
-//! direct [`Apm::attend`] they stay exact (a pass over the map if only bounds are kept;
-//! [`Apm::settle`] pays it once). Nothing is allocated per event.
+//! either: the map is cut into blocks of 8 × 8 cells, each with an upper bound of its maximum
+//! (raised to the added window's largest cell by every add that touches the block; a
+//! subtraction keeps it true), and each row of blocks with an upper bound of its blocks'. The
+//! recomputation, given the lower bound, refreshes only the blocks whose bound reaches it
+//! (raising the lower bound as it goes; a block below it cannot hold the maximum, and a row of
+//! blocks below it is skipped whole), takes the largest bound — now exact for every block that
+//! can hold the maximum — and counts the cells at it in the blocks that hold it. On the ECD
+//! recordings this happens for ≈ 1–3 % of the events ([`Apm::rescans`] counts it).
+//! [`Stage::process`] settles the maximum at the end of every packet, so [`Apm::max_omega`]
+//! and [`Apm::priority`] are exact and O(1) after it; after a direct [`Apm::attend`] they stay
+//! exact (a pass over the map if only bounds are kept; [`Apm::settle`] pays it once). Nothing
+//! is allocated per event. The SSE2 lane operations have a portable scalar twin, used on other
+//! targets and checked equal to them in the tests.
 //!
 //! `tests/filter_apm.rs` checks the decisions and the maximum after every event against a
 //! recomputation of `Ω` from scratch, and against an incremental map that scans the whole map
-//! for its maximum; the unit tests check the bounds, the counts and the block maxima against
-//! the map after every event (proptest), on streams that keep moving, tying and losing the
-//! maximum.
+//! for its maximum; the unit tests check the bounds, the counts, the block and row bounds and
+//! the padding against the map after every event (proptest), on streams that keep moving, tying
+//! and losing the maximum.
 //!
 //! # Parameters (Table 2)
 //!
