@@ -517,8 +517,19 @@ impl<T: Timed + Clone> Batcher<T> {
             // them), not on when they reach the batcher: behind a backlog the batcher receives
             // at the stage's pace, which would hide the overload.
             c.backlog = backlog;
-            let start = *c.window_start.get_or_insert(born);
-            c.window_events += items.len() as u64;
+            // A packet born at `born` holds what arrived since the previous one: the window
+            // counts the packets born after its start, over the time since its start (the
+            // packet that opens the window arrived before it and is not counted).
+            let start = match c.window_start {
+                Some(start) => {
+                    c.window_events += items.len() as u64;
+                    start
+                }
+                None => {
+                    c.window_start = Some(born);
+                    born
+                }
+            };
             let elapsed = born.saturating_duration_since(start).as_secs_f64();
             // The first estimate comes after 2 ms (a flood must be seen early); later windows
             // span at least 10 ms.
@@ -824,7 +835,18 @@ impl<T: Timed + Clone> Batcher<T> {
                         // Demand: the utilisation if everything were kept, with the backlog
                         // to be drained over τ.
                         let demand = cost * (rate + backlog / p.drain_horizon.as_secs_f64());
-                        if c.decide(p, cost * rate, demand, c.backlog + queued, now) {
+                        // A host's measured backlog swings by up to about one packet's
+                        // input at a steady rate (input queues while a packet is served), so
+                        // only a backlog beyond that can show the stage falling behind.
+                        let steady_swing = (rate * p.packet_time.as_secs_f64()) as usize;
+                        if c.decide(
+                            p,
+                            cost * rate,
+                            demand,
+                            c.backlog + queued,
+                            steady_swing,
+                            now,
+                        ) {
                             self.stats.thinning_episodes += 1;
                         }
                         if c.thinning && demand > 0.0 {
@@ -846,15 +868,18 @@ impl ControllerState {
     /// The hysteresis: thinning starts when the arrival rate alone overloads the stage
     /// (`c·r > engage`) over `engage_packets` consecutive decisions, or when a backlog keeps the
     /// demand `c·(r + B/τ)` above `engage` for `engage_backlog_after` *and has not shrunk* over
-    /// that window — a backlog left by a preemption drains on its own, however long the
-    /// preemption was, while one that grows means the stage cannot keep up; it stops after
-    /// `release_packets` consecutive decisions with the demand at or below ρ.
+    /// that window *and exceeds `steady_swing`* (the backlog a host shows at a steady rate, one
+    /// packet's input: below it, "not shrunk" is sampling noise) — a backlog left by a
+    /// preemption drains on its own, however long the preemption was, while one that grows means
+    /// the stage cannot keep up; it stops after `release_packets` consecutive decisions with the
+    /// demand at or below ρ.
     fn decide(
         &mut self,
         p: ControllerParams,
         offered: f64,
         demand: f64,
         backlog: usize,
+        steady_swing: usize,
         now: Instant,
     ) -> bool {
         if self.thinning {
@@ -878,7 +903,7 @@ impl ControllerState {
         if demand > p.engage_utilisation {
             let (since, then) = *self.backlog_over_since.get_or_insert((now, backlog));
             if now.saturating_duration_since(since) >= p.engage_backlog_after {
-                if backlog >= then {
+                if backlog >= then && backlog > steady_swing {
                     backlog_sustained = true;
                 } else {
                     // Draining: watch the next window.
