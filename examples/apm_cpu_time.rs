@@ -13,6 +13,8 @@
 //! `ONLY` keeps the cases whose name contains it (e.g. `l=7`, for a profiler). Prints, per stage, the median ns/event, M events/s of CPU time, the fraction passed and (APM)
 //! how many decisions needed the maximum recomputed (`Apm::rescans`).
 
+mod common;
+
 use evstream::event::{Event, SensorSize, TimeDelta};
 use evstream::filter::apm::{Apm, ApmParams};
 use evstream::filter::baf::{BackgroundActivity, BafParams};
@@ -20,28 +22,6 @@ use evstream::io::ecd::EcdReader;
 use evstream::stage::Stage;
 
 const PACKET: usize = 4096;
-
-/// CPU time consumed by the calling thread, ns (wall time where there is no such clock).
-#[cfg(unix)]
-fn cpu_ns() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; clock_gettime only writes it. The result is
-    // checked.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime");
-    ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64
-}
-
-#[cfg(not(unix))]
-fn cpu_ns() -> f64 {
-    use std::sync::OnceLock;
-    use std::time::Instant;
-    static START: OnceLock<Instant> = OnceLock::new();
-    START.get_or_init(Instant::now).elapsed().as_nanos() as f64
-}
 
 /// A bundled ECD slice repeated (copy k shifted by k · (span + 1 ms)) to ≥ 5 M events, as
 /// `benches/common::repeated` builds it.
@@ -70,11 +50,11 @@ fn time<S: Stage<In = Event, Out = Event>>(
     out: &mut Vec<Event>,
 ) -> (f64, usize) {
     out.clear();
-    let start = cpu_ns();
+    let start = common::thread_cpu_ns();
     for packet in events.chunks(PACKET) {
         stage.process(packet, out);
     }
-    let ns = cpu_ns() - start;
+    let ns = common::thread_cpu_ns() - start;
     (ns / events.len() as f64, out.len())
 }
 

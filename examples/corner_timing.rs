@@ -12,6 +12,8 @@
 //! minimum is the least disturbed by other work on a shared machine) and `corners <n>`. Linux only
 //! (thread CPU time through `clock_gettime`); elsewhere it falls back to wall time.
 
+mod common;
+
 use std::time::Instant;
 
 use evstream::event::{Event, SensorSize, Timestamp};
@@ -19,35 +21,6 @@ use evstream::features::arc_star::{ArcStar, ArcStarParams};
 use evstream::features::fa_harris::{FaHarris, FaHarrisParams};
 use evstream::features::intrusion::{IntrusionMonitor, IntrusionParams};
 use evstream::filter::apm::Apm;
-
-#[cfg(target_os = "linux")]
-fn cpu_ns() -> f64 {
-    #[repr(C)]
-    struct Timespec {
-        tv_sec: i64,
-        tv_nsec: i64,
-    }
-    unsafe extern "C" {
-        fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
-    }
-    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
-    let mut ts = Timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec (two i64 on 64-bit Linux); clock_gettime only
-    // writes it. The result is checked.
-    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime");
-    ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64
-}
-
-#[cfg(not(target_os = "linux"))]
-fn cpu_ns() -> f64 {
-    use std::sync::OnceLock;
-    static START: OnceLock<Instant> = OnceLock::new();
-    START.get_or_init(Instant::now).elapsed().as_nanos() as f64
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -80,14 +53,14 @@ fn main() {
         match args[1].as_str() {
             "fa_harris" => {
                 let mut d = FaHarris::new(sensor, FaHarrisParams::default()).unwrap();
-                start = cpu_ns();
+                start = common::thread_cpu_ns();
                 for (e, f) in events.iter().zip(flags.iter_mut()) {
                     *f = u8::from(d.is_corner(e));
                 }
             }
             "arc_star" => {
                 let mut d = ArcStar::new(sensor, ArcStarParams::default()).unwrap();
-                start = cpu_ns();
+                start = common::thread_cpu_ns();
                 for (e, f) in events.iter().zip(flags.iter_mut()) {
                     *f = u8::from(d.is_corner(e));
                 }
@@ -95,7 +68,7 @@ fn main() {
             "apm" => {
                 // The attention priority map alone (the IM pipeline's parameters); a flag marks attention.
                 let mut a = Apm::new(sensor, IntrusionParams::default().apm).unwrap();
-                start = cpu_ns();
+                start = common::thread_cpu_ns();
                 for (e, f) in events.iter().zip(flags.iter_mut()) {
                     *f = u8::from(a.attend(e));
                 }
@@ -104,7 +77,7 @@ fn main() {
                 // The whole IM pipeline (Algorithm 1); a flag marks corners.
                 let mut m = IntrusionMonitor::new(sensor, IntrusionParams::default()).unwrap();
                 let mut reports = Vec::new();
-                start = cpu_ns();
+                start = common::thread_cpu_ns();
                 for (e, f) in events.iter().zip(flags.iter_mut()) {
                     *f = u8::from(m.step(e, &mut reports).corner);
                 }
@@ -112,7 +85,7 @@ fn main() {
             }
             other => panic!("unknown detector {other}"),
         }
-        ns.push((cpu_ns() - start) / events.len().max(1) as f64);
+        ns.push((common::thread_cpu_ns() - start) / events.len().max(1) as f64);
     }
     ns.sort_by(f64::total_cmp);
     std::fs::write(&args[3], &flags).expect("flags file");

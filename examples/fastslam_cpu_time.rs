@@ -17,22 +17,12 @@
 //! With algorithm names (`fs1`, `fs2`, `hinf`, `pso-hinf`) only those are timed and no
 //! fingerprint is printed (for profiling one of them).
 
+mod common;
+
 use evstream::estimate::fastslam::{Algorithm, FastSlam};
 use evstream::sim::planar::{PlanarLog, Scenario, replay};
 
 const STEPS: usize = 50;
-
-/// CPU time of this thread so far, ns.
-fn cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec for the duration of the call.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
 
 fn warm(log: &PlanarLog, algo: Algorithm, particles: usize) -> (FastSlam, usize) {
     let mut f = FastSlam::new(log.filter_params(algo, particles), log.initial_pose, 1).unwrap();
@@ -109,12 +99,12 @@ fn main() {
     for round in 0..rounds + 2 {
         for (k, (_, filter, steps)) in set.iter().enumerate() {
             let mut f = filter.clone();
-            let c0 = cpu_ns();
+            let c0 = common::thread_cpu_ns() as u64;
             for s in steps.iter() {
                 f.step(&s.ud, log.dt, &s.z);
                 sink += f.estimate().mean[0];
             }
-            let c1 = cpu_ns();
+            let c1 = common::thread_cpu_ns() as u64;
             // The first two rounds warm caches and allocator.
             if round >= 2 {
                 times[k].push((c1 - c0) as f64 / 1e6 / STEPS as f64);
