@@ -411,6 +411,39 @@ fn a_sustained_overload_thins_to_the_target_in_one_episode() {
     }
 }
 
+/// A stage whose cost per event rises as it fills its state (a denoiser passes more once its map
+/// has neighbours: here the first packets cost a tenth of the steady cost, ramping up over ten
+/// packets), overloaded 2× from the start: the cheap first packets must not stand for the cost
+/// for long. Thinning engages within 30 ms and then holds ρ·capacity/rate.
+#[test]
+fn a_stage_that_gets_dearer_as_it_warms_up_is_thinned_soon() {
+    let steady = 1.0 / RATE; // capacity = RATE
+    let out = sim::run(
+        BatchMode::Controller(ControllerParams::default()),
+        Duration::from_millis(600),
+        |_| 2.0 * RATE,
+        |k| steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0)),
+        &[],
+    );
+    assert_eq!(out.stats.thinning_episodes, 1);
+    let first_thinned = out
+        .packets
+        .iter()
+        .find(|p| p.2 < p.1)
+        .map(|p| p.0)
+        .expect("thinned");
+    assert!(
+        first_thinned < 30.0,
+        "first thinned packet born at {first_thinned:.1} ms"
+    );
+    let (input, kept) = out.between(150.0, 600.0);
+    let fraction = kept as f64 / input as f64;
+    assert!(
+        (fraction - 0.4).abs() <= 0.04,
+        "kept {fraction:.3}, target 0.4"
+    );
+}
+
 /// Controller packets close on time: span at most T of birth time, and a held packet closes at
 /// its deadline when no more input comes.
 #[test]

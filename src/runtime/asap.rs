@@ -390,6 +390,8 @@ struct ControllerState {
     thinning: bool,
     /// Consecutive packet decisions with the arrival rate alone overloading the stage.
     rate_over: u32,
+    /// The backlog at the first decision of that run.
+    rate_over_backlog: usize,
     /// Since when a backlog has kept the demand above the engage level, and the backlog then.
     backlog_over_since: Option<(Instant, usize)>,
     /// Consecutive packet decisions, while thinning, with the demand at or below ρ.
@@ -463,6 +465,7 @@ impl<T: Timed + Clone> Batcher<T> {
                 gamma: 1.0,
                 thinning: false,
                 rate_over: 0,
+                rate_over_backlog: 0,
                 backlog_over_since: None,
                 under: 0,
             }),
@@ -577,12 +580,14 @@ impl<T: Timed + Clone> Batcher<T> {
                 let service = service.max(busy).as_secs_f64();
                 let cost = service / delivered as f64;
                 if c.samples < WARM_UP_PACKETS {
-                    // During the warm-up the smallest sample wins; it then stands for half a
-                    // window of history.
-                    let warm = c.cost.map_or(cost, |old| old.min(cost));
-                    c.cost = Some(warm);
-                    c.service = COST_WINDOW_SECS / 2.0;
-                    c.delivered = c.service / warm;
+                    // During the warm-up the smallest sample is the estimate (a preempted
+                    // first packet must not look like a slow stage); the window holds what the
+                    // warm-up packets really took, so that once it is over the estimate follows
+                    // a cost that changes as the stages fill their state (a denoiser's map, for
+                    // one, passes more events once it has neighbours).
+                    c.cost = Some(c.cost.map_or(cost, |old| old.min(cost)));
+                    c.service += service;
+                    c.delivered += delivered as f64;
                 } else {
                     // Service time over delivered events in a window of the last ≈ 100 ms of
                     // service (older packets weigh less as service accumulates): a ratio of
@@ -866,7 +871,8 @@ impl<T: Timed + Clone> Batcher<T> {
 
 impl ControllerState {
     /// The hysteresis: thinning starts when the arrival rate alone overloads the stage
-    /// (`c·r > engage`) over `engage_packets` consecutive decisions, or when a backlog keeps the
+    /// (`c·r > engage`) over `engage_packets` consecutive decisions with a backlog beyond
+    /// `steady_swing` that has grown by half of it since the first of them, or when a backlog keeps the
     /// demand `c·(r + B/τ)` above `engage` for `engage_backlog_after` *and has not shrunk* over
     /// that window *and exceeds `steady_swing`* (the backlog a host shows at a steady rate, one
     /// packet's input: below it, "not shrunk" is sampling noise) — a backlog left by a
@@ -895,10 +901,19 @@ impl ControllerState {
             return false;
         }
         self.rate_over = if offered > p.engage_utilisation {
+            if self.rate_over == 0 {
+                self.rate_over_backlog = backlog;
+            }
             self.rate_over + 1
         } else {
             0
         };
+        // A rate overload shows as a backlog that grows — by more than the half packet of input
+        // a host's sampling swings by: one left by a preemption shrinks once the host runs
+        // again, even while the cost estimate still carries the preempted packet.
+        let rate_overload = self.rate_over >= p.engage_packets.max(1)
+            && backlog > steady_swing
+            && backlog >= self.rate_over_backlog + steady_swing / 2;
         let mut backlog_sustained = false;
         if demand > p.engage_utilisation {
             let (since, then) = *self.backlog_over_since.get_or_insert((now, backlog));
@@ -913,7 +928,7 @@ impl ControllerState {
         } else {
             self.backlog_over_since = None;
         }
-        if self.rate_over >= p.engage_packets.max(1) || backlog_sustained {
+        if rate_overload || backlog_sustained {
             self.thinning = true;
             self.rate_over = 0;
             self.backlog_over_since = None;
