@@ -139,7 +139,10 @@ pub struct ControllerParams {
     /// Demand utilisation above which thinning may start (1.0: the stage cannot keep up).
     pub engage_utilisation: f64,
     /// Consecutive packets over which the arrival rate alone must overload the stage
-    /// (`c·r > engage_utilisation`) before thinning starts (3).
+    /// (`c·r > engage_utilisation`) before thinning starts (3) — with the backlog the host
+    /// reports beyond one packet's input and grown by half of it since the first of them, the
+    /// evidence that tells an overload from a cost estimate inflated by a preemption. (A host
+    /// that never reports a backlog thins through its held events only.)
     pub engage_packets: u32,
     /// How long a backlog must keep the demand `c·(r + B/τ)` above `engage_utilisation` before
     /// thinning starts (30 ms): a backlog left by a short preemption drains on its own.
@@ -1054,15 +1057,21 @@ mod tests {
             let mut b = Batcher::new(BatchMode::Controller(ControllerParams::default()));
             let start = Instant::now();
             let (mut kept, mut input) = (0usize, 0usize);
-            // 200 k events/s arrive in 1 ms packets for one simulated second.
+            // 200 k events/s arrive in 1 ms packets for one simulated second; a host that is
+            // busy `cost · kept events` per packet takes each packet when it is free, and sees
+            // as backlog the packets that arrived meanwhile.
+            let arrival = |k: u64| start + Duration::from_millis(k);
+            let mut host = start;
             for k in 0..1000u64 {
-                let now = start + Duration::from_millis(k);
+                host = host.max(arrival(k));
+                let waiting = (k + 1..1000).take_while(|&j| arrival(j) <= host).count();
                 let packet: Vec<Event> = (0..200).map(|i| ev((k * 1000) as i64 + i * 5)).collect();
-                b.push(&packet, now, now, 0);
+                b.push(&packet, arrival(k), host, 200 * waiting);
                 while let Some(batch) = b.next_batch() {
                     input += batch.input;
                     kept += batch.items.len();
                     let busy = Duration::from_secs_f64(cost_us * 1e-6 * batch.items.len() as f64);
+                    host += busy;
                     b.feedback(busy, batch.items.len());
                 }
             }
