@@ -6,49 +6,21 @@
 //! cargo bench --bench pf
 //! ```
 
+#[path = "../examples/common/vio_frame.rs"]
+mod vio_frame;
+
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::Vector3;
 
 use evstream::estimate::camera::PinholeCamera;
 use evstream::estimate::ekf::{EkfParams, Eskf};
 use evstream::estimate::imu::{NavState, gravity_world};
 use evstream::estimate::pf::{ParticleFilter, PfParams, pf_stage};
 use evstream::estimate::track::merge_inputs;
-use evstream::estimate::vio::{MatchedObservation, VioFilter, VioParams};
+use evstream::estimate::vio::{VioFilter, VioParams};
 use evstream::event::TimeDelta;
-use evstream::rng::SeededRng;
 use evstream::sim::flight::{Flight, FlightConfig};
 use evstream::stage::Stage;
-
-/// 50 landmarks 2–6 m in front of a camera at `state`, observed with 0.5 px noise and 1 %
-/// outliers, spread over the image, with the small intra-frame motion of an asynchronous
-/// tracker.
-fn observations(state: &NavState, m: usize, seed: u64) -> Vec<MatchedObservation> {
-    let cam = PinholeCamera::DVS240;
-    let mut rng = SeededRng::new(seed);
-    let r = state.q.to_rotation_matrix().into_inner();
-    (0..m)
-        .map(|k| {
-            let pc = Vector3::new((rng.unit() - 0.5) * 2.4, (rng.unit() - 0.5) * 1.8, 1.0)
-                * (2.0 + 4.0 * rng.unit());
-            let world = r * pc + state.p;
-            let noise = if k % 100 == 0 { 8.0 } else { 0.5 };
-            let (u, v) = (
-                pc.x / pc.z + rng.normal() * noise / cam.fx,
-                pc.y / pc.z + rng.normal() * noise / cam.fy,
-            );
-            MatchedObservation {
-                uv: (u, v),
-                px: (cam.fx * u + cam.cx, cam.fy * v + cam.cy),
-                world,
-                world_cov: Matrix3::identity() * 1e-4,
-                rel_r: Rotation3::new(Vector3::new(0.0, 0.0, 1e-4 * rng.unit())).into_inner(),
-                rel_p: Vector3::new(1e-3 * rng.unit(), 0.0, 0.0),
-                slot: None,
-            }
-        })
-        .collect()
-}
 
 fn updates(c: &mut Criterion) {
     // Hovering: zero velocity and the specific force of gravity, so that however many
@@ -61,7 +33,7 @@ fn updates(c: &mut Criterion) {
         ..NavState::default()
     };
     let hover = -(state.q.inverse() * gravity_world());
-    let obs = observations(&state, 50, 7);
+    let obs = vio_frame::observations(&state, 50, 7);
     let mut g = c.benchmark_group("vio_update_50_features");
     g.throughput(Throughput::Elements(1));
     for n in [16usize, 32, 64, 128] {

@@ -1,9 +1,9 @@
 //! CPU time per measurement update of the particle filter (N = 16, 32, 64, 128, 50 matched
 //! features) and of the EKF on the same observations — the set-up of `benches/pf.rs`
 //! (`vio_update_50_features`), timed by the thread's own CPU time
-//! (`/proc/thread-self/schedstat`, ns) instead of wall time, so that other work on a shared
-//! machine does not count (cache and memory-bandwidth contention still does). Linux only; the
-//! criterion bench is the reference on an idle machine.
+//! (`examples/common`: `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`) instead of wall time, so that
+//! other work on a shared machine does not count (cache and memory-bandwidth contention still
+//! does); the criterion bench is the reference on an idle machine.
 //!
 //! ```text
 //! cargo run --release --example pf_cpu_time [-- ITERATIONS]
@@ -15,7 +15,11 @@
 //! `weigh_relative_sigma` is raised to 10 for this timing: every observation is linearised,
 //! weighed, enters the pose step and updates its landmark — the full per-update cost.
 
-use nalgebra::{Matrix3, Rotation3, Vector3};
+mod common;
+#[path = "common/vio_frame.rs"]
+mod vio_frame;
+
+use nalgebra::Vector3;
 
 use evstream::estimate::camera::PinholeCamera;
 use evstream::estimate::ekf::{EkfParams, Eskf};
@@ -23,54 +27,13 @@ use evstream::estimate::imu::{NavState, gravity_world};
 use evstream::estimate::pf::slam::SlamParams;
 use evstream::estimate::pf::{ParticleFilter, PfParams};
 use evstream::estimate::vio::{LandmarkSlot, MatchedObservation, VioFilter};
-use evstream::rng::SeededRng;
-
-/// 50 landmarks 2–6 m in front of a camera at `state`, observed with 0.5 px noise and 1 %
-/// outliers, spread over the image, with the small intra-frame motion of an asynchronous
-/// tracker.
-fn observations(state: &NavState, m: usize, seed: u64) -> Vec<MatchedObservation> {
-    let cam = PinholeCamera::DVS240;
-    let mut rng = SeededRng::new(seed);
-    let r = state.q.to_rotation_matrix().into_inner();
-    (0..m)
-        .map(|k| {
-            let pc = Vector3::new((rng.unit() - 0.5) * 2.4, (rng.unit() - 0.5) * 1.8, 1.0)
-                * (2.0 + 4.0 * rng.unit());
-            let world = r * pc + state.p;
-            let noise = if k % 100 == 0 { 8.0 } else { 0.5 };
-            let (u, v) = (
-                pc.x / pc.z + rng.normal() * noise / cam.fx,
-                pc.y / pc.z + rng.normal() * noise / cam.fy,
-            );
-            MatchedObservation {
-                uv: (u, v),
-                px: (cam.fx * u + cam.cx, cam.fy * v + cam.cy),
-                world,
-                world_cov: Matrix3::identity() * 1e-4,
-                rel_r: Rotation3::new(Vector3::new(0.0, 0.0, 1e-4 * rng.unit())).into_inner(),
-                rel_p: Vector3::new(1e-3 * rng.unit(), 0.0, 0.0),
-                slot: None,
-            }
-        })
-        .collect()
-}
-
-/// CPU time of this thread so far, ns; `None` where `/proc/thread-self/schedstat` is absent.
-fn cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
-}
 
 fn time_filter<F: VioFilter>(
     f: &mut F,
     hover: &Vector3<f64>,
     obs: &[MatchedObservation],
     iters: u32,
-) -> Option<(f64, f64)> {
+) -> (f64, f64) {
     // Warm-up, then the timed frames.
     for _ in 0..iters / 10 {
         f.propagate(hover, &Vector3::zeros(), 0.005);
@@ -78,15 +41,15 @@ fn time_filter<F: VioFilter>(
         f.update(obs, 0.01);
     }
     let wall = std::time::Instant::now();
-    let c0 = cpu_ns()?;
+    let c0 = common::thread_cpu_ns();
     for _ in 0..iters {
         f.propagate(hover, &Vector3::zeros(), 0.005);
         f.propagate(hover, &Vector3::zeros(), 0.005);
         f.update(obs, 0.01);
     }
-    let c1 = cpu_ns()?;
+    let c1 = common::thread_cpu_ns();
     let w = wall.elapsed().as_secs_f64() * 1e6 / f64::from(iters);
-    Some(((c1 - c0) as f64 / 1e3 / f64::from(iters), w))
+    ((c1 - c0) / 1e3 / f64::from(iters), w)
 }
 
 fn main() {
@@ -100,15 +63,11 @@ fn main() {
         ..NavState::default()
     };
     let hover = -(state.q.inverse() * gravity_world());
-    let obs = observations(&state, 50, 7);
-    let Some(_) = cpu_ns() else {
-        println!("SKIPPED: /proc/thread-self/schedstat is not available on this system");
-        return;
-    };
+    let obs = vio_frame::observations(&state, 50, 7);
     println!("{iters} frames each (2 IMU steps + 1 update with 50 features); µs per frame");
     let mut ekf = Eskf::new(EkfParams::default(), PinholeCamera::DVS240).unwrap();
     ekf.reset(&state);
-    let (ekf_cpu, ekf_wall) = time_filter(&mut ekf, &hover, &obs, iters).unwrap();
+    let (ekf_cpu, ekf_wall) = time_filter(&mut ekf, &hover, &obs, iters);
     println!("EKF      cpu {ekf_cpu:8.2} µs  wall {ekf_wall:8.2} µs");
     for n in [16usize, 32, 64, 128] {
         let mut pf = ParticleFilter::new(
@@ -120,7 +79,7 @@ fn main() {
         )
         .unwrap();
         pf.reset(&state);
-        let (cpu, wall) = time_filter(&mut pf, &hover, &obs, iters).unwrap();
+        let (cpu, wall) = time_filter(&mut pf, &hover, &obs, iters);
         let off = (pf.estimate().0.p - state.p).norm();
         assert!(off < 0.05, "PF{n} drifted {off} m off the observed pose");
         println!(
@@ -154,7 +113,7 @@ fn main() {
         )
         .unwrap();
         pf.reset(&state);
-        let (cpu, wall) = time_filter(&mut pf, &hover, &slam_obs, iters).unwrap();
+        let (cpu, wall) = time_filter(&mut pf, &hover, &slam_obs, iters);
         let maps = pf.particle_maps().unwrap();
         println!(
             "PF N={n:<3} cpu {cpu:8.2} µs  wall {wall:8.2} µs  ({:.1}× the EKF's CPU time; {} resamplings, {} chunk copies, {} chunks in use)",
