@@ -39,18 +39,18 @@ fn run<S: Stage<In = Event, Out = Event>>(
     out.len()
 }
 
-fn bench(c: &mut Criterion) {
+/// APM at the window sizes given per stream (group `apm_group`) and BAF on the first stream
+/// (group `baf_group`), in whatever measurement `c` uses.
+fn apm_and_baf<M: Measurement>(
+    c: &mut Criterion<M>,
+    (apm_group, baf_group): (&str, &str),
+    streams: &[(&str, &[Event], &[u16])],
+) {
     let sensor = SensorSize::DAVIS240;
-    let shapes = common::real_5m().1;
-    let boxes = common::repeated(&common::bundled("boxes_rotation"), 5_000_000);
-    let mut out = Vec::with_capacity(shapes.len().max(boxes.len()));
-
-    let mut group = c.benchmark_group("apm");
+    let mut out = Vec::with_capacity(streams.iter().map(|s| s.1.len()).max().unwrap_or(0));
+    let mut group = c.benchmark_group(apm_group);
     group.sample_size(10);
-    for (name, events, ls) in [
-        ("real_shapes_5m", &shapes, &[5u16, 7, 15, 40][..]),
-        ("real_boxes_5m", &boxes, &[7u16][..]),
-    ] {
+    for &(name, events, ls) in streams {
         group.throughput(Throughput::Elements(events.len() as u64));
         for &l in ls {
             let params = ApmParams {
@@ -67,7 +67,34 @@ fn bench(c: &mut Criterion) {
         }
     }
     group.finish();
+    let (name, events, _) = streams[0];
+    let mut group = c.benchmark_group(baf_group);
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(events.len() as u64));
+    group.bench_function(name, |b| {
+        b.iter_batched_ref(
+            || BackgroundActivity::new(sensor, BafParams::default()).unwrap(),
+            |f| run(f, events, &mut out),
+            BatchSize::PerIteration,
+        )
+    });
+    group.finish();
+}
 
+fn bench(c: &mut Criterion) {
+    let sensor = SensorSize::DAVIS240;
+    let shapes = common::real_5m().1;
+    let boxes = common::repeated(&common::bundled("boxes_rotation"), 5_000_000);
+    apm_and_baf(
+        c,
+        ("apm", "baf"),
+        &[
+            ("real_shapes_5m", &shapes, &[5, 7, 15, 40]),
+            ("real_boxes_5m", &boxes, &[7]),
+        ],
+    );
+
+    let mut out = Vec::with_capacity(shapes.len());
     let mut group = c.benchmark_group("saliency");
     group.sample_size(10);
     group.throughput(Throughput::Elements(shapes.len() as u64));
@@ -91,53 +118,16 @@ fn bench(c: &mut Criterion) {
         });
     }
     group.finish();
-
-    let mut group = c.benchmark_group("baf");
-    group.sample_size(10);
-    group.throughput(Throughput::Elements(shapes.len() as u64));
-    group.bench_function("real_shapes_5m", |b| {
-        b.iter_batched_ref(
-            || BackgroundActivity::new(sensor, BafParams::default()).unwrap(),
-            |f| run(f, &shapes, &mut out),
-            BatchSize::PerIteration,
-        )
-    });
-    group.finish();
 }
 
 /// APM and BAF side by side in thread CPU time.
 fn bench_cpu<M: Measurement>(c: &mut Criterion<M>) {
-    let sensor = SensorSize::DAVIS240;
     let shapes = common::real_5m().1;
-    let mut out = Vec::with_capacity(shapes.len());
-    let mut group = c.benchmark_group("apm_cpu");
-    group.sample_size(10);
-    group.throughput(Throughput::Elements(shapes.len() as u64));
-    for l in [5u16, 7, 15, 40] {
-        let params = ApmParams {
-            l,
-            ..ApmParams::default()
-        };
-        group.bench_function(format!("real_shapes_5m/l={l}"), |b| {
-            b.iter_batched_ref(
-                || Apm::new(sensor, params).unwrap(),
-                |apm| run(apm, &shapes, &mut out),
-                BatchSize::PerIteration,
-            )
-        });
-    }
-    group.finish();
-    let mut group = c.benchmark_group("baf_cpu");
-    group.sample_size(10);
-    group.throughput(Throughput::Elements(shapes.len() as u64));
-    group.bench_function("real_shapes_5m", |b| {
-        b.iter_batched_ref(
-            || BackgroundActivity::new(sensor, BafParams::default()).unwrap(),
-            |f| run(f, &shapes, &mut out),
-            BatchSize::PerIteration,
-        )
-    });
-    group.finish();
+    apm_and_baf(
+        c,
+        ("apm_cpu", "baf_cpu"),
+        &[("real_shapes_5m", &shapes, &[5, 7, 15, 40])],
+    );
 }
 
 criterion_group!(benches, bench);
