@@ -27,7 +27,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use evstream::estimate::fastslam::{Algorithm, LandmarkUpdate};
-use evstream::metrics::trajectory::{NeesBounds, position_rmse};
+use evstream::metrics::trajectory::NeesBounds;
 use evstream::sim::planar::{PlanarLog, Scenario, replay};
 
 /// Maps `f` over `items` on `threads` threads, keeping the order.
@@ -112,14 +112,8 @@ fn sem(v: &[f64]) -> f64 {
 }
 
 fn dead_reckoning_rmse(log: &PlanarLog) -> f64 {
-    let dr: Vec<_> = log
-        .dead_reckoning()
-        .unwrap()
-        .iter()
-        .map(|p| p.xy())
-        .collect();
-    let t: Vec<_> = log.truth().iter().map(|p| p.xy()).collect();
-    position_rmse(&dr, &t).unwrap()
+    log.dead_reckoning_rmse()
+        .expect("the log records dead reckoning")
 }
 
 struct Config {

@@ -5,7 +5,6 @@ use evstream::estimate::fastslam::{
     Algorithm, FastSlam, FastSlamParams, HInfParams, LandmarkUpdate, Observation, Proposal,
     PsoParams,
 };
-use evstream::metrics::trajectory::position_rmse;
 use evstream::sim::planar::{PlanarLog, Scenario, replay};
 use nalgebra::{Matrix2, Vector3};
 
@@ -29,14 +28,8 @@ fn easy() -> Scenario {
 }
 
 fn dead_reckoning_rmse(log: &PlanarLog) -> f64 {
-    let dr: Vec<_> = log
-        .dead_reckoning()
-        .unwrap()
-        .iter()
-        .map(|p| p.xy())
-        .collect();
-    let t: Vec<_> = log.truth().iter().map(|p| p.xy()).collect();
-    position_rmse(&dr, &t).unwrap()
+    log.dead_reckoning_rmse()
+        .expect("the log records dead reckoning")
 }
 
 #[test]

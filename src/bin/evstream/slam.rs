@@ -89,11 +89,7 @@ pub(crate) fn slam(args: SlamArgs) -> Result<(), CliError> {
     let run = replay(&log, params, args.seed).map_err(|e| CliError::usage(e.to_string()))?;
     let wall_s = start.elapsed().as_secs_f64();
     let truth = log.truth();
-    let dead_reckoning_rmse = log.dead_reckoning().map(|dr| {
-        let e: Vec<_> = dr.iter().map(|p| p.xy()).collect();
-        let t: Vec<_> = truth.iter().map(|p| p.xy()).collect();
-        evstream::metrics::trajectory::position_rmse(&e, &t).unwrap_or(f64::NAN)
-    });
+    let dead_reckoning_rmse = log.dead_reckoning_rmse();
     let nees: Vec<f64> = run.nees(&log).into_iter().flatten().collect();
     let last = run
         .estimates

@@ -430,4 +430,13 @@ impl PlanarLog {
             .chain(self.steps.iter().map(|s| s.x_dr))
             .collect()
     }
+
+    /// Position RMSE of the dead-reckoning poses against the truth, m, over every state (the
+    /// initial one included, as [`Replay::position_rmse`](super::Replay::position_rmse)), if
+    /// every step records a dead-reckoning pose.
+    pub fn dead_reckoning_rmse(&self) -> Option<f64> {
+        let dr: Vec<Vector2<f64>> = self.dead_reckoning()?.iter().map(|p| p.xy()).collect();
+        let truth: Vec<Vector2<f64>> = self.truth().iter().map(|p| p.xy()).collect();
+        Some(crate::metrics::trajectory::position_rmse(&dr, &truth).unwrap_or(f64::NAN))
+    }
 }
