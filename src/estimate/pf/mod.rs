@@ -326,23 +326,7 @@ impl ParticleFilter {
     /// noise draw (position, attitude).
     #[inline]
     fn move_noise(&mut self, i: usize, dt: f64) -> (Vector3<f64>, Vector3<f64>) {
-        let s = libm::sqrt(dt.max(0.0));
-        let p = &self.params;
-        let (sv, sbg, sba) = (
-            p.sigma_velocity * s,
-            p.sigma_gyro_bias * s,
-            p.sigma_accel_bias * s,
-        );
-        let (sp, sa) = (p.sigma_position * s, p.sigma_attitude * s);
-        let z: [f64; 15] = normals(&mut self.rng);
-        let x = &mut self.particles[i];
-        x.v += Vector3::new(z[0], z[1], z[2]) * sv;
-        x.bg += Vector3::new(z[3], z[4], z[5]) * sbg;
-        x.ba += Vector3::new(z[6], z[7], z[8]) * sba;
-        (
-            Vector3::new(z[9], z[10], z[11]) * sp,
-            Vector3::new(z[12], z[13], z[14]) * sa,
-        )
+        move_noise(&self.params, &mut self.rng, &mut self.particles[i], dt)
     }
 
     fn recompute_estimate(&mut self) {
@@ -694,5 +678,33 @@ pub fn imu_only_pf_stage(
         camera,
         initial,
         t0,
+    )
+}
+
+/// Adds `𝒩(0, Σ_move · dt)` to the velocity and biases of `x` and returns the pose noise draw
+/// (position, attitude) — fifteen normals in a fixed order, so that a seed gives one sequence.
+/// A function of the fields it needs, so that a caller holding other borrows of the filter
+/// (the SLAM update) can call it.
+#[inline]
+pub(super) fn move_noise(
+    p: &PfParams,
+    rng: &mut SeededRng,
+    x: &mut NavState,
+    dt: f64,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let s = libm::sqrt(dt.max(0.0));
+    let (sv, sbg, sba) = (
+        p.sigma_velocity * s,
+        p.sigma_gyro_bias * s,
+        p.sigma_accel_bias * s,
+    );
+    let (sp, sa) = (p.sigma_position * s, p.sigma_attitude * s);
+    let z: [f64; 15] = normals(rng);
+    x.v += Vector3::new(z[0], z[1], z[2]) * sv;
+    x.bg += Vector3::new(z[3], z[4], z[5]) * sbg;
+    x.ba += Vector3::new(z[6], z[7], z[8]) * sba;
+    (
+        Vector3::new(z[9], z[10], z[11]) * sp,
+        Vector3::new(z[12], z[13], z[14]) * sa,
     )
 }

@@ -445,26 +445,8 @@ impl ParticleFilter {
             return;
         };
         for i in 0..self.particles.len() {
-            let (np, na) = {
-                // `move_noise` borrows all of `self`; inline its pose part here.
-                let s = libm::sqrt(dt.max(0.0));
-                let p = &self.params;
-                let (sv, sbg, sba) = (
-                    p.sigma_velocity * s,
-                    p.sigma_gyro_bias * s,
-                    p.sigma_accel_bias * s,
-                );
-                let (spos, satt) = (p.sigma_position * s, p.sigma_attitude * s);
-                let z: [f64; 15] = super::normals(&mut self.rng);
-                let x = &mut self.particles[i];
-                x.v += Vector3::new(z[0], z[1], z[2]) * sv;
-                x.bg += Vector3::new(z[3], z[4], z[5]) * sbg;
-                x.ba += Vector3::new(z[6], z[7], z[8]) * sba;
-                (
-                    Vector3::new(z[9], z[10], z[11]) * spos,
-                    Vector3::new(z[12], z[13], z[14]) * satt,
-                )
-            };
+            let (np, na) =
+                super::move_noise(&self.params, &mut self.rng, &mut self.particles[i], dt);
             let x = &mut self.particles[i];
             x.p += np;
             x.q = super::perturb(&x.q, &na);
