@@ -73,193 +73,24 @@
 //! thinned event is counted, per packet, in the packet's [`Gap`], which the pipeline reports
 //! downstream like any other loss.
 
-use std::collections::{BTreeMap, VecDeque};
-use std::fmt;
-use std::str::FromStr;
+mod controller;
+mod mode;
+mod published;
+mod stats;
+
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-use super::{Gap, LatencyHistogram};
-use crate::event::{TimeDelta, Timed, Timestamp};
+pub use controller::ControllerParams;
+use controller::ControllerState;
+pub use mode::{BatchMode, ParseBatchModeError};
+pub use published::AsapParams;
+use published::AsapState;
+pub use stats::BatcherStats;
+
+use super::Gap;
+use crate::event::Timed;
 use crate::rng::SeededRng;
-
-/// Parameters of the published ASAP AUTO scheme (defaults from its reference code).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AsapParams {
-    /// Lower clamp of the feedback processing time, seconds (1 ms).
-    pub t_min: f64,
-    /// Upper clamp of the feedback processing time, seconds (9 ms).
-    pub t_max: f64,
-    /// Smallest packet, kept events (1000).
-    pub s_min: usize,
-    /// Largest packet, kept events (8000).
-    pub s_max: usize,
-    /// Steepness κ of the size law (5).
-    pub kappa: f64,
-    /// Lowest keep probability (0.2).
-    pub g_min: f64,
-    /// Highest keep probability (0.8).
-    pub g_max: f64,
-    /// Seed of the thinning generator.
-    pub seed: u64,
-}
-
-impl Default for AsapParams {
-    fn default() -> Self {
-        AsapParams {
-            t_min: 1e-3,
-            t_max: 9e-3,
-            s_min: 1000,
-            s_max: 8000,
-            kappa: 5.0,
-            g_min: 0.2,
-            g_max: 0.8,
-            seed: 0,
-        }
-    }
-}
-
-/// Parameters of this crate's utilisation controller.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ControllerParams {
-    /// Utilisation ρ to stay below while thinning (0.8).
-    pub target_utilisation: f64,
-    /// Longest wall-clock span of one packet, T (2 ms): a packet closes when its events' birth
-    /// times span T, or when its oldest event has waited T and nothing more is queued.
-    pub packet_time: Duration,
-    /// Smallest packet, input events (256).
-    pub s_min: usize,
-    /// Largest packet, input events (8000).
-    pub s_max: usize,
-    /// Horizon τ over which a backlog is to be drained (50 ms).
-    pub drain_horizon: Duration,
-    /// Weight of a new measurement in the rate's moving average (0.2).
-    pub smoothing: f64,
-    /// Smallest keep probability (0.01), so that some data always flows.
-    pub gamma_floor: f64,
-    /// Demand utilisation above which thinning may start (1.0: the stage cannot keep up).
-    pub engage_utilisation: f64,
-    /// Consecutive packets over which the arrival rate alone must overload the stage
-    /// (`c·r > engage_utilisation`) before thinning starts (3) — with the backlog the host
-    /// reports beyond one packet's input and grown by half of it since the first of them, the
-    /// evidence that tells an overload from a cost estimate inflated by a preemption. (A host
-    /// that never reports a backlog thins through its held events only.)
-    pub engage_packets: u32,
-    /// How long a backlog must keep the demand `c·(r + B/τ)` above `engage_utilisation` before
-    /// thinning starts (30 ms): a backlog left by a short preemption drains on its own.
-    pub engage_backlog_after: Duration,
-    /// Consecutive packets with demand at or below ρ after which thinning stops (8).
-    pub release_packets: u32,
-    /// Seed of the thinning generator.
-    pub seed: u64,
-}
-
-impl Default for ControllerParams {
-    fn default() -> Self {
-        ControllerParams {
-            target_utilisation: 0.8,
-            packet_time: Duration::from_millis(2),
-            s_min: 256,
-            s_max: 8000,
-            drain_horizon: Duration::from_millis(50),
-            smoothing: 0.2,
-            gamma_floor: 0.01,
-            engage_utilisation: 1.0,
-            engage_packets: 3,
-            engage_backlog_after: Duration::from_millis(30),
-            release_packets: 8,
-            seed: 0,
-        }
-    }
-}
-
-impl ControllerParams {
-    /// The defaults with utilisation target `rho`.
-    pub fn with_target(rho: f64) -> Self {
-        ControllerParams {
-            target_utilisation: rho,
-            ..ControllerParams::default()
-        }
-    }
-}
-
-/// How packets are formed.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum BatchMode {
-    /// Packets of one event-time period each (ASAP's TIME mode, rate = 1/period).
-    Time(TimeDelta),
-    /// Packets of exactly this many events (ASAP's SIZE mode).
-    Size(usize),
-    /// The published ASAP AUTO scheme, defects fixed.
-    Asap(AsapParams),
-    /// This crate's utilisation controller.
-    Controller(ControllerParams),
-}
-
-impl BatchMode {
-    /// The mode's name in reports (`time`, `size`, `asap`, `auto`).
-    pub fn name(&self) -> &'static str {
-        match self {
-            BatchMode::Time(_) => "time",
-            BatchMode::Size(_) => "size",
-            BatchMode::Asap(_) => "asap",
-            BatchMode::Controller(_) => "auto",
-        }
-    }
-}
-
-/// Why a batcher description does not parse.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct ParseBatchModeError(pub String);
-
-impl fmt::Display for ParseBatchModeError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "`{}`: expected asap, auto, time:DURATION (10ms, 500us, 0.01s) or size:N",
-            self.0
-        )
-    }
-}
-
-impl std::error::Error for ParseBatchModeError {}
-
-impl FromStr for BatchMode {
-    type Err = ParseBatchModeError;
-
-    /// `asap` (published scheme), `auto` (this crate's controller), `time:10ms`, `size:5000`.
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let err = || ParseBatchModeError(s.to_string());
-        match s {
-            "asap" => return Ok(BatchMode::Asap(AsapParams::default())),
-            "auto" => return Ok(BatchMode::Controller(ControllerParams::default())),
-            _ => {}
-        }
-        if let Some(n) = s.strip_prefix("size:") {
-            return match n.parse::<usize>() {
-                Ok(n) if n > 0 => Ok(BatchMode::Size(n)),
-                _ => Err(err()),
-            };
-        }
-        if let Some(d) = s.strip_prefix("time:") {
-            let (number, scale) = if let Some(v) = d.strip_suffix("ms") {
-                (v, 1_000.0)
-            } else if let Some(v) = d.strip_suffix("us") {
-                (v, 1.0)
-            } else if let Some(v) = d.strip_suffix('s') {
-                (v, 1e6)
-            } else {
-                return Err(err());
-            };
-            return match number.parse::<f64>() {
-                Ok(v) if v > 0.0 && (v * scale) >= 1.0 => {
-                    Ok(BatchMode::Time(TimeDelta((v * scale).round() as i64)))
-                }
-                _ => Err(err()),
-            };
-        }
-        Err(err())
-    }
-}
 
 /// One packet formed by a [`Batcher`].
 #[derive(Clone, Debug, PartialEq)]
@@ -274,131 +105,6 @@ pub struct Batch<T> {
     pub input: usize,
     /// The keep probability applied.
     pub gamma: f64,
-}
-
-/// Counts and traces of a batcher, in memory bounded whatever the run's length.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct BatcherStats {
-    /// Packets formed.
-    pub packets: u64,
-    /// Events received.
-    pub input: u64,
-    /// Events thinned.
-    pub thinned: u64,
-    /// How many packets had each size (kept events).
-    pub sizes: BTreeMap<u32, u64>,
-    /// `(event time of a packet's first event, γ)`: one point per `gamma_interval` of event
-    /// time; when 4096 points are reached every other one is dropped and the interval doubles.
-    pub gamma: Vec<(Timestamp, f64)>,
-    /// Event time between two points of the γ trace (starts at 1 ms).
-    pub gamma_interval: TimeDelta,
-    /// Event-time span of each packet's input (last − first event time), one record per
-    /// packet, in log-linear buckets (≤ 1/16 relative error).
-    pub spans: LatencyHistogram,
-    /// Times the controller started thinning (its hysteresis engaged).
-    pub thinning_episodes: u64,
-}
-
-/// Most points the γ trace keeps.
-const GAMMA_TRACE_POINTS: usize = 4096;
-
-impl BatcherStats {
-    /// Median packet size (kept events).
-    pub fn size_p50(&self) -> u32 {
-        let half = self.packets.div_ceil(2);
-        let mut seen = 0;
-        for (&size, &count) in &self.sizes {
-            seen += count;
-            if seen >= half {
-                return size;
-            }
-        }
-        0
-    }
-
-    /// Median packet span (event time of its input, µs).
-    pub fn span_p50_us(&self) -> u64 {
-        self.spans.quantile_us(0.5)
-    }
-
-    /// 99th-percentile packet span (event time of its input, µs).
-    pub fn span_p99_us(&self) -> u64 {
-        self.spans.quantile_us(0.99)
-    }
-
-    /// Largest packet.
-    pub fn size_max(&self) -> u32 {
-        self.sizes.keys().next_back().copied().unwrap_or(0)
-    }
-
-    fn trace(&mut self, t: Timestamp, gamma: f64) {
-        if self.gamma_interval.as_micros() <= 0 {
-            self.gamma_interval = TimeDelta::from_millis(1);
-        }
-        let due = self
-            .gamma
-            .last()
-            .is_none_or(|(last, _)| t - *last >= self.gamma_interval);
-        if !due {
-            return;
-        }
-        self.gamma.push((t, gamma));
-        if self.gamma.len() >= GAMMA_TRACE_POINTS {
-            let mut i = 0;
-            self.gamma.retain(|_| {
-                i += 1;
-                i % 2 == 1
-            });
-            self.gamma_interval = self.gamma_interval * 2;
-        }
-    }
-}
-
-/// Mutable state of the ASAP scheme.
-#[derive(Clone, Debug)]
-struct AsapState {
-    size: usize,
-    gamma_max: f64,
-    gamma: f64,
-    rate_min: f64,
-    rate_max: f64,
-    scale: f64,
-    offset: f64,
-}
-
-/// Packets whose cost only warms the controller up (it keeps everything meanwhile).
-const WARM_UP_PACKETS: u32 = 3;
-
-/// Service time, seconds, the controller's cost estimate spans.
-const COST_WINDOW_SECS: f64 = 0.1;
-
-/// Mutable state of the controller.
-#[derive(Clone, Debug)]
-struct ControllerState {
-    /// Seconds of service per delivered event: `service / delivered` (after the warm-up, whose
-    /// smallest sample stands until then).
-    cost: Option<f64>,
-    /// Cost samples taken; the first packets (cold caches, first page touches) are a warm-up.
-    samples: u32,
-    /// Service time (s) and delivered events in the cost window, older packets decayed.
-    service: f64,
-    delivered: f64,
-    /// Wall-clock arrival rate, events per second.
-    rate: Option<f64>,
-    window_start: Option<Instant>,
-    window_events: u64,
-    backlog: usize,
-    gamma: f64,
-    /// Thinning engaged (hysteresis state).
-    thinning: bool,
-    /// Consecutive packet decisions with the arrival rate alone overloading the stage.
-    rate_over: u32,
-    /// The backlog at the first decision of that run.
-    rate_over_backlog: usize,
-    /// Since when a backlog has kept the demand above the engage level, and the backlog then.
-    backlog_over_since: Option<(Instant, usize)>,
-    /// Consecutive packet decisions, while thinning, with the demand at or below ρ.
-    under: u32,
 }
 
 /// Forms packets from a stream of events under a [`BatchMode`], and learns from the processing
@@ -439,39 +145,11 @@ impl<T: Timed + Clone> Batcher<T> {
             _ => 0,
         };
         let asap = match mode {
-            BatchMode::Asap(p) => {
-                let phi = |t: f64| libm::atan(p.kappa * libm::log(t));
-                let scale = (p.s_max - p.s_min) as f64 / (phi(p.t_max) - phi(p.t_min));
-                let offset = p.s_max as f64 - scale * phi(p.t_max);
-                Some(AsapState {
-                    size: p.s_min,
-                    gamma_max: p.g_max,
-                    gamma: p.g_max,
-                    rate_min: f64::NAN,
-                    rate_max: f64::NAN,
-                    scale,
-                    offset,
-                })
-            }
+            BatchMode::Asap(p) => Some(AsapState::new(p)),
             _ => None,
         };
         let controller = match mode {
-            BatchMode::Controller(_) => Some(ControllerState {
-                cost: None,
-                samples: 0,
-                service: 0.0,
-                delivered: 0.0,
-                rate: None,
-                window_start: None,
-                window_events: 0,
-                backlog: 0,
-                gamma: 1.0,
-                thinning: false,
-                rate_over: 0,
-                rate_over_backlog: 0,
-                backlog_over_since: None,
-                under: 0,
-            }),
+            BatchMode::Controller(_) => Some(ControllerState::new()),
             _ => None,
         };
         Batcher {
@@ -501,7 +179,7 @@ impl<T: Timed + Clone> Batcher<T> {
     pub fn gamma(&self) -> f64 {
         match (&self.asap, &self.controller) {
             (Some(a), _) => a.gamma,
-            (_, Some(c)) => c.gamma,
+            (_, Some(c)) => c.gamma(),
             _ => 1.0,
         }
     }
@@ -518,36 +196,8 @@ impl<T: Timed + Clone> Batcher<T> {
             return;
         }
         self.stats.input += items.len() as u64;
-        if let Some(c) = self.controller.as_mut() {
-            // The arrival rate is measured on the packets' birth times (when the source released
-            // them), not on when they reach the batcher: behind a backlog the batcher receives
-            // at the stage's pace, which would hide the overload.
-            c.backlog = backlog;
-            // A packet born at `born` holds what arrived since the previous one: the window
-            // counts the packets born after its start, over the time since its start (the
-            // packet that opens the window arrived before it and is not counted).
-            let start = match c.window_start {
-                Some(start) => {
-                    c.window_events += items.len() as u64;
-                    start
-                }
-                None => {
-                    c.window_start = Some(born);
-                    born
-                }
-            };
-            let elapsed = born.saturating_duration_since(start).as_secs_f64();
-            // The first estimate comes after 2 ms (a flood must be seen early); later windows
-            // span at least 10 ms.
-            let window = if c.rate.is_none() { 0.002 } else { 0.01 };
-            if elapsed >= window {
-                let r = c.window_events as f64 / elapsed;
-                let a = self.controller_params().smoothing;
-                let c = self.controller.as_mut().expect("controller");
-                c.rate = Some(c.rate.map_or(r, |old| old + a * (r - old)));
-                c.window_start = Some(born);
-                c.window_events = 0;
-            }
+        if let (BatchMode::Controller(p), Some(c)) = (self.mode, self.controller.as_mut()) {
+            c.observe_push(p, items.len(), born, backlog);
         }
         self.buf.extend(items.iter().cloned());
         self.segments.push_back((items.len(), born, now));
@@ -570,39 +220,9 @@ impl<T: Timed + Clone> Batcher<T> {
     /// hand-over downstream and any time the thread was runnable but descheduled), which is
     /// what the controller's cost estimate reads: the capacity that matters is the host's.
     pub fn feedback_with_service(&mut self, busy: Duration, service: Duration, delivered: usize) {
-        match self.mode {
-            BatchMode::Asap(p) => {
-                let a = self.asap.as_mut().expect("asap state");
-                let t = busy.as_secs_f64().clamp(p.t_min, p.t_max);
-                let size = a.scale * libm::atan(p.kappa * libm::log(t)) + a.offset;
-                a.size = (size.round() as usize).clamp(p.s_min, p.s_max);
-                a.gamma_max = p.g_max - (t - p.t_min) / (p.t_max - p.t_min) * (p.g_max - p.g_min);
-            }
-            BatchMode::Controller(_) if delivered > 0 => {
-                let c = self.controller.as_mut().expect("controller state");
-                let service = service.max(busy).as_secs_f64();
-                let cost = service / delivered as f64;
-                if c.samples < WARM_UP_PACKETS {
-                    // During the warm-up the smallest sample is the estimate (a preempted
-                    // first packet must not look like a slow stage); the window holds what the
-                    // warm-up packets really took, so that once it is over the estimate follows
-                    // a cost that changes as the stages fill their state (a denoiser's map, for
-                    // one, passes more events once it has neighbours).
-                    c.cost = Some(c.cost.map_or(cost, |old| old.min(cost)));
-                    c.service += service;
-                    c.delivered += delivered as f64;
-                } else {
-                    // Service time over delivered events in a window of the last ≈ 100 ms of
-                    // service (older packets weigh less as service accumulates): a ratio of
-                    // sums, because utilisation is one — every preempted packet counts, but a
-                    // 20 ms preemption raises the estimate by at most 20%.
-                    let w = (service / COST_WINDOW_SECS).min(1.0);
-                    c.service = c.service * (1.0 - w) + service;
-                    c.delivered = c.delivered * (1.0 - w) + delivered as f64;
-                    c.cost = Some(c.service / c.delivered);
-                }
-                c.samples += 1;
-            }
+        match (self.mode, self.asap.as_mut(), self.controller.as_mut()) {
+            (BatchMode::Asap(p), Some(a), _) => a.feedback(p, busy),
+            (_, _, Some(c)) => c.observe_service(busy, service, delivered),
             _ => {}
         }
     }
@@ -617,13 +237,6 @@ impl<T: Timed + Clone> Batcher<T> {
         self.ready.pop_front()
     }
 
-    fn controller_params(&self) -> ControllerParams {
-        match self.mode {
-            BatchMode::Controller(p) => p,
-            _ => ControllerParams::default(),
-        }
-    }
-
     /// Forms every packet the held events allow.
     fn close_ready(&mut self, now: Instant) {
         loop {
@@ -635,7 +248,7 @@ impl<T: Timed + Clone> Batcher<T> {
                 }),
                 BatchMode::Asap(_) => self.asap_cut(),
                 BatchMode::Controller(p) => {
-                    let target = self.controller_target(p);
+                    let target = self.controller.as_ref().map_or(1, |c| c.target(p));
                     if self.buf.len() >= target {
                         Some(target)
                     } else if !self.buf.is_empty() && self.span_due(p, now) {
@@ -659,7 +272,7 @@ impl<T: Timed + Clone> Batcher<T> {
         let (Some(oldest), Some(newest)) = (self.segments.front(), self.segments.back()) else {
             return false;
         };
-        let backlog = self.controller.as_ref().map_or(0, |c| c.backlog);
+        let backlog = self.controller.as_ref().map_or(0, |c| c.backlog());
         newest.1.saturating_duration_since(oldest.1) >= p.packet_time
             || (backlog == 0 && now.saturating_duration_since(oldest.1) >= p.packet_time)
     }
@@ -679,27 +292,10 @@ impl<T: Timed + Clone> Batcher<T> {
     /// input stayed empty until [`deadline`](Self::deadline)); take the packets with
     /// [`next_batch`](Self::next_batch).
     pub fn poll(&mut self, now: Instant) {
-        if let Some(c) = self.controller.as_mut() {
-            c.backlog = 0;
+        if let (BatchMode::Controller(p), Some(c)) = (self.mode, self.controller.as_mut()) {
+            c.observe_poll(p);
         }
         self.close_ready(now);
-    }
-
-    /// Controller: input events per packet, `r·T` — but during the warm-up `s_min`, and while
-    /// not thinning at most what the host processes in T (`T/c`), so that the packets that
-    /// establish an overload are short and the backlog they leave small.
-    fn controller_target(&self, p: ControllerParams) -> usize {
-        let Some(c) = self.controller.as_ref() else {
-            return p.s_min.max(1);
-        };
-        let t = p.packet_time.as_secs_f64();
-        let mut n = c.rate.unwrap_or(0.0) * t;
-        match c.cost {
-            _ if c.samples < WARM_UP_PACKETS => n = 0.0,
-            Some(cost) if !c.thinning && cost > 0.0 => n = n.min(t / cost),
-            _ => {}
-        }
-        (n as usize).clamp(p.s_min.max(1), p.s_max.max(1))
     }
 
     /// ASAP: how many held events make a packet of `size` kept events at the current γ, by
@@ -794,36 +390,11 @@ impl<T: Timed + Clone> Batcher<T> {
             input: n,
             gamma,
         });
-        if let (Some(first), Some(last)) = span {
-            self.asap_rate(n, first, last);
+        if let (BatchMode::Asap(p), Some(a), (Some(first), Some(last))) =
+            (self.mode, self.asap.as_mut(), span)
+        {
+            a.after_packet(p, n, first, last);
         }
-    }
-
-    /// ASAP's outer loop after a packet of `n` input events spanning `first..=last`: update the
-    /// rate trackers (decaying towards the rate, never past it) and interpolate γ for the next
-    /// packet between `γ_max` (rate at its minimum) and `g_min` (at its maximum).
-    fn asap_rate(&mut self, n: usize, first: Timestamp, last: Timestamp) {
-        let BatchMode::Asap(p) = self.mode else {
-            return;
-        };
-        let Some(a) = self.asap.as_mut() else { return };
-        let span = (last - first).as_secs_f64();
-        if span <= 0.0 {
-            return;
-        }
-        let rate = n as f64 / span;
-        if a.rate_max.is_nan() {
-            a.rate_max = rate;
-            a.rate_min = rate;
-        }
-        a.rate_max = rate.max(0.99 * a.rate_max);
-        a.rate_min = rate.min(a.rate_min / 0.99);
-        let ratio = if a.rate_max > a.rate_min {
-            (rate - a.rate_min) / (a.rate_max - a.rate_min)
-        } else {
-            0.0
-        };
-        a.gamma = a.gamma_max - ratio * (a.gamma_max - p.g_min);
     }
 
     /// The keep probability for the packet being formed (the controller computes it
@@ -836,116 +407,20 @@ impl<T: Timed + Clone> Batcher<T> {
             BatchMode::Controller(p) => {
                 let queued = self.buf.len();
                 let c = self.controller.as_mut().expect("controller state");
-                let gamma = match c.cost {
-                    Some(cost) if cost > 0.0 && c.samples >= WARM_UP_PACKETS => {
-                        let rate = c.rate.unwrap_or(0.0);
-                        let backlog = (c.backlog + queued) as f64;
-                        // Demand: the utilisation if everything were kept, with the backlog
-                        // to be drained over τ.
-                        let demand = cost * (rate + backlog / p.drain_horizon.as_secs_f64());
-                        // A host's measured backlog swings by up to about one packet's
-                        // input at a steady rate (input queues while a packet is served), so
-                        // only a backlog beyond that can show the stage falling behind.
-                        let steady_swing = (rate * p.packet_time.as_secs_f64()) as usize;
-                        if c.decide(
-                            p,
-                            cost * rate,
-                            demand,
-                            c.backlog + queued,
-                            steady_swing,
-                            now,
-                        ) {
-                            self.stats.thinning_episodes += 1;
-                        }
-                        if c.thinning && demand > 0.0 {
-                            (p.target_utilisation / demand).clamp(p.gamma_floor, 1.0)
-                        } else {
-                            1.0
-                        }
-                    }
-                    _ => 1.0,
-                };
-                c.gamma = gamma;
+                let (gamma, engaged) = c.decide_gamma(p, queued, now);
+                if engaged {
+                    self.stats.thinning_episodes += 1;
+                }
                 gamma
             }
         }
     }
 }
 
-impl ControllerState {
-    /// The hysteresis: thinning starts when the arrival rate alone overloads the stage
-    /// (`c·r > engage`) over `engage_packets` consecutive decisions with a backlog beyond
-    /// `steady_swing` that has grown by half of it since the first of them, or when a backlog keeps the
-    /// demand `c·(r + B/τ)` above `engage` for `engage_backlog_after` *and has not shrunk* over
-    /// that window *and exceeds `steady_swing`* (the backlog a host shows at a steady rate, one
-    /// packet's input: below it, "not shrunk" is sampling noise) — a backlog left by a
-    /// preemption drains on its own, however long the preemption was, while one that grows means
-    /// the stage cannot keep up; it stops after `release_packets` consecutive decisions with the
-    /// demand at or below ρ.
-    fn decide(
-        &mut self,
-        p: ControllerParams,
-        offered: f64,
-        demand: f64,
-        backlog: usize,
-        steady_swing: usize,
-        now: Instant,
-    ) -> bool {
-        if self.thinning {
-            self.under = if demand <= p.target_utilisation {
-                self.under + 1
-            } else {
-                0
-            };
-            if self.under >= p.release_packets.max(1) {
-                self.thinning = false;
-                self.under = 0;
-            }
-            return false;
-        }
-        self.rate_over = if offered > p.engage_utilisation {
-            if self.rate_over == 0 {
-                self.rate_over_backlog = backlog;
-            }
-            self.rate_over + 1
-        } else {
-            0
-        };
-        // A rate overload shows as a backlog that grows — by more than the half packet of input
-        // a host's sampling swings by: one left by a preemption shrinks once the host runs
-        // again, even while the cost estimate still carries the preempted packet.
-        let rate_overload = self.rate_over >= p.engage_packets.max(1)
-            && backlog > steady_swing
-            && backlog >= self.rate_over_backlog + steady_swing / 2;
-        let mut backlog_sustained = false;
-        if demand > p.engage_utilisation {
-            let (since, then) = *self.backlog_over_since.get_or_insert((now, backlog));
-            if now.saturating_duration_since(since) >= p.engage_backlog_after {
-                if backlog >= then && backlog > steady_swing {
-                    backlog_sustained = true;
-                } else {
-                    // Draining: watch the next window.
-                    self.backlog_over_since = Some((now, backlog));
-                }
-            }
-        } else {
-            self.backlog_over_since = None;
-        }
-        if rate_overload || backlog_sustained {
-            self.thinning = true;
-            self.rate_over = 0;
-            self.backlog_over_since = None;
-            self.under = 0;
-            return true;
-        }
-        false
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::event::Event;
+    use crate::event::{Event, TimeDelta, Timestamp};
 
     fn ev(t: i64) -> Event {
         Event::new(Timestamp(t), 0, 0, true)

@@ -1,0 +1,332 @@
+//! This crate's utilisation controller: its parameters, its estimates (cost per delivered event,
+//! arrival rate, backlog) and the hysteresis that decides when to thin. The scheme is stated in
+//! the [parent module's docs](super#the-controller).
+
+use std::time::{Duration, Instant};
+
+/// Parameters of this crate's utilisation controller.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControllerParams {
+    /// Utilisation ρ to stay below while thinning (0.8).
+    pub target_utilisation: f64,
+    /// Longest wall-clock span of one packet, T (2 ms): a packet closes when its events' birth
+    /// times span T, or when its oldest event has waited T and nothing more is queued.
+    pub packet_time: Duration,
+    /// Smallest packet, input events (256).
+    pub s_min: usize,
+    /// Largest packet, input events (8000).
+    pub s_max: usize,
+    /// Horizon τ over which a backlog is to be drained (50 ms).
+    pub drain_horizon: Duration,
+    /// Weight of a new measurement in the rate's moving average (0.2).
+    pub smoothing: f64,
+    /// Smallest keep probability (0.01), so that some data always flows.
+    pub gamma_floor: f64,
+    /// Demand utilisation above which thinning may start (1.0: the stage cannot keep up).
+    pub engage_utilisation: f64,
+    /// Consecutive packets over which the arrival rate alone must overload the stage
+    /// (`c·r > engage_utilisation`) before thinning starts (3) — with the backlog the host
+    /// reports beyond one packet's input and grown by half of it since the first of them, the
+    /// evidence that tells an overload from a cost estimate inflated by a preemption. (A host
+    /// that never reports a backlog thins through its held events only.)
+    pub engage_packets: u32,
+    /// How long a backlog must keep the demand `c·(r + B/τ)` above `engage_utilisation` before
+    /// thinning starts (30 ms): a backlog left by a short preemption drains on its own.
+    pub engage_backlog_after: Duration,
+    /// Consecutive packets with demand at or below ρ after which thinning stops (8).
+    pub release_packets: u32,
+    /// Seed of the thinning generator.
+    pub seed: u64,
+}
+
+impl Default for ControllerParams {
+    fn default() -> Self {
+        ControllerParams {
+            target_utilisation: 0.8,
+            packet_time: Duration::from_millis(2),
+            s_min: 256,
+            s_max: 8000,
+            drain_horizon: Duration::from_millis(50),
+            smoothing: 0.2,
+            gamma_floor: 0.01,
+            engage_utilisation: 1.0,
+            engage_packets: 3,
+            engage_backlog_after: Duration::from_millis(30),
+            release_packets: 8,
+            seed: 0,
+        }
+    }
+}
+
+impl ControllerParams {
+    /// The defaults with utilisation target `rho`.
+    pub fn with_target(rho: f64) -> Self {
+        ControllerParams {
+            target_utilisation: rho,
+            ..ControllerParams::default()
+        }
+    }
+}
+
+/// Packets whose cost only warms the controller up (it keeps everything meanwhile).
+pub(super) const WARM_UP_PACKETS: u32 = 3;
+
+/// Service time, seconds, the controller's cost estimate spans.
+const COST_WINDOW_SECS: f64 = 0.1;
+
+/// Mutable state of the controller.
+#[derive(Clone, Debug)]
+pub(super) struct ControllerState {
+    /// Seconds of service per delivered event: `service / delivered` (after the warm-up, whose
+    /// smallest sample stands until then).
+    cost: Option<f64>,
+    /// Cost samples taken; the first packets (cold caches, first page touches) are a warm-up.
+    samples: u32,
+    /// Service time (s) and delivered events in the cost window, older packets decayed.
+    service: f64,
+    delivered: f64,
+    /// Wall-clock arrival rate, events per second.
+    rate: Option<f64>,
+    window_start: Option<Instant>,
+    window_events: u64,
+    backlog: usize,
+    gamma: f64,
+    /// Thinning engaged (hysteresis state).
+    thinning: bool,
+    /// Consecutive packet decisions with the arrival rate alone overloading the stage.
+    rate_over: u32,
+    /// The backlog at the first decision of that run.
+    rate_over_backlog: usize,
+    /// Since when a backlog has kept the demand above the engage level, and the backlog then.
+    backlog_over_since: Option<(Instant, usize)>,
+    /// Consecutive packet decisions, while thinning, with the demand at or below ρ.
+    under: u32,
+}
+
+impl ControllerState {
+    /// Nothing measured yet.
+    pub(super) fn new() -> Self {
+        ControllerState {
+            cost: None,
+            samples: 0,
+            service: 0.0,
+            delivered: 0.0,
+            rate: None,
+            window_start: None,
+            window_events: 0,
+            backlog: 0,
+            gamma: 1.0,
+            thinning: false,
+            rate_over: 0,
+            rate_over_backlog: 0,
+            backlog_over_since: None,
+            under: 0,
+        }
+    }
+
+    /// The keep probability now.
+    pub(super) fn gamma(&self) -> f64 {
+        self.gamma
+    }
+
+    /// Events the host reported waiting upstream at the last push (0 after a poll).
+    pub(super) fn backlog(&self) -> usize {
+        self.backlog
+    }
+
+    /// A packet of `n` events born at `born` reached the batcher with `backlog` more events
+    /// waiting upstream.
+    pub(super) fn observe_push(
+        &mut self,
+        p: ControllerParams,
+        n: usize,
+        born: Instant,
+        backlog: usize,
+    ) {
+        // The arrival rate is measured on the packets' birth times (when the source released
+        // them), not on when they reach the batcher: behind a backlog the batcher receives
+        // at the stage's pace, which would hide the overload.
+        self.backlog = backlog;
+        // A packet born at `born` holds what arrived since the previous one: the window
+        // counts the packets born after its start, over the time since its start (the
+        // packet that opens the window arrived before it and is not counted).
+        let start = match self.window_start {
+            Some(start) => {
+                self.window_events += n as u64;
+                start
+            }
+            None => {
+                self.window_start = Some(born);
+                born
+            }
+        };
+        let elapsed = born.saturating_duration_since(start).as_secs_f64();
+        // The first estimate comes after 2 ms (a flood must be seen early); later windows
+        // span at least 10 ms.
+        let window = if self.rate.is_none() { 0.002 } else { 0.01 };
+        if elapsed >= window {
+            let r = self.window_events as f64 / elapsed;
+            let a = p.smoothing;
+            self.rate = Some(self.rate.map_or(r, |old| old + a * (r - old)));
+            self.window_start = Some(born);
+            self.window_events = 0;
+        }
+    }
+
+    /// The host was busy `busy` in the stage and `service` in all on a packet of `delivered`
+    /// kept events: update the cost estimate.
+    pub(super) fn observe_service(&mut self, busy: Duration, service: Duration, delivered: usize) {
+        if delivered == 0 {
+            return;
+        }
+        let service = service.max(busy).as_secs_f64();
+        let cost = service / delivered as f64;
+        if self.samples < WARM_UP_PACKETS {
+            // During the warm-up the smallest sample is the estimate (a preempted
+            // first packet must not look like a slow stage); the window holds what the
+            // warm-up packets really took, so that once it is over the estimate follows
+            // a cost that changes as the stages fill their state (a denoiser's map, for
+            // one, passes more events once it has neighbours).
+            self.cost = Some(self.cost.map_or(cost, |old| old.min(cost)));
+            self.service += service;
+            self.delivered += delivered as f64;
+        } else {
+            // Service time over delivered events in a window of the last ≈ 100 ms of
+            // service (older packets weigh less as service accumulates): a ratio of
+            // sums, because utilisation is one — every preempted packet counts, but a
+            // 20 ms preemption raises the estimate by at most 20%.
+            let w = (service / COST_WINDOW_SECS).min(1.0);
+            self.service = self.service * (1.0 - w) + service;
+            self.delivered = self.delivered * (1.0 - w) + delivered as f64;
+            self.cost = Some(self.service / self.delivered);
+        }
+        self.samples += 1;
+    }
+
+    /// The host found its input empty until the batcher's deadline: nothing is waiting upstream.
+    pub(super) fn observe_poll(&mut self, _p: ControllerParams) {
+        self.backlog = 0;
+    }
+
+    /// The keep probability for the packet being formed, with `queued` events held in the
+    /// batcher; the second value is whether thinning engaged at this decision.
+    pub(super) fn decide_gamma(
+        &mut self,
+        p: ControllerParams,
+        queued: usize,
+        now: Instant,
+    ) -> (f64, bool) {
+        let mut engaged = false;
+        let gamma = match self.cost {
+            Some(cost) if cost > 0.0 && self.samples >= WARM_UP_PACKETS => {
+                let rate = self.rate.unwrap_or(0.0);
+                let backlog = (self.backlog + queued) as f64;
+                // Demand: the utilisation if everything were kept, with the backlog
+                // to be drained over τ.
+                let demand = cost * (rate + backlog / p.drain_horizon.as_secs_f64());
+                // A host's measured backlog swings by up to about one packet's
+                // input at a steady rate (input queues while a packet is served), so
+                // only a backlog beyond that can show the stage falling behind.
+                let steady_swing = (rate * p.packet_time.as_secs_f64()) as usize;
+                engaged = self.decide(
+                    p,
+                    cost * rate,
+                    demand,
+                    self.backlog + queued,
+                    steady_swing,
+                    now,
+                );
+                if self.thinning && demand > 0.0 {
+                    (p.target_utilisation / demand).clamp(p.gamma_floor, 1.0)
+                } else {
+                    1.0
+                }
+            }
+            _ => 1.0,
+        };
+        self.gamma = gamma;
+        (gamma, engaged)
+    }
+
+    /// Input events per packet, `r·T` — but during the warm-up `s_min`, and while not thinning
+    /// at most what the host processes in T (`T/c`), so that the packets that establish an
+    /// overload are short and the backlog they leave small.
+    pub(super) fn target(&self, p: ControllerParams) -> usize {
+        let t = p.packet_time.as_secs_f64();
+        let mut n = self.rate.unwrap_or(0.0) * t;
+        match self.cost {
+            _ if self.samples < WARM_UP_PACKETS => n = 0.0,
+            Some(cost) if !self.thinning && cost > 0.0 => n = n.min(t / cost),
+            _ => {}
+        }
+        (n as usize).clamp(p.s_min.max(1), p.s_max.max(1))
+    }
+
+    /// The hysteresis: thinning starts when the arrival rate alone overloads the stage
+    /// (`c·r > engage`) over `engage_packets` consecutive decisions with a backlog beyond
+    /// `steady_swing` that has grown by half of it since the first of them, or when a backlog keeps the
+    /// demand `c·(r + B/τ)` above `engage` for `engage_backlog_after` *and has not shrunk* over
+    /// that window *and exceeds `steady_swing`* (the backlog a host shows at a steady rate, one
+    /// packet's input: below it, "not shrunk" is sampling noise) — a backlog left by a
+    /// preemption drains on its own, however long the preemption was, while one that grows means
+    /// the stage cannot keep up; it stops after `release_packets` consecutive decisions with the
+    /// demand at or below ρ.
+    fn decide(
+        &mut self,
+        p: ControllerParams,
+        offered: f64,
+        demand: f64,
+        backlog: usize,
+        steady_swing: usize,
+        now: Instant,
+    ) -> bool {
+        if self.thinning {
+            self.under = if demand <= p.target_utilisation {
+                self.under + 1
+            } else {
+                0
+            };
+            if self.under >= p.release_packets.max(1) {
+                self.thinning = false;
+                self.under = 0;
+            }
+            return false;
+        }
+        self.rate_over = if offered > p.engage_utilisation {
+            if self.rate_over == 0 {
+                self.rate_over_backlog = backlog;
+            }
+            self.rate_over + 1
+        } else {
+            0
+        };
+        // A rate overload shows as a backlog that grows — by more than the half packet of input
+        // a host's sampling swings by: one left by a preemption shrinks once the host runs
+        // again, even while the cost estimate still carries the preempted packet.
+        let rate_overload = self.rate_over >= p.engage_packets.max(1)
+            && backlog > steady_swing
+            && backlog >= self.rate_over_backlog + steady_swing / 2;
+        let mut backlog_sustained = false;
+        if demand > p.engage_utilisation {
+            let (since, then) = *self.backlog_over_since.get_or_insert((now, backlog));
+            if now.saturating_duration_since(since) >= p.engage_backlog_after {
+                if backlog >= then && backlog > steady_swing {
+                    backlog_sustained = true;
+                } else {
+                    // Draining: watch the next window.
+                    self.backlog_over_since = Some((now, backlog));
+                }
+            }
+        } else {
+            self.backlog_over_since = None;
+        }
+        if rate_overload || backlog_sustained {
+            self.thinning = true;
+            self.rate_over = 0;
+            self.backlog_over_since = None;
+            self.under = 0;
+            return true;
+        }
+        false
+    }
+}
