@@ -4,8 +4,11 @@
 //! and the same with ρ = 0.95), fixed TIME (1 ms) and fixed SIZE (5000), side by side on the same
 //! runs.
 //!
-//!     cargo run --release --example asap_overload [-- --seconds S]
+//!     cargo run --release --example asap_overload [-- --seconds S] [--batchers auto,asap,…]
 //!
+//! `--batchers` keeps only the named rows (names as printed: `asap`, `auto`, `auto ρ=0.95`,
+//! `time:1ms`, `size:5000`). Loads 0.8× and 0.95× check that nothing is thinned just below
+//! capacity.
 //! Every run replays S seconds of wall time (default 2): load × capacity × S events, released
 //! by the source in slices of 250 µs of wall time. Per run it prints:
 //!
@@ -167,6 +170,10 @@ fn main() {
         .nth(1)
         .and_then(|v| v.parse().ok())
         .unwrap_or(2.0);
+    let only: Option<Vec<String>> = std::env::args()
+        .skip_while(|a| a != "--batchers")
+        .nth(1)
+        .map(|v| v.split(',').map(str::to_string).collect());
     let sample = recording(300_000);
     let native_rate = sample.len() as f64 / (sample.last().unwrap().t - sample[0].t).as_secs_f64();
     let capacity = capacity_on(&sample);
@@ -191,11 +198,17 @@ fn main() {
         ("time:1ms", "time:1ms".parse().unwrap(), 1.0),
         ("size:5000", "size:5000".parse().unwrap(), 1.0),
     ];
-    for load in [0.5, 1.0, 2.0, 4.0, 8.0] {
+    for load in [0.5, 0.8, 0.95, 1.0, 2.0, 4.0, 8.0] {
         let speed = load * capacity / native_rate;
         let events = &events[..(load * capacity * seconds) as usize];
         let rate = load * capacity;
         for (name, batch, rho) in modes {
+            if only
+                .as_ref()
+                .is_some_and(|only| !only.iter().any(|o| o == name))
+            {
+                continue;
+            }
             let kept_events = Arc::new(Mutex::new(Vec::with_capacity(events.len())));
             let histogram = Arc::new(Mutex::new([
                 LatencyHistogram::new(),

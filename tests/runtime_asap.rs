@@ -219,7 +219,7 @@ mod sim {
     use std::time::{Duration, Instant};
 
     use evstream::event::{Event, Timestamp};
-    use evstream::runtime::{BatchMode, Batcher, BatcherStats};
+    use evstream::runtime::{BatchMode, Batcher, BatcherStats, LatencyHistogram};
 
     pub const SLICE: Duration = Duration::from_micros(500);
 
@@ -228,6 +228,9 @@ mod sim {
         pub stats: BatcherStats,
         /// `(born ms, input, kept)` per packet.
         pub packets: Vec<(f64, usize, usize)>,
+        /// Per delivered event: from its birth (its timestamp) to the end of its packet's
+        /// processing.
+        pub latency: LatencyHistogram,
     }
 
     impl Outcome {
@@ -263,6 +266,18 @@ mod sim {
         cost: impl Fn(u64) -> f64,
         preempt: &[(Duration, Duration)],
     ) -> Outcome {
+        run_host(mode, length, rate, cost, preempt, true)
+    }
+
+    /// [`run`], with a host that reports its backlog or (`reports_backlog` false) never does.
+    pub fn run_host(
+        mode: BatchMode,
+        length: Duration,
+        rate: impl Fn(Duration) -> f64,
+        cost: impl Fn(u64) -> f64,
+        preempt: &[(Duration, Duration)],
+        reports_backlog: bool,
+    ) -> Outcome {
         // The source's packets.
         let mut source: VecDeque<(Duration, Vec<Event>)> = VecDeque::new();
         let mut owed = 0.0;
@@ -287,6 +302,7 @@ mod sim {
         let mut now = Duration::ZERO;
         let mut k = 0u64;
         let mut packets = Vec::new();
+        let mut latency = LatencyHistogram::new();
         let mut serve = |b: &mut Batcher<Event>, now: &mut Duration| {
             while let Some(batch) = b.next_batch() {
                 let work = Duration::from_secs_f64(cost(k) * batch.items.len() as f64);
@@ -294,6 +310,9 @@ mod sim {
                 let end = advance(*now, work, preempt);
                 b.feedback(end - *now, batch.items.len());
                 *now = end;
+                for e in &batch.items {
+                    latency.record(end - Duration::from_micros(e.t.0 as u64), 1);
+                }
                 let born_ms = batch.born.duration_since(base).as_secs_f64() * 1e3;
                 packets.push((born_ms, batch.input, batch.items.len()));
             }
@@ -313,11 +332,15 @@ mod sim {
                 }
             }
             let (born, items) = source.pop_front().unwrap();
-            let backlog = source
-                .iter()
-                .take_while(|(b, _)| *b + SLICE <= now)
-                .map(|(_, items)| items.len())
-                .sum();
+            let backlog = if reports_backlog {
+                source
+                    .iter()
+                    .take_while(|(b, _)| *b + SLICE <= now)
+                    .map(|(_, items)| items.len())
+                    .sum()
+            } else {
+                0
+            };
             b.push(&items, base + born, base + now, backlog);
             serve(&mut b, &mut now);
         }
@@ -327,6 +350,7 @@ mod sim {
         Outcome {
             stats: b.stats().clone(),
             packets,
+            latency,
         }
     }
 }
@@ -442,6 +466,47 @@ fn a_stage_that_gets_dearer_as_it_warms_up_is_thinned_soon() {
         (fraction - 0.4).abs() <= 0.04,
         "kept {fraction:.3}, target 0.4"
     );
+}
+
+/// An abrupt overload from zero (no warm-up at a lower rate), at 2×, 4× and 8× capacity, with
+/// a stage whose first packets are cheap (as a denoiser with an empty map): thinning engages
+/// and sheds the backlog of the onset soon enough that the p99 latency of the delivered events
+/// over a 2 s run (as `examples/asap_overload.rs` replays) — onset included — stays within two
+/// packet spans (median), and the kept fraction after the onset is within 10% of
+/// ρ·capacity/rate. A host that never reports its backlog gets the same: the batcher measures
+/// it from birth times. (With `shed_after_packets: None` nothing is shed and p99 is
+/// 3.7–5.1 spans here; near capacity, 1.1–1.3×, engagement takes 30–65 ms with this cost ramp
+/// and p99 is 2.2–3.3 spans — not covered.)
+#[test]
+fn an_abrupt_overload_keeps_p99_latency_within_two_packet_spans() {
+    let steady = 1.0 / RATE; // capacity = RATE
+    for load in [2.0, 4.0, 8.0] {
+        for reports_backlog in [true, false] {
+            let out = sim::run_host(
+                BatchMode::Controller(ControllerParams::default()),
+                Duration::from_millis(2000),
+                |_| load * RATE,
+                |k| steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0)),
+                &[],
+                reports_backlog,
+            );
+            let p99 = out.latency.quantile_us(0.99) as f64;
+            let span = out.stats.span_p50_us() as f64;
+            assert!(
+                p99 <= 2.0 * span,
+                "{load}× (host reports backlog: {reports_backlog}): p99 {p99} µs, span p50 {span} µs, max {} µs",
+                out.latency.summary().max_us
+            );
+            assert_eq!(out.stats.thinning_episodes, 1, "{load}×");
+            let (input, kept) = out.between(100.0, 2000.0);
+            let fraction = kept as f64 / input as f64;
+            let target = 0.8 / load;
+            assert!(
+                (fraction - target).abs() <= 0.1 * target,
+                "{load}×: kept {fraction:.3}, target {target:.3}"
+            );
+        }
+    }
 }
 
 /// Controller packets close on time: span at most T of birth time, and a held packet closes at

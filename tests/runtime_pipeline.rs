@@ -14,37 +14,11 @@ use evstream::runtime::{
     collect, feed, merge_sources, run_inline,
 };
 use evstream::stage::{Either, Stage, StageStats, filter_fn, run_to_end};
+use evstream::testing::PassThrough;
 
 /// Passes events on after sleeping `per_item` for each (a stage of known capacity).
-struct Slow {
-    per_item: Duration,
-    stats: StageStats,
-}
-
-impl Slow {
-    fn new(per_item: Duration) -> Self {
-        Slow {
-            per_item,
-            stats: StageStats::default(),
-        }
-    }
-}
-
-impl Stage for Slow {
-    type In = Event;
-    type Out = Event;
-    fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
-        std::thread::sleep(self.per_item * input.len() as u32);
-        out.extend_from_slice(input);
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += input.len() as u64;
-    }
-    fn stats(&self) -> StageStats {
-        self.stats
-    }
-    fn name(&self) -> &str {
-        "slow"
-    }
+fn slow(per_item: Duration) -> impl Stage<In = Event, Out = Event> + Send + 'static {
+    PassThrough::sleeping(per_item)
 }
 
 /// Panics once it has seen `after` items.
@@ -88,7 +62,7 @@ fn block_under_a_slow_stage_loses_nothing_and_stays_within_capacity() {
     let input = stream(20_000);
     let (sink, collected) = collect();
     let running = Pipeline::input("in", QueueConfig::new(Backpressure::Block, 1_000))
-        .stage("slow", Slow::new(Duration::from_micros(2)))
+        .stage("slow", slow(Duration::from_micros(2)))
         .sink(sink)
         .spawn();
     for packet in input.chunks(100) {
@@ -129,7 +103,7 @@ fn drop_oldest_at_tenfold_overload_keeps_latency_bounded_and_counts_exact() {
     }
     let capacity = 2_000;
     let running = Pipeline::input("in", QueueConfig::new(Backpressure::DropOldest, capacity))
-        .stage("slow", Slow::new(Duration::from_micros(10)))
+        .stage("slow", slow(Duration::from_micros(10)))
         .sink(Counting(Arc::clone(&gaps_seen), Arc::clone(&items_seen)))
         .spawn();
     let replay = PacedReplay::new(packets.into_iter(), Some(1.0));
@@ -231,7 +205,7 @@ fn a_source_error_mid_stream_delivers_everything_before_it() {
 #[test]
 fn shutdown_while_full_wakes_the_blocked_producer_and_joins_every_thread() {
     let running = Pipeline::input("in", QueueConfig::new(Backpressure::Block, 100))
-        .stage("slow", Slow::new(Duration::from_micros(500)))
+        .stage("slow", slow(Duration::from_micros(500)))
         .sink(Callback(|_: &[Event]| Flow::Continue))
         .spawn();
     let sender = running.sender();
@@ -260,7 +234,7 @@ fn shutdown_while_full_wakes_the_blocked_producer_and_joins_every_thread() {
 fn dropping_a_running_pipeline_stops_it() {
     let (sink, collected) = collect::<Event>();
     let running = Pipeline::input("in", QueueConfig::new(Backpressure::Block, 100))
-        .stage("slow", Slow::new(Duration::from_micros(100)))
+        .stage("slow", slow(Duration::from_micros(100)))
         .sink(sink)
         .spawn();
     let sender = running.sender();

@@ -24,6 +24,7 @@
 //! ```
 
 pub mod fuzz;
+mod pass_through;
 mod strategies;
 
 use std::fmt::Debug;
@@ -31,6 +32,7 @@ use std::fmt::Debug;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestCaseError, TestRunner};
 
+pub use pass_through::PassThrough;
 pub use strategies::{clustered_events, packet_cuts};
 
 use crate::event::Timed;

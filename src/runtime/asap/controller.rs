@@ -25,11 +25,28 @@ pub struct ControllerParams {
     /// Demand utilisation above which thinning may start (1.0: the stage cannot keep up).
     pub engage_utilisation: f64,
     /// Consecutive packets over which the arrival rate alone must overload the stage
-    /// (`c·r > engage_utilisation`) before thinning starts (3) — with the backlog the host
-    /// reports beyond one packet's input and grown by half of it since the first of them, the
-    /// evidence that tells an overload from a cost estimate inflated by a preemption. (A host
-    /// that never reports a backlog thins through its held events only.)
+    /// (`c·r > engage_utilisation`) before thinning starts (3) — with a backlog beyond one
+    /// packet's input that has grown by half of it since the first of them, the evidence that
+    /// tells an overload from a cost estimate inflated by a preemption. The backlog is the
+    /// larger of what the host reports and what the batcher measures itself from birth times:
+    /// `r ×` the time the last pushed packet waited upstream (so a host that reports none is
+    /// covered too).
     pub engage_packets: u32,
+    /// Arrival-rate utilisation `c·r` above which one further packet of evidence suffices
+    /// (1.5): thinning starts at once when the cost estimate stands on at least 10 ms of
+    /// service and the backlog, beyond two packets' input, has grown at each of the last two
+    /// decisions — an abrupt overload is thinned before it builds a backlog of many packets,
+    /// while the backlog a preemption leaves shrinks after it and never qualifies.
+    pub fast_engage_utilisation: f64,
+    /// While thinning, events born longer ago than this many packet times T when their packet
+    /// is formed are shed (kept only with probability `gamma_floor`, counted in the packet's
+    /// gap like every thinned event) — 1.25: at a steady rate the oldest event of a packet is
+    /// T plus one source slice old when it closes, and served at utilisation ρ it is out
+    /// after about (1 + ρ)·T; an event already older than (2 − ρ)·T ≈ 1.2 T cannot make two
+    /// packet spans, and delivering it would delay every later event by as much. So only a
+    /// backlog is shed (the onset of an overload, a preemption while overloaded). `None`:
+    /// never shed (a backlog is then drained over τ only).
+    pub shed_after_packets: Option<f64>,
     /// How long a backlog must keep the demand `c·(r + B/τ)` above `engage_utilisation` before
     /// thinning starts (30 ms): a backlog left by a short preemption drains on its own.
     pub engage_backlog_after: Duration,
@@ -51,6 +68,8 @@ impl Default for ControllerParams {
             gamma_floor: 0.01,
             engage_utilisation: 1.0,
             engage_packets: 3,
+            fast_engage_utilisation: 1.5,
+            shed_after_packets: Some(1.25),
             engage_backlog_after: Duration::from_millis(30),
             release_packets: 8,
             seed: 0,
@@ -74,6 +93,9 @@ pub(super) const WARM_UP_PACKETS: u32 = 3;
 /// Service time, seconds, the controller's cost estimate spans.
 const COST_WINDOW_SECS: f64 = 0.1;
 
+/// Service time, seconds, the cost estimate must stand on before the fast engage rule may use it.
+const FAST_ENGAGE_TRUST_SECS: f64 = 0.005;
+
 /// Mutable state of the controller.
 #[derive(Clone, Debug)]
 pub(super) struct ControllerState {
@@ -90,6 +112,8 @@ pub(super) struct ControllerState {
     window_start: Option<Instant>,
     window_events: u64,
     backlog: usize,
+    /// How long the last pushed packet waited upstream (now − born at push; zero after a poll).
+    lag: Duration,
     gamma: f64,
     /// Thinning engaged (hysteresis state).
     thinning: bool,
@@ -97,10 +121,29 @@ pub(super) struct ControllerState {
     rate_over: u32,
     /// The backlog at the first decision of that run.
     rate_over_backlog: usize,
+    /// The backlog at the previous decision, and for how many decisions in a row it has grown
+    /// with `c·r` above the fast engage level.
+    last_backlog: usize,
+    fast_run: u32,
     /// Since when a backlog has kept the demand above the engage level, and the backlog then.
     backlog_over_since: Option<(Instant, usize)>,
     /// Consecutive packet decisions, while thinning, with the demand at or below ρ.
     under: u32,
+}
+
+/// What one decision of the hysteresis reads.
+#[derive(Clone, Copy, Debug)]
+struct Evidence {
+    /// Utilisation of the arrival rate alone, `c·r`.
+    offered: f64,
+    /// `c·(r + B'/τ)`, B' the backlog beyond `steady_swing`.
+    demand: f64,
+    /// Events waiting, in the batcher and upstream.
+    backlog: usize,
+    /// One packet's input, `r·T`: how much a steady host's backlog swings.
+    steady_swing: usize,
+    /// Whether the cost estimate stands on enough service for the fast engage rule.
+    trusted: bool,
 }
 
 impl ControllerState {
@@ -115,10 +158,13 @@ impl ControllerState {
             window_start: None,
             window_events: 0,
             backlog: 0,
+            lag: Duration::ZERO,
             gamma: 1.0,
             thinning: false,
             rate_over: 0,
             rate_over_backlog: 0,
+            last_backlog: 0,
+            fast_run: 0,
             backlog_over_since: None,
             under: 0,
         }
@@ -134,15 +180,22 @@ impl ControllerState {
         self.backlog
     }
 
-    /// A packet of `n` events born at `born` reached the batcher with `backlog` more events
-    /// waiting upstream.
+    /// Whether thinning is engaged.
+    pub(super) fn thinning(&self) -> bool {
+        self.thinning
+    }
+
+    /// A packet of `n` events born at `born` reached the batcher at `now` with `backlog` more
+    /// events waiting upstream.
     pub(super) fn observe_push(
         &mut self,
         p: ControllerParams,
         n: usize,
         born: Instant,
+        now: Instant,
         backlog: usize,
     ) {
+        self.lag = now.saturating_duration_since(born);
         // The arrival rate is measured on the packets' birth times (when the source released
         // them), not on when they reach the batcher: behind a backlog the batcher receives
         // at the stage's pace, which would hide the overload.
@@ -204,8 +257,9 @@ impl ControllerState {
     }
 
     /// The host found its input empty until the batcher's deadline: nothing is waiting upstream.
-    pub(super) fn observe_poll(&mut self, _p: ControllerParams) {
+    pub(super) fn observe_poll(&mut self) {
         self.backlog = 0;
+        self.lag = Duration::ZERO;
     }
 
     /// The keep probability for the packet being formed, with `queued` events held in the
@@ -220,20 +274,29 @@ impl ControllerState {
         let gamma = match self.cost {
             Some(cost) if cost > 0.0 && self.samples >= WARM_UP_PACKETS => {
                 let rate = self.rate.unwrap_or(0.0);
-                let backlog = (self.backlog + queued) as f64;
-                // Demand: the utilisation if everything were kept, with the backlog
-                // to be drained over τ.
-                let demand = cost * (rate + backlog / p.drain_horizon.as_secs_f64());
-                // A host's measured backlog swings by up to about one packet's
-                // input at a steady rate (input queues while a packet is served), so
-                // only a backlog beyond that can show the stage falling behind.
+                // Events waiting: in the batcher, and upstream — what the host reports or, if
+                // more, what arrived while the last pushed packet waited (birth times).
+                let upstream = self.backlog.max((rate * self.lag.as_secs_f64()) as usize);
+                let backlog = upstream + queued;
+                // A host's backlog swings by up to about one packet's input at a steady rate
+                // (input queues while a packet is served, the batcher fills the next), so
+                // only a backlog beyond that can show the stage falling behind, and only
+                // that is to be drained.
                 let steady_swing = (rate * p.packet_time.as_secs_f64()) as usize;
+                let excess = backlog.saturating_sub(steady_swing) as f64;
+                // Demand: the utilisation if everything were kept, with the excess backlog
+                // to be drained over τ.
+                let demand = cost * (rate + excess / p.drain_horizon.as_secs_f64());
+                let trusted = self.service >= FAST_ENGAGE_TRUST_SECS;
                 engaged = self.decide(
                     p,
-                    cost * rate,
-                    demand,
-                    self.backlog + queued,
-                    steady_swing,
+                    Evidence {
+                        offered: cost * rate,
+                        demand,
+                        backlog,
+                        steady_swing,
+                        trusted,
+                    },
                     now,
                 );
                 if self.thinning && demand > 0.0 {
@@ -264,22 +327,25 @@ impl ControllerState {
 
     /// The hysteresis: thinning starts when the arrival rate alone overloads the stage
     /// (`c·r > engage`) over `engage_packets` consecutive decisions with a backlog beyond
-    /// `steady_swing` that has grown by half of it since the first of them, or when a backlog keeps the
-    /// demand `c·(r + B/τ)` above `engage` for `engage_backlog_after` *and has not shrunk* over
+    /// `steady_swing` that has grown by half of it since the first of them; or at once when
+    /// `c·r` exceeds `fast_engage_utilisation` with a trusted cost estimate and a backlog beyond
+    /// two packets' input that has grown at each of the last two decisions; or when a backlog
+    /// keeps the demand `c·(r + B'/τ)` above `engage` for `engage_backlog_after` *and has not shrunk* over
     /// that window *and exceeds `steady_swing`* (the backlog a host shows at a steady rate, one
     /// packet's input: below it, "not shrunk" is sampling noise) — a backlog left by a
     /// preemption drains on its own, however long the preemption was, while one that grows means
     /// the stage cannot keep up; it stops after `release_packets` consecutive decisions with the
     /// demand at or below ρ.
-    fn decide(
-        &mut self,
-        p: ControllerParams,
-        offered: f64,
-        demand: f64,
-        backlog: usize,
-        steady_swing: usize,
-        now: Instant,
-    ) -> bool {
+    fn decide(&mut self, p: ControllerParams, e: Evidence, now: Instant) -> bool {
+        let Evidence {
+            offered,
+            demand,
+            backlog,
+            steady_swing,
+            trusted,
+        } = e;
+        let grown = backlog > self.last_backlog;
+        self.last_backlog = backlog;
         if self.thinning {
             self.under = if demand <= p.target_utilisation {
                 self.under + 1
@@ -306,6 +372,14 @@ impl ControllerState {
         let rate_overload = self.rate_over >= p.engage_packets.max(1)
             && backlog > steady_swing
             && backlog >= self.rate_over_backlog + steady_swing / 2;
+        // Far over capacity, with a backlog beyond two packets that grows packet after packet:
+        // no preemption leaves that (its backlog shrinks once the host runs again).
+        self.fast_run = if offered > p.fast_engage_utilisation && grown && trusted {
+            self.fast_run + 1
+        } else {
+            0
+        };
+        let fast_overload = self.fast_run >= 2 && backlog > 2 * steady_swing;
         let mut backlog_sustained = false;
         if demand > p.engage_utilisation {
             let (since, then) = *self.backlog_over_since.get_or_insert((now, backlog));
@@ -320,9 +394,10 @@ impl ControllerState {
         } else {
             self.backlog_over_since = None;
         }
-        if rate_overload || backlog_sustained {
+        if rate_overload || fast_overload || backlog_sustained {
             self.thinning = true;
             self.rate_over = 0;
+            self.fast_run = 0;
             self.backlog_over_since = None;
             self.under = 0;
             return true;

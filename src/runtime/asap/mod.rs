@@ -197,7 +197,7 @@ impl<T: Timed + Clone> Batcher<T> {
         }
         self.stats.input += items.len() as u64;
         if let (BatchMode::Controller(p), Some(c)) = (self.mode, self.controller.as_mut()) {
-            c.observe_push(p, items.len(), born, backlog);
+            c.observe_push(p, items.len(), born, now, backlog);
         }
         self.buf.extend(items.iter().cloned());
         self.segments.push_back((items.len(), born, now));
@@ -235,6 +235,37 @@ impl<T: Timed + Clone> Batcher<T> {
             self.form(n, now);
         }
         self.ready.pop_front()
+    }
+
+    fn controller_params(&self) -> Option<ControllerParams> {
+        match self.mode {
+            BatchMode::Controller(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    /// Controller, while thinning: how many of the first `n` held events are to be shed — those
+    /// of pushed packets born more than `shed_after_packets`·T before `now` (a prefix: packets are pushed
+    /// in birth order).
+    fn stale_prefix(&self, n: usize, now: Instant) -> usize {
+        let (Some(p), Some(c)) = (self.controller_params(), self.controller.as_ref()) else {
+            return 0;
+        };
+        let Some(after) = p.shed_after_packets else {
+            return 0;
+        };
+        let after = p.packet_time.mul_f64(after.max(0.0));
+        if !c.thinning() {
+            return 0;
+        }
+        let mut stale = 0;
+        for &(count, born, _) in &self.segments {
+            if stale >= n || now.saturating_duration_since(born) <= after {
+                break;
+            }
+            stale += count;
+        }
+        stale.min(n)
     }
 
     /// Forms every packet the held events allow.
@@ -292,8 +323,8 @@ impl<T: Timed + Clone> Batcher<T> {
     /// input stayed empty until [`deadline`](Self::deadline)); take the packets with
     /// [`next_batch`](Self::next_batch).
     pub fn poll(&mut self, now: Instant) {
-        if let (BatchMode::Controller(p), Some(c)) = (self.mode, self.controller.as_mut()) {
-            c.observe_poll(p);
+        if let Some(c) = self.controller.as_mut() {
+            c.observe_poll();
         }
         self.close_ready(now);
     }
@@ -330,6 +361,7 @@ impl<T: Timed + Clone> Batcher<T> {
     fn form(&mut self, n: usize, now: Instant) {
         let gamma = self.current_gamma(now);
         let born = self.segments.front().map_or_else(Instant::now, |s| s.1);
+        let stale = self.stale_prefix(n, now);
         let mut remaining = n;
         while remaining > 0 {
             let Some(front) = self.segments.front_mut() else {
@@ -349,8 +381,14 @@ impl<T: Timed + Clone> Batcher<T> {
         let mut items = Vec::with_capacity(n);
         let mut thinned: Option<Gap> = None;
         let thin = gamma < 1.0;
-        for item in self.buf.drain(..n) {
-            if !thin || self.rng.unit() < gamma {
+        let floor = self.controller_params().map_or(0.0, |p| p.gamma_floor);
+        for (i, item) in self.buf.drain(..n).enumerate() {
+            let keep = if i < stale {
+                self.rng.unit() < floor
+            } else {
+                !thin || self.rng.unit() < gamma
+            };
+            if keep {
                 items.push(item);
             } else {
                 let t = item.time();
