@@ -41,57 +41,8 @@ use evstream::runtime::{
     Backpressure, BatchMode, ControllerParams, Discard, Flow, LatencyHistogram, PacedReplay,
     Packet, PacketSink, Pipeline, QueueConfig, feed, run_inline,
 };
-use evstream::stage::{Stage, StageStats};
-
-/// Spends `cost` of CPU per event, then passes the events on: a stage of known capacity.
-struct Busy {
-    cost: Duration,
-    stats: StageStats,
-}
-
-impl Stage for Busy {
-    type In = Event;
-    type Out = Event;
-    fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
-        let until = Instant::now() + self.cost * input.len() as u32;
-        while Instant::now() < until {
-            std::hint::spin_loop();
-        }
-        out.extend_from_slice(input);
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += input.len() as u64;
-    }
-    fn stats(&self) -> StageStats {
-        self.stats
-    }
-    fn name(&self) -> &str {
-        "busy"
-    }
-}
-
-/// Copies what the pipeline is fed (the events the batcher kept) for the offline capacity
-/// measurement, and passes it on.
-struct Tap {
-    kept: Arc<Mutex<Vec<Event>>>,
-    stats: StageStats,
-}
-
-impl Stage for Tap {
-    type In = Event;
-    type Out = Event;
-    fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
-        self.kept.lock().unwrap().extend_from_slice(input);
-        out.extend_from_slice(input);
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += input.len() as u64;
-    }
-    fn stats(&self) -> StageStats {
-        self.stats
-    }
-    fn name(&self) -> &str {
-        "tap"
-    }
-}
+use evstream::stage::Stage;
+use evstream::testing::PassThrough;
 
 /// Records every output event's latency from the instant it was due from the sensor: over the
 /// whole run, and over the events due after the first [`SETTLED`] (past the start transient).
@@ -125,10 +76,7 @@ impl PacketSink<Event> for PerEventLatency {
 fn pipeline_stage() -> impl Stage<In = Event, Out = Event> + Send + 'static {
     BackgroundActivity::new(SensorSize::DAVIS240, BafParams::default())
         .unwrap()
-        .then(Busy {
-            cost: Duration::from_micros(2),
-            stats: StageStats::default(),
-        })
+        .then(PassThrough::spinning(Duration::from_micros(2)))
 }
 
 /// Events per second the pipeline processes of `events`, fed as fast as possible on one thread.
@@ -221,9 +169,13 @@ fn main() {
                 speed,
                 histogram: Arc::clone(&histogram),
             };
-            let tap = Tap {
-                kept: Arc::clone(&kept_events),
-                stats: StageStats::default(),
+            // Copies what the pipeline is fed (the events the batcher kept) for the offline
+            // capacity measurement.
+            let tap = {
+                let kept = Arc::clone(&kept_events);
+                PassThrough::new("tap", move |p: &[Event]| {
+                    kept.lock().unwrap().extend_from_slice(p)
+                })
             };
             let running = Pipeline::input("input", QueueConfig::new(Backpressure::Block, 1 << 20))
                 .batched_stage("pipeline", batch, tap.then(pipeline_stage()))

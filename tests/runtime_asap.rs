@@ -12,31 +12,26 @@ use evstream::runtime::{
     AsapParams, Backpressure, BatchMode, ControllerParams, Gap, Pipeline, PipelineReport,
     QueueConfig, collect,
 };
-use evstream::stage::{Stage, StageStats, run_to_end};
-use evstream::testing::clustered_events;
+use evstream::stage::{Stage, run_to_end};
+use evstream::testing::{PassThrough, clustered_events};
 use proptest::prelude::*;
 
-/// Passes events on and records the size and time span of every packet it is given.
-#[derive(Clone, Default)]
-struct Recorder {
-    packets: Arc<Mutex<Vec<(usize, TimeDelta)>>>,
-    stats: StageStats,
-}
+/// Size and time span of every packet a [`recorder`] was given.
+type Packets = Arc<Mutex<Vec<(usize, TimeDelta)>>>;
 
-impl Stage for Recorder {
-    type In = Event;
-    type Out = Event;
-    fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
+/// A pass-through that records the size and time span of every packet it is given.
+fn recorder() -> (
+    impl Stage<In = Event, Out = Event> + Send + 'static,
+    Packets,
+) {
+    let packets = Packets::default();
+    let seen = Arc::clone(&packets);
+    let stage = PassThrough::new("recorder", move |input: &[Event]| {
         if let (Some(f), Some(l)) = (input.first(), input.last()) {
-            self.packets.lock().unwrap().push((input.len(), l.t - f.t));
+            seen.lock().unwrap().push((input.len(), l.t - f.t));
         }
-        out.extend_from_slice(input);
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += input.len() as u64;
-    }
-    fn stats(&self) -> StageStats {
-        self.stats
-    }
+    });
+    (stage, packets)
 }
 
 /// Runs `events` (cut into `chunk`-sized packets) through a batched `stage` and returns the
@@ -65,8 +60,7 @@ where
 #[test]
 fn size_packets_are_exactly_n_events() {
     let events = common::slice("shapes_rotation");
-    let rec = Recorder::default();
-    let packets = Arc::clone(&rec.packets);
+    let (rec, packets) = recorder();
     let (out, gaps, report) = run_batched(&events, 777, BatchMode::Size(5000), rec);
     assert_eq!(out, events);
     assert!(gaps.is_empty());
@@ -82,8 +76,7 @@ fn size_packets_are_exactly_n_events() {
 #[test]
 fn time_packets_span_less_than_the_period_and_start_a_period_apart() {
     let events = common::slice("boxes_rotation");
-    let rec = Recorder::default();
-    let packets = Arc::clone(&rec.packets);
+    let (rec, packets) = recorder();
     let (out, _, _) = run_batched(
         &events,
         1000,
@@ -160,7 +153,7 @@ fn asap_thins_and_accounts_for_every_thinned_event() {
             seed: 9,
             ..AsapParams::default()
         }),
-        Recorder::default(),
+        recorder().0,
     );
     let b = report.groups[0].batcher.as_ref().unwrap();
     let lost: u64 = gaps.iter().map(|g| g.lost).sum();
@@ -191,7 +184,7 @@ proptest! {
             any::<u64>().prop_map(|seed| BatchMode::Controller(ControllerParams { seed, s_min: 5, ..ControllerParams::default() })),
         ],
     ) {
-        let (out, gaps, report) = run_batched(&events, chunk, mode, Recorder::default());
+        let (out, gaps, report) = run_batched(&events, chunk, mode, recorder().0);
         let lost: u64 = gaps.iter().map(|g| g.lost).sum();
         prop_assert_eq!(out.len() as u64 + lost, events.len() as u64);
         let mut it = events.iter();
@@ -266,18 +259,6 @@ mod sim {
         cost: impl Fn(u64) -> f64,
         preempt: &[(Duration, Duration)],
     ) -> Outcome {
-        run_host(mode, length, rate, cost, preempt, true)
-    }
-
-    /// [`run`], with a host that reports its backlog or (`reports_backlog` false) never does.
-    pub fn run_host(
-        mode: BatchMode,
-        length: Duration,
-        rate: impl Fn(Duration) -> f64,
-        cost: impl Fn(u64) -> f64,
-        preempt: &[(Duration, Duration)],
-        reports_backlog: bool,
-    ) -> Outcome {
         // The source's packets.
         let mut source: VecDeque<(Duration, Vec<Event>)> = VecDeque::new();
         let mut owed = 0.0;
@@ -332,15 +313,11 @@ mod sim {
                 }
             }
             let (born, items) = source.pop_front().unwrap();
-            let backlog = if reports_backlog {
-                source
-                    .iter()
-                    .take_while(|(b, _)| *b + SLICE <= now)
-                    .map(|(_, items)| items.len())
-                    .sum()
-            } else {
-                0
-            };
+            let backlog = source
+                .iter()
+                .take_while(|(b, _)| *b + SLICE <= now)
+                .map(|(_, items)| items.len())
+                .sum();
             b.push(&items, base + born, base + now, backlog);
             serve(&mut b, &mut now);
         }
@@ -473,39 +450,50 @@ fn a_stage_that_gets_dearer_as_it_warms_up_is_thinned_soon() {
 /// and sheds the backlog of the onset soon enough that the p99 latency of the delivered events
 /// over a 2 s run (as `examples/asap_overload.rs` replays) — onset included — stays within two
 /// packet spans (median), and the kept fraction after the onset is within 10% of
-/// ρ·capacity/rate. A host that never reports its backlog gets the same: the batcher measures
-/// it from birth times. (With `shed_after_packets: None` nothing is shed and p99 is
-/// 3.7–5.1 spans here; near capacity, 1.1–1.3×, engagement takes 30–65 ms with this cost ramp
-/// and p99 is 2.2–3.3 spans — not covered.)
+/// ρ·capacity/rate. With `shed_after_packets: None` (the backlog of the onset drained over τ,
+/// not shed) p99 is above two spans (3.7–5.1 here). (Near capacity, 1.1–1.3×, engagement
+/// takes 30–65 ms with this cost ramp and p99 is 2.2–3.3 spans — not covered.)
 #[test]
 fn an_abrupt_overload_keeps_p99_latency_within_two_packet_spans() {
     let steady = 1.0 / RATE; // capacity = RATE
     for load in [2.0, 4.0, 8.0] {
-        for reports_backlog in [true, false] {
-            let out = sim::run_host(
-                BatchMode::Controller(ControllerParams::default()),
-                Duration::from_millis(2000),
-                |_| load * RATE,
-                |k| steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0)),
-                &[],
-                reports_backlog,
-            );
-            let p99 = out.latency.quantile_us(0.99) as f64;
-            let span = out.stats.span_p50_us() as f64;
-            assert!(
-                p99 <= 2.0 * span,
-                "{load}× (host reports backlog: {reports_backlog}): p99 {p99} µs, span p50 {span} µs, max {} µs",
-                out.latency.summary().max_us
-            );
-            assert_eq!(out.stats.thinning_episodes, 1, "{load}×");
-            let (input, kept) = out.between(100.0, 2000.0);
-            let fraction = kept as f64 / input as f64;
-            let target = 0.8 / load;
-            assert!(
-                (fraction - target).abs() <= 0.1 * target,
-                "{load}×: kept {fraction:.3}, target {target:.3}"
-            );
-        }
+        let out = sim::run(
+            BatchMode::Controller(ControllerParams::default()),
+            Duration::from_millis(2000),
+            |_| load * RATE,
+            |k| steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0)),
+            &[],
+        );
+        let p99 = out.latency.quantile_us(0.99) as f64;
+        let span = out.stats.span_p50_us() as f64;
+        assert!(
+            p99 <= 2.0 * span,
+            "{load}×: p99 {p99} µs, span p50 {span} µs, max {} µs",
+            out.latency.summary().max_us
+        );
+        assert_eq!(out.stats.thinning_episodes, 1, "{load}×");
+        let unshed = sim::run(
+            BatchMode::Controller(ControllerParams {
+                shed_after_packets: None,
+                ..ControllerParams::default()
+            }),
+            Duration::from_millis(2000),
+            |_| load * RATE,
+            |k| steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0)),
+            &[],
+        );
+        let p99_unshed = unshed.latency.quantile_us(0.99) as f64;
+        assert!(
+            p99_unshed > 2.0 * span,
+            "{load}×: without shedding p99 {p99_unshed} µs"
+        );
+        let (input, kept) = out.between(100.0, 2000.0);
+        let fraction = kept as f64 / input as f64;
+        let target = 0.8 / load;
+        assert!(
+            (fraction - target).abs() <= 0.1 * target,
+            "{load}×: kept {fraction:.3}, target {target:.3}"
+        );
     }
 }
 

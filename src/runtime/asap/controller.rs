@@ -27,25 +27,22 @@ pub struct ControllerParams {
     /// Consecutive packets over which the arrival rate alone must overload the stage
     /// (`c·r > engage_utilisation`) before thinning starts (3) — with a backlog beyond one
     /// packet's input that has grown by half of it since the first of them, the evidence that
-    /// tells an overload from a cost estimate inflated by a preemption. The backlog is the
-    /// larger of what the host reports and what the batcher measures itself from birth times:
-    /// `r ×` the time the last pushed packet waited upstream (so a host that reports none is
-    /// covered too).
+    /// tells an overload from a cost estimate inflated by a preemption. (A host that never
+    /// reports a backlog thins through its held events only, and sheds nothing.)
     pub engage_packets: u32,
-    /// Arrival-rate utilisation `c·r` above which one further packet of evidence suffices
-    /// (1.5): thinning starts at once when the cost estimate stands on at least 10 ms of
-    /// service and the backlog, beyond two packets' input, has grown at each of the last two
-    /// decisions — an abrupt overload is thinned before it builds a backlog of many packets,
-    /// while the backlog a preemption leaves shrinks after it and never qualifies.
-    pub fast_engage_utilisation: f64,
-    /// While thinning, events born longer ago than this many packet times T when their packet
-    /// is formed are shed (kept only with probability `gamma_floor`, counted in the packet's
-    /// gap like every thinned event) — 1.25: at a steady rate the oldest event of a packet is
-    /// T plus one source slice old when it closes, and served at utilisation ρ it is out
-    /// after about (1 + ρ)·T; an event already older than (2 − ρ)·T ≈ 1.2 T cannot make two
-    /// packet spans, and delivering it would delay every later event by as much. So only a
-    /// backlog is shed (the onset of an overload, a preemption while overloaded). `None`:
-    /// never shed (a backlog is then drained over τ only).
+    /// When thinning engages, the backlog it finds is shed: until the first packet with nothing
+    /// stale, and while the backlog (held and reported by the host) exceeds one packet's input,
+    /// events born longer ago than this many packet times T when their packet is formed are
+    /// shed (kept only with probability `gamma_floor`, counted in the packet's gap like every
+    /// thinned event) — 1.2 = 2 − ρ for the default ρ = 0.8: served at utilisation ρ an event
+    /// is out about ρ·T after its packet forms, so one already older than (2 − ρ)·T cannot
+    /// make two packet spans, and delivering it would delay every later event by as much. At
+    /// a steady rate the oldest event of a packet is about T (plus one source slice) old when
+    /// it closes, so only the backlog of an overload's onset is shed. (Only then: on a busy
+    /// machine the source is woken late and releases bursts of events that are old already;
+    /// shedding those while thinning — tried — dropped events a host with time to spare
+    /// could have served, and halved the kept fraction at 8×.) `None`: never shed (the
+    /// backlog is then drained over τ only).
     pub shed_after_packets: Option<f64>,
     /// How long a backlog must keep the demand `c·(r + B/τ)` above `engage_utilisation` before
     /// thinning starts (30 ms): a backlog left by a short preemption drains on its own.
@@ -68,8 +65,7 @@ impl Default for ControllerParams {
             gamma_floor: 0.01,
             engage_utilisation: 1.0,
             engage_packets: 3,
-            fast_engage_utilisation: 1.5,
-            shed_after_packets: Some(1.25),
+            shed_after_packets: Some(1.2),
             engage_backlog_after: Duration::from_millis(30),
             release_packets: 8,
             seed: 0,
@@ -93,9 +89,6 @@ pub(super) const WARM_UP_PACKETS: u32 = 3;
 /// Service time, seconds, the controller's cost estimate spans.
 const COST_WINDOW_SECS: f64 = 0.1;
 
-/// Service time, seconds, the cost estimate must stand on before the fast engage rule may use it.
-const FAST_ENGAGE_TRUST_SECS: f64 = 0.005;
-
 /// Mutable state of the controller.
 #[derive(Clone, Debug)]
 pub(super) struct ControllerState {
@@ -112,19 +105,15 @@ pub(super) struct ControllerState {
     window_start: Option<Instant>,
     window_events: u64,
     backlog: usize,
-    /// How long the last pushed packet waited upstream (now − born at push; zero after a poll).
-    lag: Duration,
     gamma: f64,
     /// Thinning engaged (hysteresis state).
     thinning: bool,
+    /// Shedding the backlog of the engagement (from it until a packet has nothing stale).
+    shedding: bool,
     /// Consecutive packet decisions with the arrival rate alone overloading the stage.
     rate_over: u32,
     /// The backlog at the first decision of that run.
     rate_over_backlog: usize,
-    /// The backlog at the previous decision, and for how many decisions in a row it has grown
-    /// with `c·r` above the fast engage level.
-    last_backlog: usize,
-    fast_run: u32,
     /// Since when a backlog has kept the demand above the engage level, and the backlog then.
     backlog_over_since: Option<(Instant, usize)>,
     /// Consecutive packet decisions, while thinning, with the demand at or below ρ.
@@ -142,8 +131,6 @@ struct Evidence {
     backlog: usize,
     /// One packet's input, `r·T`: how much a steady host's backlog swings.
     steady_swing: usize,
-    /// Whether the cost estimate stands on enough service for the fast engage rule.
-    trusted: bool,
 }
 
 impl ControllerState {
@@ -158,13 +145,11 @@ impl ControllerState {
             window_start: None,
             window_events: 0,
             backlog: 0,
-            lag: Duration::ZERO,
             gamma: 1.0,
             thinning: false,
+            shedding: false,
             rate_over: 0,
             rate_over_backlog: 0,
-            last_backlog: 0,
-            fast_run: 0,
             backlog_over_since: None,
             under: 0,
         }
@@ -180,22 +165,31 @@ impl ControllerState {
         self.backlog
     }
 
-    /// Whether thinning is engaged.
-    pub(super) fn thinning(&self) -> bool {
-        self.thinning
+    /// Whether the events of a packet being formed that are too old to make two spans are to be
+    /// shed: from the engagement of thinning until the first packet with nothing stale, with `queued` events held and a backlog beyond one packet's input
+    /// in all (the host
+    /// behind, not merely late input — a source woken late on a busy machine releases events
+    /// that are old already, and dropping them would not make the host catch up).
+    pub(super) fn sheds(&self, p: ControllerParams, queued: usize) -> bool {
+        let steady_swing = self.rate.unwrap_or(0.0) * p.packet_time.as_secs_f64();
+        self.shedding && (self.backlog + queued) as f64 > steady_swing
     }
 
-    /// A packet of `n` events born at `born` reached the batcher at `now` with `backlog` more
-    /// events waiting upstream.
+    /// A packet formed with nothing stale in it: the backlog of the engagement is gone, and
+    /// shedding ends until thinning engages again.
+    pub(super) fn caught_up(&mut self) {
+        self.shedding = false;
+    }
+
+    /// A packet of `n` events born at `born` reached the batcher with `backlog` more events
+    /// waiting upstream.
     pub(super) fn observe_push(
         &mut self,
         p: ControllerParams,
         n: usize,
         born: Instant,
-        now: Instant,
         backlog: usize,
     ) {
-        self.lag = now.saturating_duration_since(born);
         // The arrival rate is measured on the packets' birth times (when the source released
         // them), not on when they reach the batcher: behind a backlog the batcher receives
         // at the stage's pace, which would hide the overload.
@@ -259,7 +253,6 @@ impl ControllerState {
     /// The host found its input empty until the batcher's deadline: nothing is waiting upstream.
     pub(super) fn observe_poll(&mut self) {
         self.backlog = 0;
-        self.lag = Duration::ZERO;
     }
 
     /// The keep probability for the packet being formed, with `queued` events held in the
@@ -274,10 +267,8 @@ impl ControllerState {
         let gamma = match self.cost {
             Some(cost) if cost > 0.0 && self.samples >= WARM_UP_PACKETS => {
                 let rate = self.rate.unwrap_or(0.0);
-                // Events waiting: in the batcher, and upstream — what the host reports or, if
-                // more, what arrived while the last pushed packet waited (birth times).
-                let upstream = self.backlog.max((rate * self.lag.as_secs_f64()) as usize);
-                let backlog = upstream + queued;
+                // Events waiting: in the batcher, and upstream (as the host reports).
+                let backlog = self.backlog + queued;
                 // A host's backlog swings by up to about one packet's input at a steady rate
                 // (input queues while a packet is served, the batcher fills the next), so
                 // only a backlog beyond that can show the stage falling behind, and only
@@ -287,7 +278,6 @@ impl ControllerState {
                 // Demand: the utilisation if everything were kept, with the excess backlog
                 // to be drained over τ.
                 let demand = cost * (rate + excess / p.drain_horizon.as_secs_f64());
-                let trusted = self.service >= FAST_ENGAGE_TRUST_SECS;
                 engaged = self.decide(
                     p,
                     Evidence {
@@ -295,7 +285,6 @@ impl ControllerState {
                         demand,
                         backlog,
                         steady_swing,
-                        trusted,
                     },
                     now,
                 );
@@ -327,9 +316,7 @@ impl ControllerState {
 
     /// The hysteresis: thinning starts when the arrival rate alone overloads the stage
     /// (`c·r > engage`) over `engage_packets` consecutive decisions with a backlog beyond
-    /// `steady_swing` that has grown by half of it since the first of them; or at once when
-    /// `c·r` exceeds `fast_engage_utilisation` with a trusted cost estimate and a backlog beyond
-    /// two packets' input that has grown at each of the last two decisions; or when a backlog
+    /// `steady_swing` that has grown by half of it since the first of them, or when a backlog
     /// keeps the demand `c·(r + B'/τ)` above `engage` for `engage_backlog_after` *and has not shrunk* over
     /// that window *and exceeds `steady_swing`* (the backlog a host shows at a steady rate, one
     /// packet's input: below it, "not shrunk" is sampling noise) — a backlog left by a
@@ -342,10 +329,7 @@ impl ControllerState {
             demand,
             backlog,
             steady_swing,
-            trusted,
         } = e;
-        let grown = backlog > self.last_backlog;
-        self.last_backlog = backlog;
         if self.thinning {
             self.under = if demand <= p.target_utilisation {
                 self.under + 1
@@ -354,6 +338,7 @@ impl ControllerState {
             };
             if self.under >= p.release_packets.max(1) {
                 self.thinning = false;
+                self.shedding = false;
                 self.under = 0;
             }
             return false;
@@ -372,14 +357,6 @@ impl ControllerState {
         let rate_overload = self.rate_over >= p.engage_packets.max(1)
             && backlog > steady_swing
             && backlog >= self.rate_over_backlog + steady_swing / 2;
-        // Far over capacity, with a backlog beyond two packets that grows packet after packet:
-        // no preemption leaves that (its backlog shrinks once the host runs again).
-        self.fast_run = if offered > p.fast_engage_utilisation && grown && trusted {
-            self.fast_run + 1
-        } else {
-            0
-        };
-        let fast_overload = self.fast_run >= 2 && backlog > 2 * steady_swing;
         let mut backlog_sustained = false;
         if demand > p.engage_utilisation {
             let (since, then) = *self.backlog_over_since.get_or_insert((now, backlog));
@@ -394,10 +371,10 @@ impl ControllerState {
         } else {
             self.backlog_over_since = None;
         }
-        if rate_overload || fast_overload || backlog_sustained {
+        if rate_overload || backlog_sustained {
             self.thinning = true;
+            self.shedding = true;
             self.rate_over = 0;
-            self.fast_run = 0;
             self.backlog_over_since = None;
             self.under = 0;
             return true;

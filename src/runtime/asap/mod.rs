@@ -33,11 +33,25 @@
 //! It keeps the host's utilisation `u = c·r` below a target ρ (default 0.8, configurable:
 //! [`ControllerParams::target_utilisation`]), where `c` is the measured cost per delivered
 //! event and `r` the wall-clock arrival rate (events per second, averaged over windows of at
-//! least 10 ms). With a backlog `B` of events waiting (in the batcher and in the queue in front
-//! of it), the rate to be served is `r + B/τ` with drain horizon τ (default 50 ms). While
-//! thinning, the keep probability is
+//! least 10 ms). The backlog `B` is the events waiting — held in the batcher, and upstream as
+//! the host reports. Only `B' = max(0, B − r·T)`, the backlog beyond the packet's worth a
+//! steady host always shows, is to be drained, over the horizon τ (default 50 ms). (Measuring
+//! the upstream backlog from birth times instead, `r ×` the time the pushed packet waited, was
+//! tried and dropped: on a busy machine the source thread is woken late and releases events
+//! that are old already, which that measure takes for a backlog — it thinned at 0.5× load.)
+//! While thinning, the keep probability is
 //!
-//! `γ = min(1, ρ / (c · (r + B/τ)))`
+//! `γ = min(1, ρ / (c · (r + B'/τ)))`
+//!
+//! and when thinning engages, the backlog it finds is **shed** — until the first packet with
+//! nothing stale, and while the backlog (held and reported by the host) exceeds one packet's
+//! input, the events that are already too old to make two packet spans are dropped: those
+//! born more than 1.2 T before their packet forms ([`ControllerParams::shed_after_packets`]: served at
+//! utilisation ρ an event is out ≈ ρ·T after its packet forms, so one older than
+//! (2 − ρ)·T = 1.2 T cannot make 2 T; at a steady rate the oldest event of a packet is ≈ T old
+//! when it closes). That backlog is the onset of an overload, built in the packets that
+//! establish it; delivering it would delay every event behind it by as much. It is kept only
+//! with probability `gamma_floor` and counted, as every thinned event, in its packet's gap.
 //!
 //! **Cost.** On the thread host, `c` is read from each packet's *service time*: the wall time
 //! since the group last finished a packet or woke up to input, whichever is later — the stage,
@@ -49,8 +63,10 @@
 //! preemption raises the estimate by at most 20%, which the hysteresis below absorbs).
 //!
 //! **Hysteresis.** Nothing is thinned (γ = 1) until an overload is established: either the
-//! arrival rate alone exceeds the capacity (`c·r > 1`) over 3 consecutive packets, or a backlog
-//! keeps the demand `c·(r + B/τ)` above 1 for 30 ms *without shrinking* over that window. A
+//! arrival rate alone exceeds the capacity (`c·r > 1`) over 3 consecutive packets with a
+//! backlog beyond one packet's input that has grown by half of one since the first of them,
+//! or a backlog keeps the demand `c·(r + B'/τ)` above 1 for 30 ms *without shrinking* over
+//! that window. A
 //! backlog left by a preemption drains on its own (however long the preemption), so it thins
 //! nothing; one that grows means the host cannot keep up. Thinning stops after 8 consecutive
 //! packets with the demand at or below ρ. So below capacity nothing is thinned, between ρ and 1
@@ -67,7 +83,8 @@
 //! times at the source (behind a backlog the batcher receives at the host's pace, which would
 //! hide the overload). An event then waits at most about T for its packet to close and, at
 //! utilisation ρ, about ρ·T for it to be processed: latency ≈ (1 + ρ)·T, under two spans, when
-//! the host is not preempted.
+//! the host is not preempted — and, with the shedding, within two spans for all but the
+//! events of the few packets that establish an overload.
 //!
 //! Thinning draws from a seeded generator, so a run is reproducible for given feedback. Every
 //! thinned event is counted, per packet, in the packet's [`Gap`], which the pipeline reports
@@ -197,7 +214,7 @@ impl<T: Timed + Clone> Batcher<T> {
         }
         self.stats.input += items.len() as u64;
         if let (BatchMode::Controller(p), Some(c)) = (self.mode, self.controller.as_mut()) {
-            c.observe_push(p, items.len(), born, now, backlog);
+            c.observe_push(p, items.len(), born, backlog);
         }
         self.buf.extend(items.iter().cloned());
         self.segments.push_back((items.len(), born, now));
@@ -244,18 +261,20 @@ impl<T: Timed + Clone> Batcher<T> {
         }
     }
 
-    /// Controller, while thinning: how many of the first `n` held events are to be shed — those
+    /// Controller, shedding the backlog found when thinning engaged: how many of the first `n`
+    /// held events are to be shed — those
     /// of pushed packets born more than `shed_after_packets`·T before `now` (a prefix: packets are pushed
     /// in birth order).
-    fn stale_prefix(&self, n: usize, now: Instant) -> usize {
-        let (Some(p), Some(c)) = (self.controller_params(), self.controller.as_ref()) else {
+    fn stale_prefix(&mut self, n: usize, now: Instant) -> usize {
+        let queued = self.buf.len();
+        let (Some(p), Some(c)) = (self.controller_params(), self.controller.as_mut()) else {
             return 0;
         };
         let Some(after) = p.shed_after_packets else {
             return 0;
         };
         let after = p.packet_time.mul_f64(after.max(0.0));
-        if !c.thinning() {
+        if !c.sheds(p, queued) {
             return 0;
         }
         let mut stale = 0;
@@ -264,6 +283,9 @@ impl<T: Timed + Clone> Batcher<T> {
                 break;
             }
             stale += count;
+        }
+        if stale == 0 {
+            c.caught_up();
         }
         stale.min(n)
     }
