@@ -1,13 +1,14 @@
-//! Adaptive batching under overload: a real recording replayed at 0.5×, 1×, 2×, 4× and 8× the
-//! pipeline's capacity through BAF → a calibrated 2 µs/event stage (standing in for corner
-//! detection), batched by ASAP (the published scheme), evstream's controller (`auto`, ρ = 0.8,
-//! and the same with ρ = 0.95), fixed TIME (1 ms) and fixed SIZE (5000), side by side on the same
-//! runs.
+//! Adaptive batching under overload: a real recording replayed at 0.5×, 0.8×, 0.95×, 1×, 2×, 4×
+//! and 8× the pipeline's capacity through BAF → a calibrated 2 µs/event stage (standing in for
+//! corner detection), batched by ASAP (the published scheme), evstream's controller (`auto`,
+//! ρ = 0.8; the same without shedding; and with ρ = 0.95), fixed TIME (1 ms) and fixed SIZE
+//! (5000), side by side on the same runs.
 //!
 //!     cargo run --release --example asap_overload [-- --seconds S] [--batchers auto,asap,…]
 //!
-//! `--batchers` keeps only the named rows (names as printed: `asap`, `auto`, `auto ρ=0.95`,
-//! `time:1ms`, `size:5000`). Loads 0.8× and 0.95× check that nothing is thinned just below
+//! `--batchers` keeps only the named rows (names as printed: `asap`, `auto`, `auto no-shed`
+//! (the controller without shedding the onset backlog), `auto ρ=0.95`, `time:1ms`,
+//! `size:5000`). Loads 0.8× and 0.95× check that nothing is thinned just below
 //! capacity.
 //! Every run replays S seconds of wall time (default 2): load × capacity × S events, released
 //! by the source in slices of 250 µs of wall time. Per run it prints:
@@ -135,9 +136,19 @@ fn main() {
         "| load | batcher | kept | cap/rate | capK/rate | kept/(capK/rate) | kept/(ρ·capK/rate) | thinned | episodes | latency p50 / p99 / max | p99 after 0.25 s | pipeline p99 (oldest) | span p50 / p99 | p99/span | max queued | packets p50 / max | busy | wall |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-    let modes: [(&str, BatchMode, f64); 5] = [
+    let modes: [(&str, BatchMode, f64); 6] = [
         ("asap", "asap".parse().unwrap(), 1.0),
         ("auto", "auto".parse().unwrap(), 0.8),
+        // The same without shedding the onset backlog (drained over τ instead): the A/B of
+        // `ControllerParams::shed_after_packets` in the same run.
+        (
+            "auto no-shed",
+            BatchMode::Controller(ControllerParams {
+                shed_after_packets: None,
+                ..ControllerParams::default()
+            }),
+            0.8,
+        ),
         (
             "auto ρ=0.95",
             BatchMode::Controller(ControllerParams::with_target(0.95)),

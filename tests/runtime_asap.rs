@@ -451,8 +451,9 @@ fn a_stage_that_gets_dearer_as_it_warms_up_is_thinned_soon() {
 /// over a 2 s run (as `examples/asap_overload.rs` replays) — onset included — stays within two
 /// packet spans (median), and the kept fraction after the onset is within 10% of
 /// ρ·capacity/rate. With `shed_after_packets: None` (the backlog of the onset drained over τ,
-/// not shed) p99 is above two spans (3.7–5.1 here). (Near capacity, 1.1–1.3×, engagement
-/// takes 30–65 ms with this cost ramp and p99 is 2.2–3.3 spans — not covered.)
+/// not shed) p99 is above two spans (3.7 / 3.8 / 6.1 here; with it 1.99 / 1.86 / 1.92).
+/// (Near capacity, 1.1–1.3×, engagement takes 30–70 ms with this cost ramp and p99 is
+/// 2.2–3.5 spans — not covered.)
 #[test]
 fn an_abrupt_overload_keeps_p99_latency_within_two_packet_spans() {
     let steady = 1.0 / RATE; // capacity = RATE
