@@ -30,6 +30,11 @@ pub struct ControllerParams {
     /// tells an overload from a cost estimate inflated by a preemption. (A host that never
     /// reports a backlog thins through its held events only, and sheds nothing.)
     pub engage_packets: u32,
+    /// How long a backlog must keep the demand `c·(r + B'/τ)` above `engage_utilisation` before
+    /// thinning starts (30 ms): a backlog left by a short preemption drains on its own.
+    pub engage_backlog_after: Duration,
+    /// Consecutive packets with demand at or below ρ after which thinning stops (8).
+    pub release_packets: u32,
     /// When thinning engages, the backlog it finds is shed: until the first packet with nothing
     /// stale, and while the backlog (held and reported by the host) exceeds one packet's input,
     /// events born longer ago than this many packet times T when their packet is formed are
@@ -41,14 +46,9 @@ pub struct ControllerParams {
     /// it closes, so only the backlog of an overload's onset is shed. (Only then: on a busy
     /// machine the source is woken late and releases bursts of events that are old already;
     /// shedding those while thinning — tried — dropped events a host with time to spare
-    /// could have served, and halved the kept fraction at 8×.) `None`: never shed (the
+    /// could have served: kept fell to 0.29 of the target at 8×.) `None`: never shed (the
     /// backlog is then drained over τ only).
     pub shed_after_packets: Option<f64>,
-    /// How long a backlog must keep the demand `c·(r + B/τ)` above `engage_utilisation` before
-    /// thinning starts (30 ms): a backlog left by a short preemption drains on its own.
-    pub engage_backlog_after: Duration,
-    /// Consecutive packets with demand at or below ρ after which thinning stops (8).
-    pub release_packets: u32,
     /// Seed of the thinning generator.
     pub seed: u64,
 }
@@ -65,9 +65,9 @@ impl Default for ControllerParams {
             gamma_floor: 0.01,
             engage_utilisation: 1.0,
             engage_packets: 3,
-            shed_after_packets: Some(1.2),
             engage_backlog_after: Duration::from_millis(30),
             release_packets: 8,
+            shed_after_packets: Some(1.2),
             seed: 0,
         }
     }

@@ -270,10 +270,13 @@ impl<T: Timed + Clone> Batcher<T> {
         let (Some(p), Some(c)) = (self.controller_params(), self.controller.as_mut()) else {
             return 0;
         };
-        let Some(after) = p.shed_after_packets else {
+        // A multiple that is not a finite duration (NaN, infinite, out of range) sheds nothing;
+        // a negative one is taken as zero.
+        let Some(after) = p.shed_after_packets.filter(|k| !k.is_nan()).and_then(|k| {
+            Duration::try_from_secs_f64(p.packet_time.as_secs_f64() * k.max(0.0)).ok()
+        }) else {
             return 0;
         };
-        let after = p.packet_time.mul_f64(after.max(0.0));
         if !c.sheds(p, queued) {
             return 0;
         }
@@ -617,6 +620,37 @@ mod tests {
             } else {
                 assert_eq!(kept, input, "nothing is thinned below capacity");
             }
+        }
+    }
+
+    #[test]
+    fn any_shed_multiple_is_accepted_without_panicking() {
+        for k in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0, 0.0, 1e300] {
+            let mut b = Batcher::new(BatchMode::Controller(ControllerParams {
+                shed_after_packets: Some(k),
+                ..ControllerParams::default()
+            }));
+            let start = Instant::now();
+            let (mut input, mut kept, mut thinned) = (0, 0, 0);
+            // 10× overloaded (10 µs per event at 1 M ev/s), a backlog reported every packet.
+            let mut host = start;
+            for j in 0..300u64 {
+                let arrival = start + Duration::from_millis(j);
+                host = host.max(arrival);
+                let packet: Vec<Event> = (0..1000).map(|i| ev((j * 1000 + i) as i64)).collect();
+                let behind = host.saturating_duration_since(arrival).as_millis() as usize;
+                b.push(&packet, arrival, host, 1000 * behind);
+                while let Some(batch) = b.next_batch() {
+                    input += batch.input;
+                    kept += batch.items.len();
+                    thinned += batch.thinned.map_or(0, |g| g.lost as usize);
+                    let busy = Duration::from_micros(10 * batch.items.len() as u64);
+                    host += busy;
+                    b.feedback(busy, batch.items.len());
+                }
+            }
+            assert_eq!(input, kept + thinned, "k = {k}");
+            assert!(thinned > 0, "k = {k}: 10× overloaded");
         }
     }
 }
