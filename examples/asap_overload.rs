@@ -1,11 +1,15 @@
-//! Adaptive batching under overload: a real recording replayed at 0.5×, 1×, 2×, 4× and 8× the
-//! pipeline's capacity through BAF → a calibrated 2 µs/event stage (standing in for corner
-//! detection), batched by ASAP (the published scheme), evstream's controller (`auto`, ρ = 0.8,
-//! and the same with ρ = 0.95), fixed TIME (1 ms) and fixed SIZE (5000), side by side on the same
-//! runs.
+//! Adaptive batching under overload: a real recording replayed at 0.5×, 0.8×, 0.95×, 1×, 2×, 4×
+//! and 8× the pipeline's capacity through BAF → a calibrated 2 µs/event stage (standing in for
+//! corner detection), batched by ASAP (the published scheme), evstream's controller (`auto`,
+//! ρ = 0.8; the same without shedding; and with ρ = 0.95), fixed TIME (1 ms) and fixed SIZE
+//! (5000), side by side on the same runs.
 //!
-//!     cargo run --release --example asap_overload [-- --seconds S]
+//!     cargo run --release --example asap_overload [-- --seconds S] [--batchers auto,asap,…]
 //!
+//! `--batchers` keeps only the named rows (names as printed: `asap`, `auto`, `auto no-shed`
+//! (the controller without shedding the onset backlog), `auto ρ=0.95`, `time:1ms`,
+//! `size:5000`). Loads 0.8× and 0.95× check that nothing is thinned just below
+//! capacity.
 //! Every run replays S seconds of wall time (default 2): load × capacity × S events, released
 //! by the source in slices of 250 µs of wall time. Per run it prints:
 //!
@@ -38,57 +42,8 @@ use evstream::runtime::{
     Backpressure, BatchMode, ControllerParams, Discard, Flow, LatencyHistogram, PacedReplay,
     Packet, PacketSink, Pipeline, QueueConfig, feed, run_inline,
 };
-use evstream::stage::{Stage, StageStats};
-
-/// Spends `cost` of CPU per event, then passes the events on: a stage of known capacity.
-struct Busy {
-    cost: Duration,
-    stats: StageStats,
-}
-
-impl Stage for Busy {
-    type In = Event;
-    type Out = Event;
-    fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
-        let until = Instant::now() + self.cost * input.len() as u32;
-        while Instant::now() < until {
-            std::hint::spin_loop();
-        }
-        out.extend_from_slice(input);
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += input.len() as u64;
-    }
-    fn stats(&self) -> StageStats {
-        self.stats
-    }
-    fn name(&self) -> &str {
-        "busy"
-    }
-}
-
-/// Copies what the pipeline is fed (the events the batcher kept) for the offline capacity
-/// measurement, and passes it on.
-struct Tap {
-    kept: Arc<Mutex<Vec<Event>>>,
-    stats: StageStats,
-}
-
-impl Stage for Tap {
-    type In = Event;
-    type Out = Event;
-    fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
-        self.kept.lock().unwrap().extend_from_slice(input);
-        out.extend_from_slice(input);
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += input.len() as u64;
-    }
-    fn stats(&self) -> StageStats {
-        self.stats
-    }
-    fn name(&self) -> &str {
-        "tap"
-    }
-}
+use evstream::stage::Stage;
+use evstream::testing::PassThrough;
 
 /// Records every output event's latency from the instant it was due from the sensor: over the
 /// whole run, and over the events due after the first [`SETTLED`] (past the start transient).
@@ -122,10 +77,7 @@ impl PacketSink<Event> for PerEventLatency {
 fn pipeline_stage() -> impl Stage<In = Event, Out = Event> + Send + 'static {
     BackgroundActivity::new(SensorSize::DAVIS240, BafParams::default())
         .unwrap()
-        .then(Busy {
-            cost: Duration::from_micros(2),
-            stats: StageStats::default(),
-        })
+        .then(PassThrough::spinning(Duration::from_micros(2)))
 }
 
 /// Events per second the pipeline processes of `events`, fed as fast as possible on one thread.
@@ -167,6 +119,10 @@ fn main() {
         .nth(1)
         .and_then(|v| v.parse().ok())
         .unwrap_or(2.0);
+    let only: Option<Vec<String>> = std::env::args()
+        .skip_while(|a| a != "--batchers")
+        .nth(1)
+        .map(|v| v.split(',').map(str::to_string).collect());
     let sample = recording(300_000);
     let native_rate = sample.len() as f64 / (sample.last().unwrap().t - sample[0].t).as_secs_f64();
     let capacity = capacity_on(&sample);
@@ -180,9 +136,19 @@ fn main() {
         "| load | batcher | kept | cap/rate | capK/rate | kept/(capK/rate) | kept/(ρ·capK/rate) | thinned | episodes | latency p50 / p99 / max | p99 after 0.25 s | pipeline p99 (oldest) | span p50 / p99 | p99/span | max queued | packets p50 / max | busy | wall |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-    let modes: [(&str, BatchMode, f64); 5] = [
+    let modes: [(&str, BatchMode, f64); 6] = [
         ("asap", "asap".parse().unwrap(), 1.0),
         ("auto", "auto".parse().unwrap(), 0.8),
+        // The same without shedding the onset backlog (drained over τ instead): the A/B of
+        // `ControllerParams::shed_after_packets` in the same run.
+        (
+            "auto no-shed",
+            BatchMode::Controller(ControllerParams {
+                shed_after_packets: None,
+                ..ControllerParams::default()
+            }),
+            0.8,
+        ),
         (
             "auto ρ=0.95",
             BatchMode::Controller(ControllerParams::with_target(0.95)),
@@ -191,11 +157,17 @@ fn main() {
         ("time:1ms", "time:1ms".parse().unwrap(), 1.0),
         ("size:5000", "size:5000".parse().unwrap(), 1.0),
     ];
-    for load in [0.5, 1.0, 2.0, 4.0, 8.0] {
+    for load in [0.5, 0.8, 0.95, 1.0, 2.0, 4.0, 8.0] {
         let speed = load * capacity / native_rate;
         let events = &events[..(load * capacity * seconds) as usize];
         let rate = load * capacity;
         for (name, batch, rho) in modes {
+            if only
+                .as_ref()
+                .is_some_and(|only| !only.iter().any(|o| o == name))
+            {
+                continue;
+            }
             let kept_events = Arc::new(Mutex::new(Vec::with_capacity(events.len())));
             let histogram = Arc::new(Mutex::new([
                 LatencyHistogram::new(),
@@ -208,9 +180,13 @@ fn main() {
                 speed,
                 histogram: Arc::clone(&histogram),
             };
-            let tap = Tap {
-                kept: Arc::clone(&kept_events),
-                stats: StageStats::default(),
+            // Copies what the pipeline is fed (the events the batcher kept) for the offline
+            // capacity measurement.
+            let tap = {
+                let kept = Arc::clone(&kept_events);
+                PassThrough::new("tap", move |p: &[Event]| {
+                    kept.lock().unwrap().extend_from_slice(p)
+                })
             };
             let running = Pipeline::input("input", QueueConfig::new(Backpressure::Block, 1 << 20))
                 .batched_stage("pipeline", batch, tap.then(pipeline_stage()))

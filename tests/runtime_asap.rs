@@ -12,31 +12,26 @@ use evstream::runtime::{
     AsapParams, Backpressure, BatchMode, ControllerParams, Gap, Pipeline, PipelineReport,
     QueueConfig, collect,
 };
-use evstream::stage::{Stage, StageStats, run_to_end};
-use evstream::testing::clustered_events;
+use evstream::stage::{Stage, run_to_end};
+use evstream::testing::{PassThrough, clustered_events};
 use proptest::prelude::*;
 
-/// Passes events on and records the size and time span of every packet it is given.
-#[derive(Clone, Default)]
-struct Recorder {
-    packets: Arc<Mutex<Vec<(usize, TimeDelta)>>>,
-    stats: StageStats,
-}
+/// Size and time span of every packet a [`recorder`] was given.
+type Packets = Arc<Mutex<Vec<(usize, TimeDelta)>>>;
 
-impl Stage for Recorder {
-    type In = Event;
-    type Out = Event;
-    fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
+/// A pass-through that records the size and time span of every packet it is given.
+fn recorder() -> (
+    impl Stage<In = Event, Out = Event> + Send + 'static,
+    Packets,
+) {
+    let packets = Packets::default();
+    let seen = Arc::clone(&packets);
+    let stage = PassThrough::new("recorder", move |input: &[Event]| {
         if let (Some(f), Some(l)) = (input.first(), input.last()) {
-            self.packets.lock().unwrap().push((input.len(), l.t - f.t));
+            seen.lock().unwrap().push((input.len(), l.t - f.t));
         }
-        out.extend_from_slice(input);
-        self.stats.items_in += input.len() as u64;
-        self.stats.items_out += input.len() as u64;
-    }
-    fn stats(&self) -> StageStats {
-        self.stats
-    }
+    });
+    (stage, packets)
 }
 
 /// Runs `events` (cut into `chunk`-sized packets) through a batched `stage` and returns the
@@ -65,8 +60,7 @@ where
 #[test]
 fn size_packets_are_exactly_n_events() {
     let events = common::slice("shapes_rotation");
-    let rec = Recorder::default();
-    let packets = Arc::clone(&rec.packets);
+    let (rec, packets) = recorder();
     let (out, gaps, report) = run_batched(&events, 777, BatchMode::Size(5000), rec);
     assert_eq!(out, events);
     assert!(gaps.is_empty());
@@ -82,8 +76,7 @@ fn size_packets_are_exactly_n_events() {
 #[test]
 fn time_packets_span_less_than_the_period_and_start_a_period_apart() {
     let events = common::slice("boxes_rotation");
-    let rec = Recorder::default();
-    let packets = Arc::clone(&rec.packets);
+    let (rec, packets) = recorder();
     let (out, _, _) = run_batched(
         &events,
         1000,
@@ -160,7 +153,7 @@ fn asap_thins_and_accounts_for_every_thinned_event() {
             seed: 9,
             ..AsapParams::default()
         }),
-        Recorder::default(),
+        recorder().0,
     );
     let b = report.groups[0].batcher.as_ref().unwrap();
     let lost: u64 = gaps.iter().map(|g| g.lost).sum();
@@ -191,7 +184,7 @@ proptest! {
             any::<u64>().prop_map(|seed| BatchMode::Controller(ControllerParams { seed, s_min: 5, ..ControllerParams::default() })),
         ],
     ) {
-        let (out, gaps, report) = run_batched(&events, chunk, mode, Recorder::default());
+        let (out, gaps, report) = run_batched(&events, chunk, mode, recorder().0);
         let lost: u64 = gaps.iter().map(|g| g.lost).sum();
         prop_assert_eq!(out.len() as u64 + lost, events.len() as u64);
         let mut it = events.iter();
@@ -219,7 +212,7 @@ mod sim {
     use std::time::{Duration, Instant};
 
     use evstream::event::{Event, Timestamp};
-    use evstream::runtime::{BatchMode, Batcher, BatcherStats};
+    use evstream::runtime::{BatchMode, Batcher, BatcherStats, LatencyHistogram};
 
     pub const SLICE: Duration = Duration::from_micros(500);
 
@@ -228,6 +221,9 @@ mod sim {
         pub stats: BatcherStats,
         /// `(born ms, input, kept)` per packet.
         pub packets: Vec<(f64, usize, usize)>,
+        /// Per delivered event: from its birth (its timestamp) to the end of its packet's
+        /// processing.
+        pub latency: LatencyHistogram,
     }
 
     impl Outcome {
@@ -287,6 +283,7 @@ mod sim {
         let mut now = Duration::ZERO;
         let mut k = 0u64;
         let mut packets = Vec::new();
+        let mut latency = LatencyHistogram::new();
         let mut serve = |b: &mut Batcher<Event>, now: &mut Duration| {
             while let Some(batch) = b.next_batch() {
                 let work = Duration::from_secs_f64(cost(k) * batch.items.len() as f64);
@@ -294,6 +291,9 @@ mod sim {
                 let end = advance(*now, work, preempt);
                 b.feedback(end - *now, batch.items.len());
                 *now = end;
+                for e in &batch.items {
+                    latency.record(end - Duration::from_micros(e.t.0 as u64), 1);
+                }
                 let born_ms = batch.born.duration_since(base).as_secs_f64() * 1e3;
                 packets.push((born_ms, batch.input, batch.items.len()));
             }
@@ -327,6 +327,7 @@ mod sim {
         Outcome {
             stats: b.stats().clone(),
             packets,
+            latency,
         }
     }
 }
@@ -442,6 +443,59 @@ fn a_stage_that_gets_dearer_as_it_warms_up_is_thinned_soon() {
         (fraction - 0.4).abs() <= 0.04,
         "kept {fraction:.3}, target 0.4"
     );
+}
+
+/// An abrupt overload from zero (no warm-up at a lower rate), at 2×, 4× and 8× capacity, with
+/// a stage whose first packets are cheap (as a denoiser with an empty map): thinning engages
+/// and sheds the backlog of the onset soon enough that the p99 latency of the delivered events
+/// over a 2 s run (as `examples/asap_overload.rs` replays) — onset included — stays within two
+/// packet spans (median), and the kept fraction after the onset is within 10% of
+/// ρ·capacity/rate. With `shed_after_packets: None` (the backlog of the onset drained over τ,
+/// not shed) p99 is above two spans (3.7 / 3.8 / 6.1 here; with it 1.99 / 1.86 / 1.92).
+/// (Near capacity, 1.1–1.3×, engagement takes 30–70 ms with this cost ramp and p99 is
+/// 2.2–3.5 spans — not covered.)
+#[test]
+fn an_abrupt_overload_keeps_p99_latency_within_two_packet_spans() {
+    let steady = 1.0 / RATE; // capacity = RATE
+    for load in [2.0, 4.0, 8.0] {
+        let out = sim::run(
+            BatchMode::Controller(ControllerParams::default()),
+            Duration::from_millis(2000),
+            |_| load * RATE,
+            |k| steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0)),
+            &[],
+        );
+        let p99 = out.latency.quantile_us(0.99) as f64;
+        let span = out.stats.span_p50_us() as f64;
+        assert!(
+            p99 <= 2.0 * span,
+            "{load}×: p99 {p99} µs, span p50 {span} µs, max {} µs",
+            out.latency.summary().max_us
+        );
+        assert_eq!(out.stats.thinning_episodes, 1, "{load}×");
+        let unshed = sim::run(
+            BatchMode::Controller(ControllerParams {
+                shed_after_packets: None,
+                ..ControllerParams::default()
+            }),
+            Duration::from_millis(2000),
+            |_| load * RATE,
+            |k| steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0)),
+            &[],
+        );
+        let p99_unshed = unshed.latency.quantile_us(0.99) as f64;
+        assert!(
+            p99_unshed > 2.0 * span,
+            "{load}×: without shedding p99 {p99_unshed} µs"
+        );
+        let (input, kept) = out.between(100.0, 2000.0);
+        let fraction = kept as f64 / input as f64;
+        let target = 0.8 / load;
+        assert!(
+            (fraction - target).abs() <= 0.1 * target,
+            "{load}×: kept {fraction:.3}, target {target:.3}"
+        );
+    }
 }
 
 /// Controller packets close on time: span at most T of birth time, and a held packet closes at

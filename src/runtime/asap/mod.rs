@@ -1,0 +1,656 @@
+//! Adaptive batching between a source and a stage: packets sized — and, under overload, events
+//! thinned — from the processing time the runtime measures itself.
+//!
+//! Paper 002 (§III, Algorithm 1 line 10) feeds its intrusion-monitoring pipeline through ASAP
+//! (Tapia, Gómez Eguíluz, Martínez-de Dios, Ollero, ICRA 2020 workshop), which sizes event
+//! packets from processing-time feedback and thins events when processing would overflow.
+//! [`BatchMode`] offers:
+//!
+//! - **`Time`**: a packet holds the events with `t < t_first + period` (half-open); the first event
+//!   at or beyond closes it and opens the next. (ASAP's reference code also takes that boundary
+//!   event into the closing packet; the half-open form makes packets of consecutive periods
+//!   disjoint in time.) No thinning.
+//! - **`Size`**: a packet closes at exactly `n` events. No thinning.
+//! - **`Asap`**: the published AUTO scheme. After each packet, the processing time `t` (seconds,
+//!   clamped to `[t_min, t_max]`) sets the next packet's size
+//!   `s = clamp(A·atan(κ·ln t) + B, s_min, s_max)` with `A = (s_max − s_min) /
+//!   (atan(κ ln t_max) − atan(κ ln t_min))` and `B = s_max − A·atan(κ ln t_max)`, and an upper
+//!   bound on the keep probability `γ_max = g_max − (t − t_min)/(t_max − t_min)·(g_max − g_min)`.
+//!   γ is interpolated between `γ_max` (input rate at its tracked minimum) and `g_min` (at its
+//!   tracked maximum); each event is kept with probability γ; a packet closes when it holds `s`
+//!   kept events. Defaults `t_min` = 1 ms, `t_max` = 9 ms, `s_min` = 1000, `s_max` = 8000, κ = 5,
+//!   `g_min` = 0.2, `g_max` = 0.8. Two defects of the reference code are fixed, not copied:
+//!   its "rate" counted loop passes per second — here it is events per second of event time over
+//!   each packet's input; and its interpolation ratio left `[0, 1]` because the decaying maximum
+//!   (×0.99) and growing minimum (÷0.99) trackers cross at a steady rate — here they decay towards
+//!   the current rate but never past it, so `rate_min ≤ rate ≤ rate_max` and the ratio stays in
+//!   `[0, 1]`. Note that the scheme thins by design even when there is no overload: γ never
+//!   exceeds `g_max`.
+//! - **`Controller`**: this crate's own controller, built to thin only what is necessary (below).
+//!
+//! # The controller
+//!
+//! It keeps the host's utilisation `u = c·r` below a target ρ (default 0.8, configurable:
+//! [`ControllerParams::target_utilisation`]), where `c` is the measured cost per delivered
+//! event and `r` the wall-clock arrival rate (events per second, averaged over windows of at
+//! least 10 ms). The backlog `B` is the events waiting — held in the batcher, and upstream as
+//! the host reports. Only `B' = max(0, B − r·T)`, the backlog beyond the packet's worth a
+//! steady host always shows, is to be drained, over the horizon τ (default 50 ms). (Measuring
+//! the upstream backlog from birth times instead, `r ×` the time the pushed packet waited, was
+//! tried and dropped: on a busy machine the source thread is woken late and releases events
+//! that are old already, which that measure takes for a backlog — it thinned at 0.5× load.)
+//! While thinning, the keep probability is
+//!
+//! `γ = min(1, ρ / (c · (r + B'/τ)))`
+//!
+//! and when thinning engages, the backlog it finds is **shed** — until the first packet with
+//! nothing stale, and while the backlog (held and reported by the host) exceeds one packet's
+//! input, the events that are already too old to make two packet spans are dropped: those
+//! born more than 1.2 T before their packet forms ([`ControllerParams::shed_after_packets`]: served at
+//! utilisation ρ an event is out ≈ ρ·T after its packet forms, so one older than
+//! (2 − ρ)·T = 1.2 T cannot make 2 T; at a steady rate the oldest event of a packet is ≈ T old
+//! when it closes). That backlog is the onset of an overload, built in the packets that
+//! establish it; delivering it would delay every event behind it by as much. It is kept only
+//! with probability `gamma_floor` and counted, as every thinned event, in its packet's gap.
+//!
+//! **Cost.** On the thread host, `c` is read from each packet's *service time*: the wall time
+//! since the group last finished a packet or woke up to input, whichever is later — the stage,
+//! the batcher, the hand-over downstream and any time the thread was runnable but not running
+//! (on a shared machine that is part of the capacity); on tokio, the stage's own time. The
+//! first three packets only warm the estimate up (their smallest cost wins; nothing is thinned
+//! meanwhile); after that `c` is service time over delivered events in a window of about 100 ms
+//! of service (a ratio of sums, as utilisation is: every preempted packet counts, but a 20 ms
+//! preemption raises the estimate by at most 20%, which the hysteresis below absorbs).
+//!
+//! **Hysteresis.** Nothing is thinned (γ = 1) until an overload is established: either the
+//! arrival rate alone exceeds the capacity (`c·r > 1`) over 3 consecutive packets with a
+//! backlog beyond one packet's input that has grown by half of one since the first of them,
+//! or a backlog keeps the demand `c·(r + B'/τ)` above 1 for 30 ms *without shrinking* over
+//! that window. A
+//! backlog left by a preemption drains on its own (however long the preemption), so it thins
+//! nothing; one that grows means the host cannot keep up. Thinning stops after 8 consecutive
+//! packets with the demand at or below ρ. So below capacity nothing is thinned, between ρ and 1
+//! nothing either (the host keeps up, with less headroom), and above capacity the kept
+//! fraction approaches `ρ·capacity/r` — where "capacity" is the host's at the events it is
+//! actually fed (a stage such as BAF passes fewer of a thinned stream, so each kept event costs
+//! less downstream).
+//!
+//! **Packets** close at `n = clamp(r·T, s_min, s_max)` input events (T = 2 ms, `s_min` = 256,
+//! `s_max` = 8000; `s_min` during the warm-up, and while not thinning at most `T/c`, what the
+//! host processes in T, so that the packets that establish an overload are short), or on time: when their events' birth times span T, or when the oldest has
+//! waited T and nothing more is queued ([`Batcher::deadline`]; the thread host waits for input
+//! only until then and calls [`Batcher::poll`]). The rate is measured on the packets' birth
+//! times at the source (behind a backlog the batcher receives at the host's pace, which would
+//! hide the overload). An event then waits at most about T for its packet to close and, at
+//! utilisation ρ, about ρ·T for it to be processed: latency ≈ (1 + ρ)·T, under two spans, when
+//! the host is not preempted — and, with the shedding, within two spans for all but the
+//! events of the few packets that establish an overload.
+//!
+//! Thinning draws from a seeded generator, so a run is reproducible for given feedback. Every
+//! thinned event is counted, per packet, in the packet's [`Gap`], which the pipeline reports
+//! downstream like any other loss.
+
+mod controller;
+mod mode;
+mod published;
+mod stats;
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+pub use controller::ControllerParams;
+use controller::ControllerState;
+pub use mode::{BatchMode, ParseBatchModeError};
+pub use published::AsapParams;
+use published::AsapState;
+pub use stats::BatcherStats;
+
+use super::Gap;
+use crate::event::Timed;
+use crate::rng::SeededRng;
+
+/// One packet formed by a [`Batcher`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Batch<T> {
+    /// The kept events, in order.
+    pub items: Vec<T>,
+    /// When its oldest input event entered the pipeline.
+    pub born: Instant,
+    /// The events thinned out of this packet, if any.
+    pub thinned: Option<Gap>,
+    /// Events that went into the packet before thinning.
+    pub input: usize,
+    /// The keep probability applied.
+    pub gamma: f64,
+}
+
+/// Forms packets from a stream of events under a [`BatchMode`], and learns from the processing
+/// time of each packet.
+///
+/// Push input with [`push`](Self::push), take closed packets with
+/// [`next_batch`](Self::next_batch), report each packet's processing time with
+/// [`feedback`](Self::feedback), and at the end take what is left with
+/// [`finish`](Self::finish). Times are passed in, so the logic is deterministic under test.
+#[derive(Debug)]
+pub struct Batcher<T> {
+    mode: BatchMode,
+    buf: VecDeque<T>,
+    /// `(events, born, arrival)` per pushed packet still (partly) in `buf`.
+    segments: VecDeque<(usize, Instant, Instant)>,
+    ready: VecDeque<Batch<T>>,
+    rng: SeededRng,
+    asap: Option<AsapState>,
+    /// ASAP's look-ahead of the keep decisions for the packet being filled.
+    probe: Option<Probe>,
+    controller: Option<ControllerState>,
+    stats: BatcherStats,
+}
+
+#[derive(Clone, Debug)]
+struct Probe {
+    rng: SeededRng,
+    scanned: usize,
+    kept: usize,
+}
+
+impl<T: Timed + Clone> Batcher<T> {
+    /// A batcher in `mode`.
+    pub fn new(mode: BatchMode) -> Self {
+        let seed = match mode {
+            BatchMode::Asap(p) => p.seed,
+            BatchMode::Controller(p) => p.seed,
+            _ => 0,
+        };
+        let asap = match mode {
+            BatchMode::Asap(p) => Some(AsapState::new(p)),
+            _ => None,
+        };
+        let controller = match mode {
+            BatchMode::Controller(_) => Some(ControllerState::new()),
+            _ => None,
+        };
+        Batcher {
+            mode,
+            buf: VecDeque::new(),
+            segments: VecDeque::new(),
+            ready: VecDeque::new(),
+            rng: SeededRng::new(seed),
+            asap,
+            probe: None,
+            controller,
+            stats: BatcherStats::default(),
+        }
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> BatchMode {
+        self.mode
+    }
+
+    /// Counts and traces so far.
+    pub fn stats(&self) -> &BatcherStats {
+        &self.stats
+    }
+
+    /// The keep probability now.
+    pub fn gamma(&self) -> f64 {
+        match (&self.asap, &self.controller) {
+            (Some(a), _) => a.gamma,
+            (_, Some(c)) => c.gamma(),
+            _ => 1.0,
+        }
+    }
+
+    /// Events held, not yet in a packet.
+    pub fn held(&self) -> usize {
+        self.buf.len()
+    }
+
+    /// Takes in a packet of events that entered the pipeline at `born` and reached the batcher
+    /// at `now`, with `backlog` more events waiting upstream (the controller drains it).
+    pub fn push(&mut self, items: &[T], born: Instant, now: Instant, backlog: usize) {
+        if items.is_empty() {
+            return;
+        }
+        self.stats.input += items.len() as u64;
+        if let (BatchMode::Controller(p), Some(c)) = (self.mode, self.controller.as_mut()) {
+            c.observe_push(p, items.len(), born, backlog);
+        }
+        self.buf.extend(items.iter().cloned());
+        self.segments.push_back((items.len(), born, now));
+        self.close_ready(now);
+    }
+
+    /// The next closed packet, if any.
+    pub fn next_batch(&mut self) -> Option<Batch<T>> {
+        self.ready.pop_front()
+    }
+
+    /// Reports how long the stage took on the last packet (`delivered` events after thinning).
+    pub fn feedback(&mut self, busy: Duration, delivered: usize) {
+        self.feedback_with_service(busy, busy, delivered);
+    }
+
+    /// Reports the stage's time on the last packet (`busy`, what ASAP's size law reads) and the
+    /// host's whole service time for it (`service`: the wall time since the host last finished
+    /// a packet or woke up to input, whichever is later — the stage plus the batcher, the
+    /// hand-over downstream and any time the thread was runnable but descheduled), which is
+    /// what the controller's cost estimate reads: the capacity that matters is the host's.
+    pub fn feedback_with_service(&mut self, busy: Duration, service: Duration, delivered: usize) {
+        match (self.mode, self.asap.as_mut(), self.controller.as_mut()) {
+            (BatchMode::Asap(p), Some(a), _) => a.feedback(p, busy),
+            (_, _, Some(c)) => c.observe_service(busy, service, delivered),
+            _ => {}
+        }
+    }
+
+    /// Closes whatever is held into a last packet (end of stream).
+    pub fn finish(&mut self, now: Instant) -> Option<Batch<T>> {
+        self.close_ready(now);
+        if !self.buf.is_empty() {
+            let n = self.buf.len();
+            self.form(n, now);
+        }
+        self.ready.pop_front()
+    }
+
+    fn controller_params(&self) -> Option<ControllerParams> {
+        match self.mode {
+            BatchMode::Controller(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    /// Controller, shedding the backlog found when thinning engaged: how many of the first `n`
+    /// held events are to be shed — those
+    /// of pushed packets born more than `shed_after_packets`·T before `now` (a prefix: packets are pushed
+    /// in birth order).
+    fn stale_prefix(&mut self, n: usize, now: Instant) -> usize {
+        let queued = self.buf.len();
+        let (Some(p), Some(c)) = (self.controller_params(), self.controller.as_mut()) else {
+            return 0;
+        };
+        // A multiple that is not a finite duration (NaN, infinite, out of range) sheds nothing;
+        // a negative one is taken as zero.
+        let Some(after) = p.shed_after_packets.filter(|k| !k.is_nan()).and_then(|k| {
+            Duration::try_from_secs_f64(p.packet_time.as_secs_f64() * k.max(0.0)).ok()
+        }) else {
+            return 0;
+        };
+        if !c.sheds(p, queued) {
+            return 0;
+        }
+        let mut stale = 0;
+        for &(count, born, _) in &self.segments {
+            if stale >= n || now.saturating_duration_since(born) <= after {
+                break;
+            }
+            stale += count;
+        }
+        if stale == 0 {
+            c.caught_up();
+        }
+        stale.min(n)
+    }
+
+    /// Forms every packet the held events allow.
+    fn close_ready(&mut self, now: Instant) {
+        loop {
+            let n = match self.mode {
+                BatchMode::Size(n) => (self.buf.len() >= n).then_some(n),
+                BatchMode::Time(period) => self.buf.front().and_then(|first| {
+                    let end = first.time().saturating_add(period);
+                    self.buf.iter().position(|e| e.time() >= end)
+                }),
+                BatchMode::Asap(_) => self.asap_cut(),
+                BatchMode::Controller(p) => {
+                    let target = self.controller.as_ref().map_or(1, |c| c.target(p));
+                    if self.buf.len() >= target {
+                        Some(target)
+                    } else if !self.buf.is_empty() && self.span_due(p, now) {
+                        Some(self.buf.len())
+                    } else {
+                        None
+                    }
+                }
+            };
+            match n {
+                Some(n) if n > 0 => self.form(n, now),
+                _ => return,
+            }
+        }
+    }
+
+    /// Controller: whether the held events close on time — their birth times span T, or the
+    /// oldest has waited T and no more input is queued upstream (more events coming at once
+    /// would fill the packet further).
+    fn span_due(&self, p: ControllerParams, now: Instant) -> bool {
+        let (Some(oldest), Some(newest)) = (self.segments.front(), self.segments.back()) else {
+            return false;
+        };
+        let backlog = self.controller.as_ref().map_or(0, |c| c.backlog());
+        newest.1.saturating_duration_since(oldest.1) >= p.packet_time
+            || (backlog == 0 && now.saturating_duration_since(oldest.1) >= p.packet_time)
+    }
+
+    /// When the held events must close on time if no more input arrives (the controller only;
+    /// the other modes close on event time or counts). A host calls [`poll`](Self::poll) then.
+    pub fn deadline(&self) -> Option<Instant> {
+        match self.mode {
+            BatchMode::Controller(p) if !self.buf.is_empty() => {
+                self.segments.front().map(|s| s.1 + p.packet_time)
+            }
+            _ => None,
+        }
+    }
+
+    /// Closes what is due at `now` with no input queued upstream (a host calls this when its
+    /// input stayed empty until [`deadline`](Self::deadline)); take the packets with
+    /// [`next_batch`](Self::next_batch).
+    pub fn poll(&mut self, now: Instant) {
+        if let Some(c) = self.controller.as_mut() {
+            c.observe_poll();
+        }
+        self.close_ready(now);
+    }
+
+    /// ASAP: how many held events make a packet of `size` kept events at the current γ, by
+    /// replaying — on a copy of the generator, resumed where the last call stopped — the keep
+    /// decisions `form` will draw. `None` if the held events are not enough yet.
+    fn asap_cut(&mut self) -> Option<usize> {
+        let (size, gamma) = {
+            let a = self.asap.as_ref()?;
+            (a.size, a.gamma.clamp(0.0, 1.0))
+        };
+        if gamma >= 1.0 {
+            return (self.buf.len() >= size).then_some(size);
+        }
+        let probe = self.probe.get_or_insert_with(|| Probe {
+            rng: self.rng.clone(),
+            scanned: 0,
+            kept: 0,
+        });
+        while probe.scanned < self.buf.len() {
+            probe.scanned += 1;
+            if probe.rng.unit() < gamma {
+                probe.kept += 1;
+                if probe.kept == size {
+                    return Some(probe.scanned);
+                }
+            }
+        }
+        None
+    }
+
+    /// Moves the first `n` held events into a packet, thinning at the current γ.
+    fn form(&mut self, n: usize, now: Instant) {
+        let gamma = self.current_gamma(now);
+        let born = self.segments.front().map_or_else(Instant::now, |s| s.1);
+        let stale = self.stale_prefix(n, now);
+        let mut remaining = n;
+        while remaining > 0 {
+            let Some(front) = self.segments.front_mut() else {
+                break;
+            };
+            let take = front.0.min(remaining);
+            front.0 -= take;
+            remaining -= take;
+            if front.0 == 0 {
+                self.segments.pop_front();
+            }
+        }
+        let span = (
+            self.buf.front().map(|e| e.time()),
+            self.buf.get(n - 1).map(|e| e.time()),
+        );
+        let mut items = Vec::with_capacity(n);
+        let mut thinned: Option<Gap> = None;
+        let thin = gamma < 1.0;
+        let floor = self.controller_params().map_or(0.0, |p| p.gamma_floor);
+        for (i, item) in self.buf.drain(..n).enumerate() {
+            let keep = if i < stale {
+                self.rng.unit() < floor
+            } else {
+                !thin || self.rng.unit() < gamma
+            };
+            if keep {
+                items.push(item);
+            } else {
+                let t = item.time();
+                match thinned.as_mut() {
+                    Some(g) => {
+                        g.lost += 1;
+                        g.first = g.first.min(t);
+                        g.last = g.last.max(t);
+                    }
+                    None => {
+                        thinned = Some(Gap {
+                            lost: 1,
+                            first: t,
+                            last: t,
+                        })
+                    }
+                }
+            }
+        }
+        // The look-ahead is spent: the next packet's decisions start from the generator's state.
+        self.probe = None;
+        let lost = thinned.map_or(0, |g| g.lost);
+        self.stats.packets += 1;
+        self.stats.thinned += lost;
+        *self.stats.sizes.entry(items.len() as u32).or_default() += 1;
+        if let Some(first) = span.0 {
+            self.stats.trace(first, gamma);
+        }
+        if let (Some(first), Some(last)) = span {
+            let us = (last - first).as_micros().max(0) as u64;
+            self.stats.spans.record(Duration::from_micros(us), 1);
+        }
+        self.ready.push_back(Batch {
+            items,
+            born,
+            thinned,
+            input: n,
+            gamma,
+        });
+        if let (BatchMode::Asap(p), Some(a), (Some(first), Some(last))) =
+            (self.mode, self.asap.as_mut(), span)
+        {
+            a.after_packet(p, n, first, last);
+        }
+    }
+
+    /// The keep probability for the packet being formed (the controller computes it
+    /// from its current estimates).
+    fn current_gamma(&mut self, now: Instant) -> f64 {
+        match self.mode {
+            BatchMode::Time(_) | BatchMode::Size(_) => 1.0,
+            // The γ the cut was drawn with; the rate update follows the packet (`asap_rate`).
+            BatchMode::Asap(_) => self.asap.as_ref().map_or(1.0, |a| a.gamma.clamp(0.0, 1.0)),
+            BatchMode::Controller(p) => {
+                let queued = self.buf.len();
+                let c = self.controller.as_mut().expect("controller state");
+                let (gamma, engaged) = c.decide_gamma(p, queued, now);
+                if engaged {
+                    self.stats.thinning_episodes += 1;
+                }
+                gamma
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::event::{Event, TimeDelta, Timestamp};
+
+    fn ev(t: i64) -> Event {
+        Event::new(Timestamp(t), 0, 0, true)
+    }
+
+    #[test]
+    fn parses_the_cli_forms() {
+        assert_eq!("size:5000".parse(), Ok(BatchMode::Size(5000)));
+        assert_eq!("time:10ms".parse(), Ok(BatchMode::Time(TimeDelta(10_000))));
+        assert_eq!("time:250us".parse(), Ok(BatchMode::Time(TimeDelta(250))));
+        assert_eq!("time:0.5s".parse(), Ok(BatchMode::Time(TimeDelta(500_000))));
+        assert!(matches!("asap".parse(), Ok(BatchMode::Asap(_))));
+        assert!(matches!("auto".parse(), Ok(BatchMode::Controller(_))));
+        for bad in ["", "size:0", "time:10", "time:-1ms", "time:0.1us", "fast"] {
+            assert!(bad.parse::<BatchMode>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_asap_size_law_hits_its_end_points() {
+        let now = Instant::now();
+        let mut b = Batcher::<Event>::new(BatchMode::Asap(AsapParams::default()));
+        b.feedback(Duration::from_micros(500), 1);
+        assert_eq!(
+            b.asap.as_ref().unwrap().size,
+            1000,
+            "t below t_min clamps to s_min"
+        );
+        b.feedback(Duration::from_millis(20), 1);
+        assert_eq!(
+            b.asap.as_ref().unwrap().size,
+            8000,
+            "t above t_max clamps to s_max"
+        );
+        let g = b.asap.as_ref().unwrap().gamma_max;
+        assert!((g - 0.2).abs() < 1e-12, "γ_max at t_max is g_min: {g}");
+        b.feedback(Duration::from_millis(5), 1);
+        let s = b.asap.as_ref().unwrap().size;
+        // Independent evaluation of the law at 5 ms.
+        let phi = |t: f64| (5.0 * t.ln()).atan();
+        let a = 7000.0 / (phi(9e-3) - phi(1e-3));
+        let expected = (a * phi(5e-3) + 8000.0 - a * phi(9e-3)).round() as usize;
+        assert_eq!(s, expected);
+        assert!((1000..8000).contains(&s));
+        let _ = now;
+    }
+
+    #[test]
+    fn asap_interpolation_stays_in_bounds_at_a_steady_rate() {
+        let mut b = Batcher::new(BatchMode::Asap(AsapParams {
+            s_min: 100,
+            s_max: 100,
+            ..AsapParams::default()
+        }));
+        let now = Instant::now();
+        let mut t = 0;
+        for _ in 0..2000 {
+            let packet: Vec<Event> = (0..50).map(|i| ev(t + i * 10)).collect();
+            t += 500;
+            b.push(&packet, now, now, 0);
+            while let Some(batch) = b.next_batch() {
+                assert!((0.2..=0.8).contains(&batch.gamma), "γ = {}", batch.gamma);
+                b.feedback(Duration::from_millis(3), batch.items.len());
+            }
+        }
+        let a = b.asap.as_ref().unwrap();
+        assert!(a.rate_min <= a.rate_max);
+    }
+
+    #[test]
+    fn size_and_time_boundaries_are_exact() {
+        let now = Instant::now();
+        let events: Vec<Event> = (0..1000).map(|i| ev(i * 7)).collect();
+        let mut b = Batcher::new(BatchMode::Size(64));
+        for c in events.chunks(33) {
+            b.push(c, now, now, 0);
+        }
+        let mut sizes = vec![];
+        while let Some(batch) = b.next_batch() {
+            sizes.push(batch.items.len());
+        }
+        if let Some(last) = b.finish(now) {
+            sizes.push(last.items.len());
+        }
+        assert!(sizes[..sizes.len() - 1].iter().all(|&s| s == 64));
+        assert_eq!(sizes.iter().sum::<usize>(), 1000);
+
+        let mut b = Batcher::new(BatchMode::Time(TimeDelta(100)));
+        for c in events.chunks(50) {
+            b.push(c, now, now, 0);
+        }
+        let mut batches = vec![];
+        while let Some(batch) = b.next_batch() {
+            batches.push(batch.items);
+        }
+        batches.extend(b.finish(now).map(|b| b.items));
+        for w in &batches {
+            assert!(w.last().unwrap().t - w[0].t < TimeDelta(100));
+        }
+        for pair in batches.windows(2) {
+            assert!(pair[1][0].t - pair[0][0].t >= TimeDelta(100));
+        }
+        assert_eq!(batches.concat(), events);
+    }
+
+    #[test]
+    fn the_controller_keeps_everything_below_capacity_and_sheds_above() {
+        for (cost_us, expect_thinning) in [(0.5, false), (8.0, true)] {
+            let mut b = Batcher::new(BatchMode::Controller(ControllerParams::default()));
+            let start = Instant::now();
+            let (mut kept, mut input) = (0usize, 0usize);
+            // 200 k events/s arrive in 1 ms packets for one simulated second; a host that is
+            // busy `cost · kept events` per packet takes each packet when it is free, and sees
+            // as backlog the packets that arrived meanwhile.
+            let arrival = |k: u64| start + Duration::from_millis(k);
+            let mut host = start;
+            for k in 0..1000u64 {
+                host = host.max(arrival(k));
+                let waiting = (k + 1..1000).take_while(|&j| arrival(j) <= host).count();
+                let packet: Vec<Event> = (0..200).map(|i| ev((k * 1000) as i64 + i * 5)).collect();
+                b.push(&packet, arrival(k), host, 200 * waiting);
+                while let Some(batch) = b.next_batch() {
+                    input += batch.input;
+                    kept += batch.items.len();
+                    let busy = Duration::from_secs_f64(cost_us * 1e-6 * batch.items.len() as f64);
+                    host += busy;
+                    b.feedback(busy, batch.items.len());
+                }
+            }
+            let fraction = kept as f64 / input as f64;
+            if expect_thinning {
+                // Capacity 125 k ev/s at 8 µs: target ρ·capacity/rate = 0.8·125/200 = 0.5.
+                assert!((fraction - 0.5).abs() < 0.05, "kept {fraction}");
+            } else {
+                assert_eq!(kept, input, "nothing is thinned below capacity");
+            }
+        }
+    }
+
+    #[test]
+    fn any_shed_multiple_is_accepted_without_panicking() {
+        for k in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0, 0.0, 1e300] {
+            let mut b = Batcher::new(BatchMode::Controller(ControllerParams {
+                shed_after_packets: Some(k),
+                ..ControllerParams::default()
+            }));
+            let start = Instant::now();
+            let (mut input, mut kept, mut thinned) = (0, 0, 0);
+            // 10× overloaded (10 µs per event at 1 M ev/s), a backlog reported every packet.
+            let mut host = start;
+            for j in 0..300u64 {
+                let arrival = start + Duration::from_millis(j);
+                host = host.max(arrival);
+                let packet: Vec<Event> = (0..1000).map(|i| ev((j * 1000 + i) as i64)).collect();
+                let behind = host.saturating_duration_since(arrival).as_millis() as usize;
+                b.push(&packet, arrival, host, 1000 * behind);
+                while let Some(batch) = b.next_batch() {
+                    input += batch.input;
+                    kept += batch.items.len();
+                    thinned += batch.thinned.map_or(0, |g| g.lost as usize);
+                    let busy = Duration::from_micros(10 * batch.items.len() as u64);
+                    host += busy;
+                    b.feedback(busy, batch.items.len());
+                }
+            }
+            assert_eq!(input, kept + thinned, "k = {k}");
+            assert!(thinned > 0, "k = {k}: 10× overloaded");
+        }
+    }
+}
