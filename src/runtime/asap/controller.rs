@@ -166,10 +166,10 @@ impl ControllerState {
     }
 
     /// Whether the events of a packet being formed that are too old to make two spans are to be
-    /// shed: from the engagement of thinning until the first packet with nothing stale, with `queued` events held and a backlog beyond one packet's input
-    /// in all (the host
-    /// behind, not merely late input — a source woken late on a busy machine releases events
-    /// that are old already, and dropping them would not make the host catch up).
+    /// shed: from the engagement of thinning until the first packet with nothing stale, while
+    /// the backlog (`queued` held events plus the host's) exceeds one packet's input — the
+    /// host behind, not merely late input (a source woken late on a busy machine releases
+    /// events that are old already, and dropping them would not make the host catch up).
     pub(super) fn sheds(&self, p: ControllerParams, queued: usize) -> bool {
         let steady_swing = self.rate.unwrap_or(0.0) * p.packet_time.as_secs_f64();
         self.shedding && (self.backlog + queued) as f64 > steady_swing
@@ -317,9 +317,9 @@ impl ControllerState {
     /// The hysteresis: thinning starts when the arrival rate alone overloads the stage
     /// (`c·r > engage`) over `engage_packets` consecutive decisions with a backlog beyond
     /// `steady_swing` that has grown by half of it since the first of them, or when a backlog
-    /// keeps the demand `c·(r + B'/τ)` above `engage` for `engage_backlog_after` *and has not shrunk* over
-    /// that window *and exceeds `steady_swing`* (the backlog a host shows at a steady rate, one
-    /// packet's input: below it, "not shrunk" is sampling noise) — a backlog left by a
+    /// keeps the demand `c·(r + B'/τ)` above `engage` for `engage_backlog_after` *and has not
+    /// shrunk* over that window *and exceeds `steady_swing`* (the backlog a host shows at a
+    /// steady rate, one packet's input: below it, "not shrunk" is sampling noise) — a backlog left by a
     /// preemption drains on its own, however long the preemption was, while one that grows means
     /// the stage cannot keep up; it stops after `release_packets` consecutive decisions with the
     /// demand at or below ρ.

@@ -262,9 +262,8 @@ impl<T: Timed + Clone> Batcher<T> {
     }
 
     /// Controller, shedding the backlog found when thinning engaged: how many of the first `n`
-    /// held events are to be shed — those
-    /// of pushed packets born more than `shed_after_packets`·T before `now` (a prefix: packets are pushed
-    /// in birth order).
+    /// held events are to be shed — those of pushed packets born more than
+    /// `shed_after_packets`·T before `now` (a prefix: packets are pushed in birth order).
     fn stale_prefix(&mut self, n: usize, now: Instant) -> usize {
         let queued = self.buf.len();
         let (Some(p), Some(c)) = (self.controller_params(), self.controller.as_mut()) else {
