@@ -402,6 +402,7 @@ fn run_with_a_batcher_reports_packets_spans_and_gamma() {
             "span_p50_us",
             "span_p99_us",
             "thinning_episodes",
+            "shed",
             "gamma",
         ] {
             assert!(!b[key].is_null(), "{mode}: {key} missing: {b}");

@@ -473,6 +473,12 @@ fn an_abrupt_overload_keeps_p99_latency_within_two_packet_spans() {
             out.latency.summary().max_us
         );
         assert_eq!(out.stats.thinning_episodes, 1, "{load}×");
+        assert!(
+            out.stats.shed > 0 && out.stats.shed <= out.stats.thinned,
+            "{load}×: shed {} of {} thinned",
+            out.stats.shed,
+            out.stats.thinned
+        );
         let unshed = sim::run(
             BatchMode::Controller(ControllerParams {
                 shed_after_packets: None,
@@ -483,6 +489,7 @@ fn an_abrupt_overload_keeps_p99_latency_within_two_packet_spans() {
             |k| steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0)),
             &[],
         );
+        assert_eq!(unshed.stats.shed, 0, "{load}×: shedding off");
         let p99_unshed = unshed.latency.quantile_us(0.99) as f64;
         assert!(
             p99_unshed > 2.0 * span,

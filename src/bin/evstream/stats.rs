@@ -131,6 +131,8 @@ pub(crate) struct BatcherReport {
     pub(crate) span_p99_us: u64,
     /// Times the controller started thinning (0 for the other modes).
     pub(crate) thinning_episodes: u64,
+    /// Of `thinned`, the stale backlog the controller shed at an overload's onset.
+    pub(crate) shed: u64,
     /// `[[t_s, γ], …]`: the keep probability over event time (downsampled, at most 4096 points).
     pub(crate) gamma: Vec<[f64; 2]>,
 }
@@ -152,6 +154,7 @@ impl From<&(&'static str, BatcherStats)> for BatcherReport {
             span_p50_us: s.span_p50_us(),
             span_p99_us: s.span_p99_us(),
             thinning_episodes: s.thinning_episodes,
+            shed: s.shed,
             gamma: s.gamma.iter().map(|(t, g)| [t.as_secs_f64(), *g]).collect(),
         }
     }

@@ -406,6 +406,7 @@ impl<T: Timed + Clone> Batcher<T> {
         let mut thinned: Option<Gap> = None;
         let thin = gamma < 1.0;
         let floor = self.controller_params().map_or(0.0, |p| p.gamma_floor);
+        let mut shed = 0;
         for (i, item) in self.buf.drain(..n).enumerate() {
             let keep = if i < stale {
                 self.rng.unit() < floor
@@ -415,6 +416,7 @@ impl<T: Timed + Clone> Batcher<T> {
             if keep {
                 items.push(item);
             } else {
+                shed += u64::from(i < stale);
                 let t = item.time();
                 match thinned.as_mut() {
                     Some(g) => {
@@ -437,6 +439,7 @@ impl<T: Timed + Clone> Batcher<T> {
         let lost = thinned.map_or(0, |g| g.lost);
         self.stats.packets += 1;
         self.stats.thinned += lost;
+        self.stats.shed += shed;
         *self.stats.sizes.entry(items.len() as u32).or_default() += 1;
         if let Some(first) = span.0 {
             self.stats.trace(first, gamma);

@@ -15,6 +15,9 @@ pub struct BatcherStats {
     pub input: u64,
     /// Events thinned.
     pub thinned: u64,
+    /// Of `thinned`, the events shed as the stale backlog of an overload's onset
+    /// ([`ControllerParams::shed_after_packets`](super::ControllerParams::shed_after_packets)).
+    pub shed: u64,
     /// How many packets had each size (kept events).
     pub sizes: BTreeMap<u32, u64>,
     /// `(event time of a packet's first event, γ)`: one point per `gamma_interval` of event
