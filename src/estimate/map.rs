@@ -39,7 +39,7 @@
 
 use alloc::vec::Vec;
 
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix6, Vector2, Vector3};
 
 use crate::event::{TimeDelta, Timestamp};
 use crate::params::ParamError;
@@ -69,6 +69,10 @@ pub struct MapParams {
     pub association_gate_px: f64,
     /// The second-best candidate must be this many times farther than the best. Default 2.
     pub ambiguity_ratio: f64,
+    /// A landmark bound to a track not updated for this long can be re-identified by a new
+    /// track (the old track lost the corner; it would only time out after `track_timeout`).
+    /// Default 30 ms: three periods of a 100 Hz tracker.
+    pub handover: TimeDelta,
     /// Innovation gate of a refinement (χ², 2 dof). Default 13.8 (99.9 %).
     pub gate_chi2: f64,
     /// Stop refining a landmark once it is mature (it is still gated, to catch wrong
@@ -78,6 +82,9 @@ pub struct MapParams {
     /// (`FREEZE=0|1 DUR=30 cargo run --release --example vio_tune -- ekf`). Known landmarks
     /// ([`LandmarkMap::insert_known`]) are never refined either way.
     pub freeze_mature: bool,
+    /// Refine landmarks with the estimator's pose uncertainty added to the pixel noise
+    /// ([`LandmarkMap::refine_uncertain`]; used by the VIO front end). Default `true`.
+    pub pose_uncertainty: bool,
     /// Standard deviation added to every landmark's world position for the estimators, m:
     /// the anchor pose's own error, which the landmark filter (conditioned on the pose) does
     /// not carry. Default 0.01.
@@ -97,8 +104,10 @@ impl Default for MapParams {
             track_timeout: TimeDelta::from_millis(100),
             association_gate_px: 4.0,
             ambiguity_ratio: 2.0,
+            handover: TimeDelta::from_millis(30),
             gate_chi2: 13.8,
             freeze_mature: false,
+            pose_uncertainty: true,
             anchor_sigma: 0.01,
         }
     }
@@ -128,6 +137,9 @@ impl MapParams {
         }
         if self.ambiguity_ratio.is_nan() || self.ambiguity_ratio < 1.0 {
             return err("ambiguity_ratio", self.ambiguity_ratio, "≥ 1");
+        }
+        if !self.handover.is_positive() {
+            return err("handover_us", self.handover.as_micros() as f64, "> 0");
         }
         if !self.track_timeout.is_positive() {
             return err(
@@ -263,6 +275,16 @@ impl LandmarkMap {
         self.landmarks().filter(|l| l.mature).count()
     }
 
+    /// The landmark slot live track `id` is bound to, if the track is live and its landmark
+    /// exists (for diagnostics against ground truth).
+    pub fn track_binding(&self, id: u32) -> Option<usize> {
+        self.tracks
+            .iter()
+            .find(|s| s.id == id)
+            .filter(|s| s.landmark != NONE)
+            .map(|s| s.landmark as usize)
+    }
+
     /// Live tracks.
     pub fn live_tracks(&self) -> usize {
         self.tracks.len()
@@ -290,7 +312,7 @@ impl LandmarkMap {
                 self.release(i);
             }
         }
-        let index = match self.reidentify(uv, r_wc, p_wc, focal) {
+        let index = match self.reidentify(t, uv, r_wc, p_wc, focal) {
             Some(i) => {
                 self.stats.reidentified += 1;
                 Some(i)
@@ -365,8 +387,19 @@ impl LandmarkMap {
         }
     }
 
+    /// The mature landmark a new track observed at `(u, v)` at time `t` re-identifies, if any.
+    ///
+    /// Every mature landmark is ranked, bound ones included: a corner that is re-detected
+    /// while the track that lost it has not yet timed out is nearest to its own landmark, and
+    /// leaving that landmark out of the ranking made the nearest *other* corner win (a wrong
+    /// association pulling that corner's estimate, and the pose, towards this one). The
+    /// nearest candidate is accepted if it lies within `association_gate_px`, the second
+    /// nearest is `ambiguity_ratio` times farther, and it is either unbound or bound to a track
+    /// not updated for `handover` (that track is then released: the corner was lost and found
+    /// again under a new id).
     fn reidentify(
-        &self,
+        &mut self,
+        t: Timestamp,
         (u, v): (f64, f64),
         r_wc: &Matrix3<f64>,
         p_wc: &Vector3<f64>,
@@ -377,7 +410,7 @@ impl LandmarkMap {
         let mut second = f64::INFINITY;
         let rt = r_wc.transpose();
         for (i, l) in self.landmarks.iter().enumerate() {
-            if !(l.alive && l.view.mature) || l.bound {
+            if !(l.alive && l.view.mature) {
                 continue;
             }
             let pc = rt * (l.view.world - p_wc);
@@ -393,7 +426,22 @@ impl LandmarkMap {
                 second = d;
             }
         }
-        (best.0 <= gate && second >= best.0 * self.params.ambiguity_ratio).then_some(best.1)
+        if !(best.0 <= gate && second >= best.0 * self.params.ambiguity_ratio) {
+            return None;
+        }
+        let index = best.1;
+        if self.landmarks[index].bound {
+            let stale = t - self.params.handover;
+            let holder = self
+                .tracks
+                .iter()
+                .position(|s| s.landmark == index as u32)?;
+            if self.tracks[holder].last_t >= stale {
+                return None; // a live track holds it
+            }
+            self.release(holder);
+        }
+        Some(index)
     }
 
     fn create(
@@ -460,9 +508,30 @@ impl LandmarkMap {
         &mut self,
         index: usize,
         t: Timestamp,
+        uv: (f64, f64),
+        r_wc: &Matrix3<f64>,
+        p_wc: &Vector3<f64>,
+        focal: f64,
+    ) -> bool {
+        self.refine_uncertain(index, t, uv, r_wc, p_wc, None, focal)
+    }
+
+    /// [`refine`](Self::refine) from an uncertain camera pose: `pose_cov` is the covariance
+    /// of `(δp, δθ)` of the observing camera (world position, m²; camera-frame rotation
+    /// error `R = R̂ Exp(δθ)`, rad²). Its projection `J Σ Jᵀ` through the camera Jacobian
+    /// (`∂x_c/∂δp = −R̂ᵀ`, `∂x_c/∂δθ = [x_c]×`) is added to the pixel noise of the
+    /// refinement, so that a landmark refined with an estimated pose does not become more
+    /// certain than the poses that observed it (which made the landmark filters, and through
+    /// them the estimators, overconfident: the EKF's pose NEES was 10⁴–10⁵).
+    #[allow(clippy::too_many_arguments)]
+    pub fn refine_uncertain(
+        &mut self,
+        index: usize,
+        t: Timestamp,
         (u, v): (f64, f64),
         r_wc: &Matrix3<f64>,
         p_wc: &Vector3<f64>,
+        pose_cov: Option<&Matrix6<f64>>,
         focal: f64,
     ) -> bool {
         let params = self.params;
@@ -483,7 +552,19 @@ impl LandmarkMap {
         let jx = Matrix3::from_columns(&[r_ca.column(0).into(), r_ca.column(1).into(), t_ca]);
         let hm = jp * jx;
         let sigma = params.observation_sigma_px / focal;
-        let s = hm * l.cov * hm.transpose() + Matrix2::identity() * (sigma * sigma);
+        let mut r_noise = Matrix2::identity() * (sigma * sigma);
+        if let Some(pc) = pose_cov {
+            // h = ρ x_c, so ∂π/∂x_c = ρ·jp and ρ [x_c]× = [h]×.
+            let mut jpose = nalgebra::Matrix2x6::zeros();
+            jpose
+                .fixed_view_mut::<2, 3>(0, 0)
+                .copy_from(&(jp * (-rt) * l.x.z));
+            jpose
+                .fixed_view_mut::<2, 3>(0, 3)
+                .copy_from(&(jp * h.cross_matrix()));
+            r_noise += jpose * pc * jpose.transpose();
+        }
+        let s = hm * l.cov * hm.transpose() + r_noise;
         let Some(s_inv) = s.try_inverse() else {
             return self.reject(index);
         };
@@ -500,7 +581,7 @@ impl LandmarkMap {
         l.x += k * nu;
         let i_kh = Matrix3::identity() - k * hm;
         // Joseph form: stays symmetric positive definite.
-        l.cov = i_kh * l.cov * i_kh.transpose() + k * k.transpose() * (sigma * sigma);
+        l.cov = i_kh * l.cov * i_kh.transpose() + k * r_noise * k.transpose();
         if l.x.z < 1e-3 {
             l.x.z = 1e-3; // beyond 1 km: keep the point finite, it stays immature
         }
@@ -626,6 +707,76 @@ mod tests {
         // An observation far off is rejected by the gate.
         let (u, v) = obs(&r, &p, &x);
         assert!(!map.refine(i, Timestamp(10_000_002), (u + 0.2, v), &r, &p, 200.0));
+    }
+
+    #[test]
+    fn a_corner_found_again_before_its_old_track_times_out_gets_its_own_landmark_back() {
+        // Two corners 3 cm apart at 4 m (1.5 px): inside each other's re-identification gate.
+        let mut map = LandmarkMap::new(MapParams::default()).unwrap();
+        let a = Vector3::new(0.5, 4.0, 1.2);
+        let b = Vector3::new(0.53, 4.0, 1.2);
+        let (mut ia, mut ib) = (0, 0);
+        for k in 0..60 {
+            let (r, p) = look(Vector3::new(0.02 * k as f64, 0.0, 1.0));
+            let t = Timestamp(k * 10_000);
+            let uv = obs(&r, &p, &a);
+            ia = map.bind(1, t, uv, &r, &p, 200.0).unwrap();
+            map.refine(ia, t, uv, &r, &p, 200.0);
+            if k < 50 {
+                let uv = obs(&r, &p, &b);
+                ib = map.bind(2, t, uv, &r, &p, 200.0).unwrap();
+                map.refine(ib, t, uv, &r, &p, 200.0);
+            }
+        }
+        assert_ne!(ia, ib);
+        assert_eq!(map.mature(), 2);
+        // Track 2 (on b) times out; track 1 (on a, last update at 590 ms) has not yet.
+        map.expire(Timestamp(605_000));
+        assert_eq!(map.live_tracks(), 1);
+        // Track 1 lost a at 590 ms; a new track finds it at 640 ms. Leaving a out of the
+        // ranking because track 1 still held it made b, 1.5 px away, win.
+        let (r, p) = look(Vector3::new(1.2, 0.0, 1.0));
+        let got = map.bind(3, Timestamp(640_000), obs(&r, &p, &a), &r, &p, 200.0);
+        assert_eq!(
+            got,
+            Some(ia),
+            "re-identified as its own landmark, not b ({ib})"
+        );
+        assert_eq!(map.track_binding(3), Some(ia));
+        assert_eq!(map.track_binding(1), None, "the stale track was released");
+        // A second new track on a while track 3 is fresh: a new landmark, not b or a.
+        let created = map.stats().created;
+        let got = map.bind(4, Timestamp(645_000), obs(&r, &p, &a), &r, &p, 200.0);
+        assert!(got != Some(ia) && got != Some(ib), "{got:?}");
+        assert_eq!(map.stats().created, created + 1);
+    }
+
+    #[test]
+    fn pose_uncertainty_slows_the_refinement_of_a_landmark() {
+        // The same observations from a pose known to 0 and to 5 cm / 1°: the second landmark
+        // must stay less certain (its covariance is not conditioned on an exact pose).
+        let x = Vector3::new(0.5, 4.0, 1.2);
+        let mut pose_cov = Matrix6::zeros();
+        for k in 0..3 {
+            pose_cov[(k, k)] = 0.05 * 0.05;
+            pose_cov[(k + 3, k + 3)] = 1f64.to_radians().powi(2);
+        }
+        let mut sd = [0.0; 2];
+        for (n, cov) in [None, Some(&pose_cov)].into_iter().enumerate() {
+            let mut map = LandmarkMap::new(MapParams::default()).unwrap();
+            let mut i = 0;
+            for k in 0..40 {
+                let (r, p) = look(Vector3::new(0.02 * k as f64, 0.0, 1.0));
+                let t = Timestamp(k * 10_000);
+                let uv = obs(&r, &p, &x);
+                i = map.bind(7, t, uv, &r, &p, 200.0).unwrap();
+                assert!(map.refine_uncertain(i, t, uv, &r, &p, cov, 200.0));
+            }
+            let l = map.landmark(i).unwrap();
+            assert!((l.world - x).norm() < 0.05, "{:?}", l.world);
+            sd[n] = l.world_cov.trace().sqrt();
+        }
+        assert!(sd[1] > 2.0 * sd[0], "{sd:?}");
     }
 
     #[test]

@@ -358,17 +358,29 @@ impl<F: VioFilter> VioStage<F> {
             self.vio.updates += 1;
             self.vio.matched += self.matched.len() as u64;
         }
-        let (post, _) = self.filter.estimate();
+        let (post, post_cov) = self.filter.estimate();
         self.reference = post;
-        // Refine the map with the posterior pose, moved to each observation's time.
+        // Refine the map with the posterior pose, moved to each observation's time, and (with
+        // `pose_uncertainty`) its covariance: the rotation error turned into the observing
+        // camera's frame, `δθ_j = ΔR_jᵀ δθ` (the `[Δp]× δθ` position term is left out: Δp is
+        // a frame's motion, ≤ 2 cm).
         let r_post = post.q.to_rotation_matrix().into_inner();
+        let with_cov = self.params.map.pose_uncertainty;
         for (e, index) in self.frame.iter().zip(&self.bound) {
             let Some(i) = *index else { continue };
             let rel_r = r_up_t * e.r;
             let rel_p = r_up_t * (e.p - p_up);
             let r = r_post * rel_r;
             let p = post.p + r_post * rel_p;
-            self.map.refine(i, e.t, e.uv, &r, &p, focal);
+            if with_cov {
+                let mut t = Matrix6::identity();
+                t.fixed_view_mut::<3, 3>(3, 3).copy_from(&rel_r.transpose());
+                let cov = t * post_cov * t.transpose();
+                self.map
+                    .refine_uncertain(i, e.t, e.uv, &r, &p, Some(&cov), focal);
+            } else {
+                self.map.refine(i, e.t, e.uv, &r, &p, focal);
+            }
         }
         self.map.expire(self.t);
         let n = self.matched.len();

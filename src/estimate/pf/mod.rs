@@ -265,6 +265,8 @@ pub struct ParticleFilter {
     feat_chol: Matrix6<f64>,
     stats: PfStats,
     maps: Option<ParticleMaps>,
+    /// A SLAM update (per-particle maps) has run since the last reset.
+    slam_started: bool,
 }
 
 impl ParticleFilter {
@@ -296,6 +298,7 @@ impl ParticleFilter {
                 .slam
                 .per_particle
                 .then(|| ParticleMaps::new(n, &params.slam, m)),
+            slam_started: false,
             params,
         };
         pf.reset(&NavState::default());
@@ -327,6 +330,20 @@ impl ParticleFilter {
     #[inline]
     fn move_noise(&mut self, i: usize, dt: f64) -> (Vector3<f64>, Vector3<f64>) {
         move_noise(&self.params, &mut self.rng, &mut self.particles[i], dt)
+    }
+
+    /// Puts every particle at the weighted mean, weights uniform: how SLAM on the FastSLAM 2.0
+    /// path starts (see `SlamParams::sample_initial`).
+    fn collapse_to_mean(&mut self) {
+        self.recompute_estimate();
+        let n = self.particles.len();
+        let mean = self.mean;
+        self.particles.iter_mut().for_each(|x| *x = mean);
+        self.log_w
+            .iter_mut()
+            .for_each(|l| *l = -libm::log(n as f64));
+        self.weights.iter_mut().for_each(|w| *w = 1.0 / n as f64);
+        self.recompute_estimate();
     }
 
     fn recompute_estimate(&mut self) {
@@ -596,6 +613,7 @@ impl VioFilter for ParticleFilter {
             .for_each(|l| *l = -libm::log(n as f64));
         self.weights.iter_mut().for_each(|w| *w = 1.0 / n as f64);
         self.stats = PfStats::default();
+        self.slam_started = false;
         if let Some(maps) = self.maps.as_mut() {
             maps.store.clear();
             maps.vehicle_reset(state);
@@ -614,8 +632,22 @@ impl VioFilter for ParticleFilter {
 
     fn update(&mut self, observations: &[MatchedObservation], dt: f64) {
         if observations.is_empty() {
+            // In SLAM (per-particle maps) the prediction-only step diffuses with the SLAM
+            // path's `roughen` densities, not with `Σ_move`: those are sized for localisation,
+            // where the absolute pose is observed and diffusion is corrected; in SLAM they
+            // are drift in the unobserved directions (on a noise-free synthetic flight with
+            // one particle, 10 s: 2.1 / 5.2 cm with `Σ_move`, 1.8 / 1.0 cm without).
+            let params = match self.slam_started {
+                true => PfParams {
+                    sigma_position: self.params.slam.roughen[0],
+                    sigma_attitude: self.params.slam.roughen[1],
+                    sigma_velocity: self.params.slam.roughen[2],
+                    ..self.params
+                },
+                false => self.params,
+            };
             for i in 0..self.particles.len() {
-                let (np, na) = self.move_noise(i, dt);
+                let (np, na) = move_noise(&params, &mut self.rng, &mut self.particles[i], dt);
                 let x = &mut self.particles[i];
                 x.p += np;
                 x.q = perturb(&x.q, &na);
@@ -624,6 +656,12 @@ impl VioFilter for ParticleFilter {
         } else if self.maps.is_some() && observations.iter().all(|o| o.slot.is_some()) {
             // SLAM on the per-particle maps; with any known landmark (localisation) the
             // shared map's estimates below.
+            if !self.slam_started {
+                self.slam_started = true;
+                if self.params.slam.pose_proposal && !self.params.slam.sample_initial {
+                    self.collapse_to_mean();
+                }
+            }
             if self.params.slam.pose_proposal {
                 self.weigh_slam2(observations, dt);
             } else {

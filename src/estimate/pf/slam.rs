@@ -142,6 +142,15 @@ pub struct SlamParams {
     /// rather than adding the `roughen` noise to the corrected mean. Default `false` (worse on
     /// the tuning flights).
     pub posterior_draw: bool,
+    /// Keep the sampled initial cloud ([`InitialSpread`](super::InitialSpread)) in SLAM.
+    /// Default `false`: on the FastSLAM 2.0 path the initial uncertainty is carried by the
+    /// shared vehicle covariance, and the first SLAM update puts every particle at the mean.
+    /// A sampled spread in the directions SLAM cannot observe (yaw; the gyro bias only weakly,
+    /// through landmarks that absorb each particle's own drift) is never pulled back: each
+    /// particle builds a map that agrees with its own drift, resampling on weights that cannot
+    /// tell them apart picks survivors at random, and the mean inherits their drift (tuning
+    /// flights 1001–1005, 30 s, N = 64: 163 cm / 22.4° sampled, 57 cm / 6.8° collapsed).
+    pub sample_initial: bool,
 }
 
 impl Default for SlamParams {
@@ -160,6 +169,7 @@ impl Default for SlamParams {
             pose_proposal: true,
             anchor_sigma: 0.01,
             posterior_draw: false,
+            sample_initial: false,
             marginal_weight: true,
             normaliser: false,
             roughen: [0.001, 0.01f64.to_radians(), 0.01],
@@ -351,6 +361,8 @@ pub struct ParticleMaps {
 struct Linearised {
     nu: Vector2<f64>,
     s_inv: Matrix2<f64>,
+    /// Inverse of the landmark filter's own innovation covariance (no anchor term).
+    s_lm_inv: Matrix2<f64>,
     hm: Matrix2x3<f64>,
     hp: SMatrix<f64, 2, 6>,
     d2: f64,
@@ -364,6 +376,7 @@ impl Linearised {
         Linearised {
             nu: Vector2::zeros(),
             s_inv: Matrix2::zeros(),
+            s_lm_inv: Matrix2::zeros(),
             hm: Matrix2x3::zeros(),
             hp: SMatrix::<f64, 2, 6>::zeros(),
             d2: 0.0,
@@ -641,10 +654,10 @@ impl ParticleFilter {
                 let iz = 1.0 / h.z;
                 let jp = Matrix2x3::new(iz, 0.0, -h.x * iz * iz, 0.0, iz, -h.y * iz * iz);
                 let sa2 = sp.anchor_sigma * sp.anchor_sigma * lm.x.z * lm.x.z;
-                let s_mat = hm * lm.cov * hm.transpose()
-                    + Matrix2::identity() * sn2
-                    + jp * jp.transpose() * sa2;
-                let Some(s_inv) = s_mat.try_inverse() else {
+                let s_lm = hm * lm.cov * hm.transpose() + Matrix2::identity() * sn2;
+                let s_mat = s_lm + jp * jp.transpose() * sa2;
+                let (Some(s_inv), Some(s_lm_inv)) = (s_mat.try_inverse(), s_lm.try_inverse())
+                else {
                     continue;
                 };
                 let d2 = (nu.transpose() * s_inv * nu)[0];
@@ -652,6 +665,7 @@ impl ParticleFilter {
                 let weigh = lm.relative_sigma() < sp.weigh_relative_sigma;
                 lin.nu = nu;
                 lin.s_inv = s_inv;
+                lin.s_lm_inv = s_lm_inv;
                 lin.hm = hm;
                 lin.hp = hp;
                 lin.d2 = d2;
@@ -753,9 +767,18 @@ impl ParticleFilter {
                     }
                     1 | 3 if lin.d2 <= sp.gate_chi2 => {
                         let nu = lin.nu - lin.hp * delta;
-                        maps.store
-                            .get_mut(i, slot.index as usize)
-                            .correct(&nu, &lin.hm, &lin.s_inv, sn2);
+                        // The landmark filter is conditioned on the particle's poses, the
+                        // anchor's included: the anchor term (a constant offset of this
+                        // landmark, not per-observation noise) belongs to the pose step and
+                        // the weight only. In the landmark's gain it slowed and biased its
+                        // convergence (noise-free synthetic flight, exact poses, 1.5 s:
+                        // median landmark error 7 mm with it, 0.9 mm without).
+                        maps.store.get_mut(i, slot.index as usize).correct(
+                            &nu,
+                            &lin.hm,
+                            &lin.s_lm_inv,
+                            sn2,
+                        );
                     }
                     1..=3 => maps.gated += 1,
                     _ => {}
