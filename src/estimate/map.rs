@@ -30,9 +30,10 @@
 //! # Tracks and re-identification
 //!
 //! The tracker numbers tracks; a corner lost and found again gets a new id. A new id is first
-//! matched against the mature landmarks that no live track holds: projected with the current
-//! pose, the nearest within `association_gate_px` wins if the second nearest is at least
-//! `ambiguity_ratio` times farther. That is how a revisited place is recognised and drift is
+//! matched against the mature landmarks: projected with the current pose, the nearest within
+//! `association_gate_px` wins if the second nearest is at least `ambiguity_ratio` times farther
+//! and no live track updated within `handover` holds it (a landmark whose track went quiet is
+//! handed over: the corner was lost and found again before the old track timed out). That is how a revisited place is recognised and drift is
 //! pulled back (SLAM rather than odometry). Otherwise the track starts a new landmark. A track
 //! not updated for `track_timeout` releases its landmark; a landmark whose updates are mostly
 //! rejected by the innovation gate (a wrong association, an outlier track) is deleted.

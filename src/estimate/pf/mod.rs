@@ -637,14 +637,15 @@ impl VioFilter for ParticleFilter {
             // where the absolute pose is observed and diffusion is corrected; in SLAM they
             // are drift in the unobserved directions (on a noise-free synthetic flight with
             // one particle, 10 s: 2.1 / 5.2 cm with `Σ_move`, 1.8 / 1.0 cm without).
-            let params = match self.slam_started {
-                true => PfParams {
+            let params = if self.slam_started {
+                PfParams {
                     sigma_position: self.params.slam.roughen[0],
                     sigma_attitude: self.params.slam.roughen[1],
                     sigma_velocity: self.params.slam.roughen[2],
                     ..self.params
-                },
-                false => self.params,
+                }
+            } else {
+                self.params
             };
             for i in 0..self.particles.len() {
                 let (np, na) = move_noise(&params, &mut self.rng, &mut self.particles[i], dt);
