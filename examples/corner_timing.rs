@@ -9,7 +9,8 @@
 //! ```
 //!
 //! Prints `ns_per_event_median <v>` and `ns_per_event_min <v>` (fresh detector per repeat; the
-//! minimum is the least disturbed by other work on a shared machine) and `corners <n>`. Linux only
+//! minimum is the least disturbed by other work on a shared machine) and `corners <n>`; for the
+//! detectors, their [`CornerCounts`](evstream::features::fa_harris::CornerCounts) on stderr. Linux only
 //! (thread CPU time through `clock_gettime`); elsewhere it falls back to wall time.
 
 mod common;
@@ -46,6 +47,7 @@ fn main() {
         .collect();
     let mut flags = vec![0u8; events.len()];
     let mut ns = Vec::new();
+    let mut counts = None;
     let _ = Instant::now();
     for _ in 0..repeats.max(1) {
         flags.fill(0);
@@ -57,6 +59,7 @@ fn main() {
                 for (e, f) in events.iter().zip(flags.iter_mut()) {
                     *f = u8::from(d.is_corner(e));
                 }
+                counts = Some(d.counts());
             }
             "arc_star" => {
                 let mut d = ArcStar::new(sensor, ArcStarParams::default()).unwrap();
@@ -64,6 +67,7 @@ fn main() {
                 for (e, f) in events.iter().zip(flags.iter_mut()) {
                     *f = u8::from(d.is_corner(e));
                 }
+                counts = Some(d.counts());
             }
             "apm" => {
                 // The attention priority map alone (the IM pipeline's parameters); a flag marks attention.
@@ -96,4 +100,8 @@ fn main() {
         ns[ns.len() / 2],
         ns[0]
     );
+    if let Some(c) = counts {
+        // What became of the events (last repeat), on stderr: the timing scripts parse stdout.
+        eprintln!("{c:?}");
+    }
 }

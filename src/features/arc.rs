@@ -73,50 +73,65 @@ pub const LARGE_CIRCLE: [(i32, i32); 20] = [
     (-1, 4),
 ];
 
-/// Row-major offsets of both circles for one plane stride.
+/// Offsets of both circles for one plane stride, taken from the first index of the 9×9 window
+/// around the centre (`centre − reach`, `reach = 4·stride + 4`), so that one bounds check of the
+/// window covers all 36 reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct CircleOffsets {
-    small: [isize; 16],
-    large: [isize; 20],
+    /// Every offset is in `0..=2·reach` (built only by [`CircleOffsets::new`]).
+    small: [usize; 16],
+    large: [usize; 20],
+    reach: usize,
 }
 
 impl CircleOffsets {
     /// Offsets for planes whose rows are `stride` long.
     pub fn new(stride: usize) -> Self {
-        let off = |(dx, dy): (i32, i32)| dy as isize * stride as isize + dx as isize;
+        let reach = 4 * stride + 4;
+        // dx, dy ∈ [−4, 4], so reach + dy·stride + dx ∈ [0, 2·reach].
+        let off = |(dx, dy): (i32, i32)| {
+            (reach as isize + dy as isize * stride as isize + dx as isize) as usize
+        };
         CircleOffsets {
             small: SMALL_CIRCLE.map(off),
             large: LARGE_CIRCLE.map(off),
+            reach,
         }
     }
 
     /// The Arc* test on `plane` around row-major index `centre`, which must be at least 4 pixels
-    /// from every border of a plane with this stride.
+    /// from every border of a plane with this stride (panics if the 9×9 window around `centre`
+    /// is not inside `plane`).
     #[inline]
     pub fn is_candidate(&self, plane: &[i64], centre: usize) -> bool {
-        let small = gather::<16, 32>(plane, centre, &self.small);
+        let lo = centre
+            .checked_sub(self.reach)
+            .expect("circle centre within 4 rows of the plane's start");
+        let window = &plane[lo..=centre + self.reach];
+        let small = gather::<16, 32>(window, &self.small);
         if !circle_passes::<16, 32>(&small, 3, 6) {
             return false;
         }
-        let large = gather::<20, 40>(plane, centre, &self.large);
+        let large = gather::<20, 40>(window, &self.large);
         circle_passes::<20, 40>(&large, 4, 8)
     }
 }
 
-/// The circle's values, twice over (so the arc indices need no modulo).
+/// The circle's values, twice over (so the arc indices need no modulo). `window` is the 9×9
+/// window of [`CircleOffsets::is_candidate`]: `2·reach + 1` long.
 #[inline(always)]
-fn gather<const N: usize, const N2: usize>(
-    plane: &[i64],
-    centre: usize,
-    offsets: &[isize; N],
-) -> [i64; N2] {
-    let mut v = [0i64; N2];
-    for (k, &o) in offsets.iter().enumerate() {
-        let t = plane[centre.wrapping_add_signed(o)];
-        v[k] = t;
-        v[k + N] = t;
-    }
-    v
+fn gather<const N: usize, const N2: usize>(window: &[i64], offsets: &[usize; N]) -> [i64; N2] {
+    // Every offset is at most 2·reach = window.len() − 1 (see `CircleOffsets::new`); checked
+    // here once in debug builds.
+    debug_assert!(offsets.iter().all(|&o| o < window.len()));
+    core::array::from_fn(|k| {
+        let o = offsets[k % N];
+        // SAFETY: `o ≤ 2·reach` by construction in `CircleOffsets::new` (the only constructor;
+        // the fields are private), and `window` has `2·reach + 1` elements
+        // (`is_candidate` slices `centre − reach ..= centre + reach`). Tested against the
+        // bounds-checked gather in `tests::gather_equals_indexed_reads`.
+        unsafe { *window.get_unchecked(o) }
+    })
 }
 
 #[inline(always)]
@@ -424,6 +439,35 @@ mod tests {
     }
 
     #[test]
+    fn gather_equals_indexed_reads() {
+        // Every stride from 1 (rows shorter than the circle) to a wide sensor, every centre whose
+        // 9×9 window is inside the plane: the unchecked gather reads what indexing reads.
+        use alloc::vec::Vec;
+        let mut rng = crate::rng::SeededRng::new(5);
+        for stride in [1usize, 3, 8, 9, 17, 240] {
+            let offs = CircleOffsets::new(stride);
+            let plane: Vec<i64> = (0..stride * 12 + 20)
+                .map(|_| rng.below(1000) as i64)
+                .collect();
+            for centre in offs.reach..plane.len() - offs.reach {
+                let window = &plane[centre - offs.reach..=centre + offs.reach];
+                let small = gather::<16, 32>(window, &offs.small);
+                for (k, (dx, dy)) in SMALL_CIRCLE.iter().enumerate() {
+                    let i = centre as isize + *dy as isize * stride as isize + *dx as isize;
+                    assert_eq!(small[k], plane[i as usize]);
+                    assert_eq!(small[k + 16], plane[i as usize]);
+                }
+                let large = gather::<20, 40>(window, &offs.large);
+                for (k, (dx, dy)) in LARGE_CIRCLE.iter().enumerate() {
+                    let i = centre as isize + *dy as isize * stride as isize + *dx as isize;
+                    assert_eq!(large[k], plane[i as usize]);
+                    assert_eq!(large[k + 20], plane[i as usize]);
+                }
+            }
+        }
+    }
+
+    #[test]
     fn circles_are_bresenham_rings() {
         for (dx, dy) in SMALL_CIRCLE {
             let r2 = dx * dx + dy * dy;
@@ -434,8 +478,8 @@ mod tests {
             assert!((13..=17).contains(&r2), "({dx}, {dy})");
         }
         let offs = CircleOffsets::new(100);
-        assert_eq!(offs.small[0], 300);
-        assert_eq!(offs.large[5], 4);
+        assert_eq!(offs.small[0], offs.reach + 300);
+        assert_eq!(offs.large[5], offs.reach + 4);
     }
 
     #[test]
