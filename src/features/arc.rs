@@ -103,24 +103,24 @@ impl CircleOffsets {
     /// from every border of a plane with this stride (panics if the 9×9 window around `centre`
     /// is not inside `plane`).
     #[inline]
-    pub fn is_candidate<T: Copy + Ord>(&self, plane: &[T], centre: usize) -> bool {
+    pub fn is_candidate(&self, plane: &[i64], centre: usize) -> bool {
         let lo = centre
             .checked_sub(self.reach)
             .expect("circle centre within 4 rows of the plane's start");
         let window = &plane[lo..=centre + self.reach];
-        let small = gather::<_, 16, 32>(window, &self.small);
-        if !circle_passes::<_, 16, 32>(&small, 3, 6) {
+        let small = gather::<16, 32>(window, &self.small);
+        if !circle_passes::<16, 32>(&small, 3, 6) {
             return false;
         }
-        let large = gather::<_, 20, 40>(window, &self.large);
-        circle_passes::<_, 20, 40>(&large, 4, 8)
+        let large = gather::<20, 40>(window, &self.large);
+        circle_passes::<20, 40>(&large, 4, 8)
     }
 }
 
 /// The circle's values, twice over (so the arc indices need no modulo). `window` is the 9×9
 /// window of [`CircleOffsets::is_candidate`]: `2·reach + 1` long.
 #[inline(always)]
-fn gather<T: Copy, const N: usize, const N2: usize>(window: &[T], offsets: &[usize; N]) -> [T; N2] {
+fn gather<const N: usize, const N2: usize>(window: &[i64], offsets: &[usize; N]) -> [i64; N2] {
     // Every offset is at most 2·reach = window.len() − 1 (see `CircleOffsets::new`); checked
     // here once in debug builds.
     debug_assert!(offsets.iter().all(|&o| o < window.len()));
@@ -261,8 +261,8 @@ pub fn walk_newest_segment_len<const N: usize, const N2: usize>(
 /// The references' walk with branches, over the gathered circle (the CPU predicts the walk's
 /// direction and runs ahead; a misprediction costs a pipeline flush).
 #[inline(always)]
-pub fn branchy_newest_segment_len<T: Copy + Ord, const N: usize, const N2: usize>(
-    v: &[T; N2],
+pub fn branchy_newest_segment_len<const N: usize, const N2: usize>(
+    v: &[i64; N2],
     min: usize,
 ) -> usize {
     let mut seg_min = v[0];
@@ -306,12 +306,8 @@ pub fn branchy_newest_segment_len<T: Copy + Ord, const N: usize, const N2: usize
 
 /// Whether one circle passes: newest segment in `[min, max]` or `[N − max, N − min]`.
 #[inline(always)]
-fn circle_passes<T: Copy + Ord, const N: usize, const N2: usize>(
-    v: &[T; N2],
-    min: usize,
-    max: usize,
-) -> bool {
-    let size = branchy_newest_segment_len::<T, N, N2>(v, min);
+fn circle_passes<const N: usize, const N2: usize>(v: &[i64; N2], min: usize, max: usize) -> bool {
+    let size = branchy_newest_segment_len::<N, N2>(v, min);
     // (newest_segment_len and walk_newest_segment_len give the same size; see the tests.)
     size <= max || (size >= N - max && size <= N - min)
 }
@@ -428,7 +424,7 @@ mod tests {
                 "{a:?}"
             );
             assert_eq!(
-                branchy_newest_segment_len::<_, 20, 40>(&doubled(&b), 4),
+                branchy_newest_segment_len::<20, 40>(&doubled(&b), 4),
                 reference_len(&b, 4),
                 "{b:?}"
             );
@@ -455,13 +451,13 @@ mod tests {
                 .collect();
             for centre in offs.reach..plane.len() - offs.reach {
                 let window = &plane[centre - offs.reach..=centre + offs.reach];
-                let small = gather::<_, 16, 32>(window, &offs.small);
+                let small = gather::<16, 32>(window, &offs.small);
                 for (k, (dx, dy)) in SMALL_CIRCLE.iter().enumerate() {
                     let i = centre as isize + *dy as isize * stride as isize + *dx as isize;
                     assert_eq!(small[k], plane[i as usize]);
                     assert_eq!(small[k + 16], plane[i as usize]);
                 }
-                let large = gather::<_, 20, 40>(window, &offs.large);
+                let large = gather::<20, 40>(window, &offs.large);
                 for (k, (dx, dy)) in LARGE_CIRCLE.iter().enumerate() {
                     let i = centre as isize + *dy as isize * stride as isize + *dx as isize;
                     assert_eq!(large[k], plane[i as usize]);

@@ -17,7 +17,7 @@ use alloc::vec::Vec;
 
 use super::arc::CircleOffsets;
 use super::fa_harris::{CornerCounts, WINDOW};
-use super::sae::{DetectorMaps, Planes, PolaritySurfaces, Stamped};
+use super::sae::{PolaritySurfaces, RefractoryFilter};
 use crate::event::{Event, SensorSize, TimeDelta};
 use crate::params::ParamError;
 use crate::stage::{Stage, StageStats};
@@ -59,7 +59,8 @@ impl ArcStarParams {
 pub struct ArcStar {
     params: ArcStarParams,
     sensor: SensorSize,
-    maps: DetectorMaps,
+    sae: PolaritySurfaces,
+    filter: RefractoryFilter,
     circles: CircleOffsets,
     counts: CornerCounts,
     stats: StageStats,
@@ -72,7 +73,8 @@ impl ArcStar {
         Ok(ArcStar {
             params,
             sensor,
-            maps: DetectorMaps::new(sensor, params.filter.as_micros()),
+            sae: PolaritySurfaces::new(sensor),
+            filter: RefractoryFilter::new(sensor, params.filter.as_micros()),
             circles: CircleOffsets::new(usize::from(sensor.width())),
             counts: CornerCounts::default(),
             stats: StageStats::default(),
@@ -89,21 +91,15 @@ impl ArcStar {
         self.counts
     }
 
-    /// The surfaces of active events, decoded into `i64` microseconds (a copy: the detector
-    /// holds them more compactly, see [`sae`](super::sae)).
-    pub fn surfaces(&self) -> PolaritySurfaces {
-        self.maps.surfaces()
-    }
-
-    /// Whether the maps have switched from `u32` relative times to `i64` (an event earlier than
-    /// the first, or more than 2³² µs after it).
-    pub fn wide_maps(&self) -> bool {
-        self.maps.is_wide()
+    /// The surfaces of active events.
+    pub fn surfaces(&self) -> &PolaritySurfaces {
+        &self.sae
     }
 
     /// Forgets all history and counts.
     pub fn reset(&mut self) {
-        self.maps.reset();
+        self.sae.reset();
+        self.filter.reset();
         self.counts = CornerCounts::default();
         self.stats = StageStats::default();
     }
@@ -121,52 +117,21 @@ impl ArcStar {
             return false;
         }
         let i = self.sensor.index(e.x, e.y);
-        let border = x < WINDOW || x >= w - WINDOW || y < WINDOW || y >= h - WINDOW;
-        let window = self.params.filter.as_micros();
-        let circles = &self.circles;
-        let outcome = match self.maps.stamp(e.t.0) {
-            Stamped::Narrow(planes, t) => decide(planes, i, t, e.polarity, window, border, circles),
-            Stamped::Wide(planes, t) => decide(planes, i, t, e.polarity, window, border, circles),
-        };
-        let c = &mut self.counts;
-        match outcome {
-            Outcome::Refractory => c.refractory += 1,
-            Outcome::Border => c.border += 1,
-            Outcome::NotCandidate => c.not_candidate += 1,
-            Outcome::Corner => c.corners += 1,
+        if !self.filter.pass(i, e.t.0, e.polarity, &mut self.sae) {
+            self.counts.refractory += 1;
+            return false;
         }
-        outcome == Outcome::Corner
-    }
-}
-
-/// What became of an event on the sensor.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Outcome {
-    Refractory,
-    Border,
-    NotCandidate,
-    Corner,
-}
-
-/// Steps 1–3 of the [module docs](self) on the maps in their storage width.
-#[inline(always)]
-fn decide<T: Copy + Ord + Default + Into<i64>>(
-    planes: &mut Planes<T>,
-    i: usize,
-    t: T,
-    polarity: bool,
-    window: i64,
-    border: bool,
-    circles: &CircleOffsets,
-) -> Outcome {
-    if !planes.pass(i, t, polarity, window) {
-        Outcome::Refractory
-    } else if border {
-        Outcome::Border
-    } else if circles.is_candidate(planes.plane(polarity), i) {
-        Outcome::Corner
-    } else {
-        Outcome::NotCandidate
+        if x < WINDOW || x >= w - WINDOW || y < WINDOW || y >= h - WINDOW {
+            self.counts.border += 1;
+            return false;
+        }
+        if self.circles.is_candidate(self.sae.plane(e.polarity), i) {
+            self.counts.corners += 1;
+            true
+        } else {
+            self.counts.not_candidate += 1;
+            false
+        }
     }
 }
 

@@ -42,7 +42,7 @@
 use alloc::vec::Vec;
 
 use super::arc::CircleOffsets;
-use super::sae::{DetectorMaps, Planes, PolaritySurfaces, Stamped};
+use super::sae::{PolaritySurfaces, RefractoryFilter};
 use crate::event::{Event, SensorSize, TimeDelta};
 use crate::params::ParamError;
 use crate::stage::{Stage, StageStats};
@@ -258,7 +258,8 @@ pub struct CornerCounts {
 pub struct FaHarris {
     params: FaHarrisParams,
     sensor: SensorSize,
-    maps: DetectorMaps,
+    sae: PolaritySurfaces,
+    filter: RefractoryFilter,
     circles: CircleOffsets,
     kernels: HarrisKernels,
     counts: CornerCounts,
@@ -272,7 +273,8 @@ impl FaHarris {
         Ok(FaHarris {
             params,
             sensor,
-            maps: DetectorMaps::new(sensor, params.filter.as_micros()),
+            sae: PolaritySurfaces::new(sensor),
+            filter: RefractoryFilter::new(sensor, params.filter.as_micros()),
             circles: CircleOffsets::new(usize::from(sensor.width())),
             kernels: HarrisKernels::new(),
             counts: CornerCounts::default(),
@@ -300,21 +302,15 @@ impl FaHarris {
         self.counts.outside_sensor
     }
 
-    /// The surfaces of active events (written by events that passed the filter), decoded into
-    /// `i64` microseconds (a copy: the detector holds them more compactly, see [`sae`](super::sae)).
-    pub fn surfaces(&self) -> PolaritySurfaces {
-        self.maps.surfaces()
-    }
-
-    /// Whether the maps have switched from `u32` relative times to `i64` (an event earlier than
-    /// the first, or more than 2³² µs after it).
-    pub fn wide_maps(&self) -> bool {
-        self.maps.is_wide()
+    /// The surfaces of active events (written by events that passed the filter).
+    pub fn surfaces(&self) -> &PolaritySurfaces {
+        &self.sae
     }
 
     /// Forgets all history and counts.
     pub fn reset(&mut self) {
-        self.maps.reset();
+        self.sae.reset();
+        self.filter.reset();
         self.counts = CornerCounts::default();
         self.stats = StageStats::default();
     }
@@ -336,92 +332,42 @@ impl FaHarris {
             return false;
         }
         let i = self.sensor.index(e.x, e.y);
-        let stride = usize::from(self.sensor.width());
-        let (window, threshold) = (self.params.filter.as_micros(), self.params.threshold);
-        let (circles, kernels) = (&self.circles, &self.kernels);
-        let outcome = match self.maps.stamp(e.t.0) {
-            Stamped::Narrow(planes, t) => decide(
-                planes, i, t, e.polarity, window, stride, circles, kernels, threshold,
-            ),
-            Stamped::Wide(planes, t) => decide(
-                planes, i, t, e.polarity, window, stride, circles, kernels, threshold,
-            ),
-        };
-        let c = &mut self.counts;
-        match outcome {
-            Outcome::Refractory => c.refractory += 1,
-            Outcome::NotCandidate => c.not_candidate += 1,
-            Outcome::RefinedOut { rescored } => {
-                c.refined_out += 1;
-                c.exact_rescores += u64::from(rescored);
-            }
-            Outcome::Corner { rescored } => {
-                c.corners += 1;
-                c.exact_rescores += u64::from(rescored);
-            }
+        if !self.filter.pass(i, e.t.0, e.polarity, &mut self.sae) {
+            self.counts.refractory += 1;
+            return false;
         }
-        matches!(outcome, Outcome::Corner { .. })
-    }
-}
-
-/// What became of an event that reached the filter.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Outcome {
-    Refractory,
-    NotCandidate,
-    RefinedOut { rescored: bool },
-    Corner { rescored: bool },
-}
-
-/// Steps 2–4 of the [module docs](self) on the maps in their storage width.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn decide<T: Copy + Ord + Default + Into<i64>>(
-    planes: &mut Planes<T>,
-    i: usize,
-    t: T,
-    polarity: bool,
-    window: i64,
-    stride: usize,
-    circles: &CircleOffsets,
-    kernels: &HarrisKernels,
-    threshold: f64,
-) -> Outcome {
-    if !planes.pass(i, t, polarity, window) {
-        return Outcome::Refractory;
-    }
-    let plane = planes.plane(polarity);
-    if !circles.is_candidate(plane, i) {
-        return Outcome::NotCandidate;
-    }
-    let Some(patch) = newest_patch(plane, stride, i) else {
-        return Outcome::RefinedOut { rescored: false };
-    };
-    let fast = fast_score(&patch, kernels);
-    let (corner, rescored) = if (fast - threshold).abs() > EXACT_MARGIN {
-        (fast > threshold, false)
-    } else {
-        (reference_score(&patch, kernels) > threshold, true)
-    };
-    if corner {
-        Outcome::Corner { rescored }
-    } else {
-        Outcome::RefinedOut { rescored }
+        let plane = self.sae.plane(e.polarity);
+        if !self.circles.is_candidate(plane, i) {
+            self.counts.not_candidate += 1;
+            return false;
+        }
+        let Some(patch) = newest_patch(plane, usize::from(self.sensor.width()), i) else {
+            self.counts.refined_out += 1;
+            return false;
+        };
+        let threshold = self.params.threshold;
+        let fast = fast_score(&patch, &self.kernels);
+        let corner = if (fast - threshold).abs() > EXACT_MARGIN {
+            fast > threshold
+        } else {
+            self.counts.exact_rescores += 1;
+            reference_score(&patch, &self.kernels) > threshold
+        };
+        if corner {
+            self.counts.corners += 1;
+        } else {
+            self.counts.refined_out += 1;
+        }
+        corner
     }
 }
 
 /// The binary patch of the 25 newest pixels (SAE > 0) of the 9×9 window around `centre`, or
 /// `None` if fewer than 25 pixels have SAE > 0. Ties at the 25th place go to the pixel first in
-/// scan order (`dx` outer, `dy` inner). `patch[dx + 4][dy + 4]`. Times are `i64` microseconds or
-/// any order-preserving coding with time 0 as `T::default()` (the detectors' `u32` codes).
-pub fn newest_patch<T: Copy + Ord + Default>(
-    plane: &[T],
-    stride: usize,
-    centre: usize,
-) -> Option<[[u8; SIDE]; SIDE]> {
-    let zero = T::default();
-    let mut values = [zero; SIDE * SIDE];
-    let mut positive = [zero; SIDE * SIDE];
+/// scan order (`dx` outer, `dy` inner). `patch[dx + 4][dy + 4]`.
+pub fn newest_patch(plane: &[i64], stride: usize, centre: usize) -> Option<[[u8; SIDE]; SIDE]> {
+    let mut values = [0i64; SIDE * SIDE];
+    let mut positive = [0i64; SIDE * SIDE];
     let mut n = 0;
     let base = centre - 4 * stride - 4;
     for dx in 0..SIDE {
@@ -429,7 +375,7 @@ pub fn newest_patch<T: Copy + Ord + Default>(
             let t = plane[base + dy * stride + dx];
             values[dx * SIDE + dy] = t;
             positive[n] = t;
-            n += usize::from(t > zero);
+            n += usize::from(t > 0);
         }
     }
     if n < LATEST {
@@ -438,7 +384,7 @@ pub fn newest_patch<T: Copy + Ord + Default>(
     let mut patch = [[0u8; SIDE]; SIDE];
     if n == LATEST {
         for (s, &t) in values.iter().enumerate() {
-            patch[s / SIDE][s % SIDE] = u8::from(t > zero);
+            patch[s / SIDE][s % SIDE] = u8::from(t > 0);
         }
         return Some(patch);
     }
