@@ -20,8 +20,9 @@
 //!
 //! An event is a candidate if both circles pass (the large one is only read if the small passes).
 //!
-//! The circle is first gathered (twice over, so the walk needs no modulo) and the walk runs on
-//! that copy. Three equivalent forms are here, all checked against a transcription of the
+//! The circle is first gathered (twice over, so the walk needs no modulo) from the 9×9 window
+//! around the event, whose bounds are checked once for all 36 reads, and the walk runs on that
+//! copy. Three equivalent forms are here, all checked against a transcription of the
 //! references' loop: the branchy walk [`branchy_newest_segment_len`] (used: the fastest on real
 //! recordings, measured), a branch-free walk with selects [`walk_newest_segment_len`], and a
 //! walk-free formulation by counting [`newest_segment_len`].
