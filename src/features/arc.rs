@@ -125,14 +125,15 @@ fn gather<const N: usize, const N2: usize>(window: &[i64], offsets: &[usize; N])
     // Every offset is at most 2·reach = window.len() − 1 (see `CircleOffsets::new`); checked
     // here once in debug builds.
     debug_assert!(offsets.iter().all(|&o| o < window.len()));
-    core::array::from_fn(|k| {
-        let o = offsets[k % N];
+    let once: [i64; N] = core::array::from_fn(|k| {
+        let o = offsets[k];
         // SAFETY: `o ≤ 2·reach` by construction in `CircleOffsets::new` (the only constructor;
         // the fields are private), and `window` has `2·reach + 1` elements
         // (`is_candidate` slices `centre − reach ..= centre + reach`). Tested against the
         // bounds-checked gather in `tests::gather_equals_indexed_reads`.
         unsafe { *window.get_unchecked(o) }
-    })
+    });
+    core::array::from_fn(|k| once[k % N])
 }
 
 #[inline(always)]
