@@ -142,11 +142,11 @@ fn main() {
     let threads: usize = args.get(6).map_or(0, |a| a.parse().expect("THREADS"));
     // η: the paper's 0.955 for 150 epochs; for a shorter run, the η that ends at the same
     // temperature (Υ_N = 0.955^150) unless given.
-    let eta: f64 = args
-        .get(7)
-        .map_or(0.955f64.powf(150.0 / epochs.max(1) as f64), |a| {
-            a.parse().expect("ETA")
-        });
+    let eta: f64 = match args.get(7).map(String::as_str) {
+        None | Some("auto") => 0.955f64.powf(150.0 / epochs.max(1) as f64),
+        Some(a) => a.parse().expect("ETA"),
+    };
+    let travel: f64 = args.get(8).map_or(0.0, |a| a.parse().expect("TRAVEL"));
     let began = Instant::now();
 
     // Episodes: zone z uses seeds 10000·(z+1) + 1.. for training, + 5001.. for testing.
@@ -178,8 +178,10 @@ fn main() {
     );
 
     let space = table2_space();
-    let tunable = ImTunable::default();
-    let defaults = ImTunable::vector(&IntrusionParams::default());
+    let mut base = IntrusionParams::default();
+    base.centroid.track_travel = travel;
+    let tunable = ImTunable { base };
+    let defaults = ImTunable::vector(&base);
     let start = start_defaults.then_some(defaults.as_slice());
     let tune = |episodes: &[LabelledEpisode], seed: u64| {
         let settings = AnnealParams {

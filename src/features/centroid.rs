@@ -14,6 +14,22 @@
 //!
 //! The paper gives no numbers for these: the defaults here (`λ = 30` within Table 2's [0, 100],
 //! one track, 3 px margin, 25 px gate, 300 ms) are this implementation's, to be tuned (issue 9).
+//!
+//! # Moving corners (`track_travel`)
+//!
+//! The paper motivates the corner condition by motion: "intruders create groups of events close
+//! to corners with globally consistent motion", "the corners with consistent motion are …
+//! tracked" (§IV), but its decision as published only asks for "sufficient number of … corners".
+//! On a hovering camera the residual vibration also makes static texture corners fire and be
+//! tracked (Algorithm 2 keeps any feature with more than `ν` neighbours), so a vibrating
+//! background cluster with a corner inside passes that test. With [`CentroidParams::
+//! track_travel`] `> 0`, a feature track counts towards `min_tracks` only if it has moved at
+//! least that many pixels from the feature that started it ([`Track::travel`]): a corner of a
+//! walking intruder is followed across the image (each new feature within `d` of the track),
+//! a static corner seen through the vibration stays within the vibration's peak-to-peak
+//! amplitude. This test is this implementation's addition, not the paper's; its default 0
+//! (every live track counts) keeps the paper's decision and the default `intrusion` detections
+//! unchanged.
 
 use alloc::vec::Vec;
 
@@ -39,6 +55,11 @@ pub struct CentroidParams {
     /// How long an unseen track is kept. Spec name `max_age_us`; default 300 000 µs. Must be
     /// ≥ 0.
     pub max_age: TimeDelta,
+    /// Distance, pixels, a feature track must have moved from where it started to count
+    /// towards `min_tracks` (see the [module docs](self), "Moving corners"). Spec name
+    /// `track_travel`; default 0: every live track counts (the paper's decision as published).
+    /// Must be ≥ 0.
+    pub track_travel: f64,
 }
 
 impl Default for CentroidParams {
@@ -49,6 +70,7 @@ impl Default for CentroidParams {
             margin: 3.0,
             gate: 25.0,
             max_age: TimeDelta::from_millis(300),
+            track_travel: 0.0,
         }
     }
 }
@@ -61,6 +83,14 @@ impl CentroidParams {
         }
         if !(self.margin >= 0.0 && self.margin.is_finite()) {
             return Err(ParamError::new("intrusion", "margin", self.margin, ">= 0"));
+        }
+        if !(self.track_travel >= 0.0 && self.track_travel.is_finite()) {
+            return Err(ParamError::new(
+                "intrusion",
+                "track_travel",
+                self.track_travel,
+                ">= 0",
+            ));
         }
         if self.max_age.as_micros() < 0 {
             return Err(ParamError::new(
@@ -231,9 +261,11 @@ impl CentroidTracker {
                 f64::from(x1) + m,
                 f64::from(y1) + m,
             );
+            let travel = self.params.track_travel;
             let inside = features
                 .iter()
                 .filter(|f| f.x >= x0 && f.x <= x1 && f.y >= y0 && f.y <= y1)
+                .filter(|f| f.travel() >= travel)
                 .take(self.params.min_tracks)
                 .count();
             if inside < self.params.min_tracks {
@@ -286,11 +318,70 @@ mod tests {
             t: Timestamp(19),
             x: 51.0,
             y: 42.0,
+            x0: 51.0,
+            y0: 42.0,
         };
         ct.intruders(&clusters, &[feature], &mut out);
         assert_eq!(out.len(), 1);
         assert_eq!(out[0].track_id, 0);
         assert_eq!((out[0].w, out[0].h), (4.0, 5.0));
         assert_eq!(ct.tracks().len(), 1);
+    }
+
+    #[test]
+    fn with_track_travel_only_feature_tracks_that_moved_count() {
+        // One 20-event cluster, its centroid tracked with the given parameters.
+        let run = |travel: f64| {
+            let mut clusters = Clusterer::new(ClusterParams {
+                buffer: 200,
+                ..ClusterParams::default()
+            })
+            .unwrap();
+            let mut ct = CentroidTracker::new(CentroidParams {
+                min_events: 10,
+                track_travel: travel,
+                ..CentroidParams::default()
+            })
+            .unwrap();
+            for k in 0..20i64 {
+                let e = Event::new(Timestamp(k), 50 + (k % 4) as u16, 40 + (k % 5) as u16, true);
+                let slot = clusters.add(&e);
+                ct.update(&clusters, slot, e.t);
+            }
+            (clusters, ct)
+        };
+        let feature = |x0: f64| Track {
+            id: 0,
+            born: Timestamp(0),
+            t: Timestamp(19),
+            x: 51.0,
+            y: 42.0,
+            x0,
+            y0: 42.0,
+        };
+        let (clusters, ct) = run(3.0);
+        let mut out = Vec::new();
+        // Started 2 px away (a static corner seen through the vibration): not enough.
+        ct.intruders(&clusters, &[feature(49.0)], &mut out);
+        assert!(out.is_empty());
+        // Started 3 px away: it moved far enough.
+        ct.intruders(&clusters, &[feature(48.0)], &mut out);
+        assert_eq!(out.len(), 1);
+        // The default (0) counts the static one too, as the paper's decision does.
+        let (clusters, ct) = run(CentroidParams::default().track_travel);
+        out.clear();
+        ct.intruders(&clusters, &[feature(51.0)], &mut out);
+        assert_eq!(out.len(), 1);
+    }
+
+    #[test]
+    fn a_negative_or_nan_track_travel_is_an_error() {
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let p = CentroidParams {
+                track_travel: bad,
+                ..CentroidParams::default()
+            };
+            assert!(CentroidTracker::new(p).is_err());
+        }
     }
 }

@@ -161,6 +161,11 @@ pub fn intrusion_docs() -> Vec<ParamDoc> {
             c.max_age.as_micros(),
             "unseen centroid tracks kept, µs",
         ),
+        ParamDoc::new(
+            "track_travel",
+            c.track_travel,
+            "pixels a feature track must have moved from its start to count (0: any)",
+        ),
         ParamDoc::new("period_us", 100_000, "report period, microseconds"),
     ]);
     v
@@ -184,6 +189,7 @@ pub fn intrusion_params(p: &mut ParamReader<'_>) -> Result<IntrusionParams, Spec
             margin: p.get("margin", c.margin)?,
             gate: p.get("gate", c.gate)?,
             max_age: p.micros("max_age_us", c.max_age)?,
+            track_travel: p.get("track_travel", c.track_travel)?,
         },
         period: p.micros("period_us", crate::event::TimeDelta::from_millis(100))?,
     })

@@ -104,6 +104,17 @@ pub struct Track {
     pub x: f64,
     /// Last position, pixels.
     pub y: f64,
+    /// Position of the feature that started it, pixels.
+    pub x0: f64,
+    /// Position of the feature that started it, pixels.
+    pub y0: f64,
+}
+
+impl Track {
+    /// Distance from where the track started to its last position, pixels.
+    pub fn travel(&self) -> f64 {
+        libm::hypot(self.x - self.x0, self.y - self.y0)
+    }
 }
 
 /// The feature tracker of Algorithm 2 (spec name `tracker`). As a [`Stage`] it takes corner
@@ -211,6 +222,8 @@ impl FeatureTracker {
                         t: f.t,
                         x: fx,
                         y: fy,
+                        x0: fx,
+                        y0: fy,
                     });
                     id
                 }
@@ -299,6 +312,25 @@ mod tests {
         let u = tr.track(&f(5, 52, 52)).unwrap();
         assert_eq!((u.id, u.x, u.y), (0, 52.0, 52.0));
         assert_eq!(tr.tracks().len(), 1);
+        // The track remembers where it started.
+        let t = tr.tracks()[0];
+        assert_eq!((t.x0, t.y0), (51.0, 51.0));
+        assert_eq!(t.travel(), core::f64::consts::SQRT_2);
+    }
+
+    #[test]
+    fn a_track_following_a_moving_corner_accumulates_travel() {
+        let mut tr = tracker(100, 0);
+        tr.track(&f(1, 10, 30));
+        tr.track(&f(2, 10, 31)).unwrap();
+        // A corner moving right 2 px per feature: each feature is within d = 5 px of the track.
+        for k in 0..10u16 {
+            tr.track(&f(3 + i64::from(k), 12 + 2 * k, 31));
+        }
+        let moving: Vec<_> = tr.tracks().iter().filter(|t| t.travel() > 0.0).collect();
+        assert_eq!(moving.len(), 1);
+        assert_eq!((moving[0].x0, moving[0].y0), (10.0, 31.0));
+        assert_eq!(moving[0].travel(), 20.0);
     }
 
     #[test]
