@@ -213,3 +213,63 @@ fn loading_the_sim_scene_layout() {
     assert!(matches!(load_episodes(&root, None), Err(LoadError::Io(..))));
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// `track_travel` only removes intruders from a report (it filters the decision, not the
+/// clustering or the centroid tracks): at every report time the intruders reported with a
+/// larger threshold are among those reported with a smaller one (0, the default, first).
+#[test]
+fn track_travel_reports_a_subset_of_the_papers_decision() {
+    let by_time = |reports: &[evstream::metrics::detection::Detection]| {
+        let mut m: std::collections::BTreeMap<i64, Vec<u32>> = Default::default();
+        for d in reports {
+            let e = m.entry(d.t.0).or_default();
+            if let Some(i) = d.intruder {
+                e.push(i.track_id);
+            }
+        }
+        m
+    };
+    let mut removed = 0;
+    // Episodes 1 (an intruder) and 2 (none); two thresholds keep the debug build quick.
+    for e in &shared()[..2] {
+        let base = e.reports(IntrusionParams::default()).unwrap();
+        let mut previous = by_time(&base);
+        for travel in [3.0, 20.0] {
+            let mut p = IntrusionParams::default();
+            p.centroid.track_travel = travel;
+            let now = by_time(&e.reports(p).unwrap());
+            assert_eq!(
+                now.keys().collect::<Vec<_>>(),
+                previous.keys().collect::<Vec<_>>()
+            );
+            for (t, ids) in &now {
+                assert!(
+                    ids.iter().all(|id| previous[t].contains(id)),
+                    "{} at {t}",
+                    e.name
+                );
+                removed += previous[t].len() - ids.len();
+            }
+            previous = now;
+        }
+    }
+    // The test is not vacuous: some report lost an intruder to the motion test.
+    assert!(removed > 0);
+}
+
+#[test]
+fn track_travel_is_a_spec_parameter_and_a_negative_one_is_an_error() {
+    assert_eq!(
+        spec_params("intrusion(track_travel=3.5)")
+            .centroid
+            .track_travel,
+        3.5
+    );
+    assert_eq!(spec_params("intrusion").centroid.track_travel, 0.0);
+    let err = evstream::features::intrusion::IntrusionMonitor::new(
+        SensorSize::new(80, 60).unwrap(),
+        spec_params("intrusion(track_travel=-1)"),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("track_travel"), "{err}");
+}
