@@ -8,7 +8,7 @@
 //!
 //! Parameter sets compared on the held-out episodes of every zone:
 //!
-//! - **defaults**: `IntrusionParams::default()` (issue 8's hand-set values);
+//! - **defaults**: `IntrusionParams::default()` (issue 8's hand-set values) with `TRAVEL`;
 //! - **per-zone**: annealed on that zone's training episodes only (§VI-A, zone-dependent);
 //! - **all-zones**: one set annealed on the training episodes of every zone (§VI-B,
 //!   zone-independent; the paper draws a random subset of sequences per epoch, here every
@@ -20,8 +20,13 @@
 //! `η = 0.955^(150/N)`, which ends at the same temperature), `σ = 0.35`, one candidate per epoch, J =
 //! 1 − Accuracy (Eq. 2), true positive within 15 px (the CLI's 30 px on 346×260, scaled to the 160×120 sensor).
 //!
+//! `TRAVEL` is the IM's `track_travel` (pixels a feature track must have moved to count for the
+//! intruder decision, `features::centroid`), a fixed, untuned setting of every set compared here
+//! (like the paper's fixed `κ`, `ν`, `d`, `α`); default 0, the paper's decision. `ETA` `auto` (the
+//! default) is the η above.
+//!
 //! ```sh
-//! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA]
+//! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA=auto] [TRAVEL=0]
 //! ```
 
 use std::time::Instant;
@@ -278,7 +283,7 @@ fn main() {
         row(&totals[3])
     );
     println!(
-        "\nepochs {epochs}, eta {eta:.4}, start {}, seed {seed}; total {:.1} s",
+        "\nepochs {epochs}, eta {eta:.4}, start {}, seed {seed}, track_travel {travel}; total {:.1} s",
         if start_defaults { "defaults" } else { "random" },
         began.elapsed().as_secs_f64()
     );

@@ -84,6 +84,24 @@ proptest! {
         let projected: Vec<f64> = x.iter().zip(&space).map(|(u, q)| q.project(*u)).collect();
         prop_assert_eq!(back, projected);
     }
+
+    /// With a base `track_travel`, the spec carries it too and still builds the parameters.
+    #[test]
+    fn spec_round_trip_with_track_travel(
+        v in prop::collection::vec(0.0f64..1.0, TABLE2_LEN),
+        travel in 0.0f64..20.0,
+    ) {
+        let space = table2_space();
+        let x: Vec<f64> = v.iter().zip(&space).map(|(u, p)| p.lo + u * p.range()).collect();
+        let mut base = IntrusionParams::default();
+        base.centroid.track_travel = travel;
+        let t = ImTunable { base };
+        let mut p = t.params(&x);
+        p.period = TimeDelta::from_millis(100);
+        let spec = t.spec(&x);
+        prop_assert_eq!(spec.contains("track_travel"), travel != 0.0);
+        prop_assert_eq!(spec_params(&spec), p);
+    }
 }
 
 #[test]

@@ -12,7 +12,8 @@
 //! | 6 | `λ` | clustering | [`CentroidParams::min_events`] (spec `lambda`) | [0, 100] |
 //!
 //! `ω` is continuous, the others integers. The parameters the paper keeps fixed (`κ`, `ν`, `d`,
-//! `α`, and this implementation's own centroid-tracking settings) come from a base
+//! `α`, and this implementation's own centroid-tracking settings, among them `track_travel`, the
+//! moving-corners test of [`centroid`](crate::features::centroid)) come from a base
 //! [`IntrusionParams`] (default: the defaults).
 //!
 //! The cost runs Algorithm 1 ([`IntrusionMonitor`]) over each episode's events and compares its
@@ -107,8 +108,9 @@ impl ImTunable {
     }
 
     /// The `intrusion` pipeline spec of `v`: `intrusion(tracker_n=…, apm_omega=…, …)` with the
-    /// seven Table 2 parameters (ω printed exactly: Rust's shortest round-trip form). It builds
-    /// [`params`](Self::params)`(v)` when the base is the default.
+    /// seven Table 2 parameters (ω printed exactly: Rust's shortest round-trip form), then
+    /// `track_travel=…` if the base's differs from the default. It builds
+    /// [`params`](Self::params)`(v)` when the base is otherwise the default.
     pub fn spec(&self, v: &[f64]) -> String {
         let p = self.params(v);
         let values = Self::vector(&p);
@@ -119,6 +121,10 @@ impl ImTunable {
             }
             // Integers print without a fraction, ω in its shortest exact form.
             let _ = write!(s, "{name}={value}");
+        }
+        let travel = p.centroid.track_travel;
+        if travel != IntrusionParams::default().centroid.track_travel {
+            let _ = write!(s, ", track_travel={travel}");
         }
         s.push(')');
         s
