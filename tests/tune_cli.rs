@@ -71,6 +71,8 @@ fn the_tuned_spec_runs_and_scores_what_tune_reports() {
     let stdout = String::from_utf8(o.stdout.clone()).unwrap();
     let spec = stdout.lines().last().unwrap().to_string();
     assert!(spec.starts_with("intrusion(tracker_n="), "{spec}");
+    // Without --track-travel the spec is the one scripts have always read.
+    assert!(!spec.contains("track_travel"), "{spec}");
     assert_eq!(
         std::fs::read_to_string(&out_file).unwrap(),
         format!("{spec}\n")
@@ -80,6 +82,21 @@ fn the_tuned_spec_runs_and_scores_what_tune_reports() {
     // Progress on stderr: one line per epoch and the confusion of the result.
     let err = stderr(&o);
     assert_eq!(err.lines().filter(|l| l.starts_with("epoch ")).count(), 2);
+    // `run` with the printed spec, per episode, scores what tune reports.
+    assert_eq!(score(&root, &dir, &spec), reported(&o));
+
+    // Same seed, another thread count: the same spec.
+    let again = tune(&dir, &["--threads", "1"]);
+    assert!(again.status.success(), "{}", stderr(&again));
+    assert_eq!(
+        String::from_utf8(again.stdout).unwrap().lines().last(),
+        Some(spec.as_str())
+    );
+}
+
+/// The confusion `tune` reports on stderr for its best parameters.
+fn reported(o: &Output) -> Confusion {
+    let err = stderr(o);
     let summary = err
         .lines()
         .find(|l| l.contains("best on the training episodes"))
@@ -88,14 +105,16 @@ fn the_tuned_spec_runs_and_scores_what_tune_reports() {
         let rest = &summary[summary.find(&format!(" {name} ")).unwrap() + name.len() + 2..];
         rest.split_whitespace().next().unwrap().parse().unwrap()
     };
-    let reported = Confusion {
+    Confusion {
         tp: field("TP"),
         fp: field("FP"),
         tn: field("TN"),
         fn_: field("FN"),
-    };
+    }
+}
 
-    // `run` with the printed spec, per episode, scores the same.
+/// `run` with `spec` on both episodes, scored against their labels.
+fn score(root: &Path, dir: &Path, spec: &str) -> Confusion {
     let mut total = Confusion::default();
     for ep in ["ep1", "ep2"] {
         let det = root.join(format!("{ep}.det"));
@@ -103,7 +122,7 @@ fn the_tuned_spec_runs_and_scores_what_tune_reports() {
             "run",
             dir.join(ep).to_str().unwrap(),
             "--pipeline",
-            &spec,
+            spec,
             "--detections",
             det.to_str().unwrap(),
         ]);
@@ -114,15 +133,19 @@ fn the_tuned_spec_runs_and_scores_what_tune_reports() {
                 .unwrap();
         total += evaluate(&labels, &reports, 30.0);
     }
-    assert_eq!(total, reported);
+    total
+}
 
-    // Same seed, another thread count: the same spec.
-    let again = tune(&dir, &["--threads", "1"]);
-    assert!(again.status.success(), "{}", stderr(&again));
-    assert_eq!(
-        String::from_utf8(again.stdout).unwrap().lines().last(),
-        Some(spec.as_str())
-    );
+#[test]
+fn a_fixed_track_travel_is_carried_into_the_spec_that_runs() {
+    let root = common::tmp_dir("tune-cli-travel");
+    let dir = episodes(&root);
+    let o = tune(&dir, &["--track-travel", "3", "--threads", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8(o.stdout.clone()).unwrap();
+    let spec = stdout.lines().last().unwrap().to_string();
+    assert!(spec.ends_with(", track_travel=3)"), "{spec}");
+    assert_eq!(score(&root, &dir, &spec), reported(&o));
 }
 
 #[test]
@@ -146,4 +169,9 @@ fn bad_input_is_a_clear_error() {
     let o = tune(&empty, &["--eta", "2"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("eta"), "{}", stderr(&o));
+    for travel in ["-1", "NaN", "inf"] {
+        let o = tune(&empty, &["--track-travel", travel]);
+        assert_eq!(o.status.code(), Some(2), "{travel}: {}", stderr(&o));
+        assert!(stderr(&o).contains("track_travel"), "{}", stderr(&o));
+    }
 }

@@ -66,6 +66,17 @@ pub(crate) struct TuneArgs {
     /// Threads evaluating (candidate, episode) pairs; 0 = all cores. Results do not depend on it.
     #[arg(long, default_value_t = 0, value_name = "N")]
     threads: usize,
+    /// The moving-corners test of the intruder decision, fixed (not tuned) in every candidate:
+    /// a feature track counts only if it moved at least PX pixels from where it started
+    /// (`intrusion(track_travel=PX)`; 0, the default, is paper 002's decision as published).
+    /// A non-zero value is carried into the printed spec.
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "PX",
+        allow_negative_numbers = true
+    )]
+    track_travel: f64,
     /// Sensor size of every episode. Default: per episode, the smallest size holding its events
     /// (what `evstream run` assumes for ECD text).
     #[arg(long, value_name = "WxH")]
@@ -96,6 +107,11 @@ pub(crate) fn tune(a: TuneArgs) -> Result<(), CliError> {
     };
     let space = table2_space();
     check(&space, &settings, None).map_err(|e| CliError::usage(format!("tune: {e}")))?;
+    let mut base = IntrusionParams::default();
+    base.centroid.track_travel = a.track_travel;
+    base.centroid
+        .validate()
+        .map_err(|e| CliError::usage(format!("--track-travel: {e}")))?;
     let episodes =
         load_episodes(&a.episodes, a.sensor).map_err(|e| CliError::data(e.to_string()))?;
     let events: usize = episodes.iter().map(|e| e.events.len()).sum();
@@ -106,9 +122,7 @@ pub(crate) fn tune(a: TuneArgs) -> Result<(), CliError> {
         a.epochs,
         a.seed
     );
-    let tunable = ImTunable {
-        base: IntrusionParams::default(),
-    };
+    let tunable = ImTunable { base };
     let start = match a.start {
         Start::Random => None,
         Start::Defaults => Some(ImTunable::vector(&IntrusionParams::default())),
