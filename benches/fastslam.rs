@@ -20,18 +20,11 @@ use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_mai
 use evstream::estimate::fastslam::{Algorithm, FastSlam};
 use evstream::sim::planar::{LogStep, PlanarLog, Scenario};
 
-const STEPS: usize = 50;
+#[path = "../examples/common/fastslam_warm.rs"]
+mod fastslam_warm;
+use fastslam_warm::warm;
 
-fn warm(log: &PlanarLog, algo: Algorithm, particles: usize) -> (FastSlam, usize) {
-    let mut f = FastSlam::new(log.filter_params(algo, particles), log.initial_pose, 1).unwrap();
-    for (k, s) in log.steps.iter().enumerate() {
-        f.step(&s.ud, log.dt, &s.z);
-        if f.particles()[0].map.len() == log.landmarks.len() {
-            return (f, k + 1);
-        }
-    }
-    panic!("not every landmark was seen");
-}
+const STEPS: usize = 50;
 
 fn run(f: &mut FastSlam, steps: &[LogStep], dt: f64) -> f64 {
     let mut acc = 0.0;

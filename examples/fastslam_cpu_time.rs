@@ -19,21 +19,14 @@
 
 mod common;
 
-use evstream::estimate::fastslam::{Algorithm, FastSlam};
-use evstream::sim::planar::{PlanarLog, Scenario, replay};
+use evstream::estimate::fastslam::Algorithm;
+use evstream::sim::planar::{Scenario, replay};
+
+#[path = "common/fastslam_warm.rs"]
+mod fastslam_warm;
+use fastslam_warm::warm;
 
 const STEPS: usize = 50;
-
-fn warm(log: &PlanarLog, algo: Algorithm, particles: usize) -> (FastSlam, usize) {
-    let mut f = FastSlam::new(log.filter_params(algo, particles), log.initial_pose, 1).unwrap();
-    for (k, s) in log.steps.iter().enumerate() {
-        f.step(&s.ud, log.dt, &s.z);
-        if f.particles()[0].map.len() == log.landmarks.len() {
-            return (f, k + 1);
-        }
-    }
-    panic!("not every landmark was seen");
-}
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);

@@ -100,6 +100,13 @@ impl LandmarkMap {
     #[inline]
     pub fn get_mut(&mut self, id: u32) -> Option<&mut Landmark> {
         self.get(id)?;
+        self.unshare_leaf(id)?[slot(id, 0)].as_mut()
+    }
+
+    /// The leaf on `id`'s path, every node on the way copied if another map shares it. Callers
+    /// check first that the path exists (a miss must copy nothing).
+    #[inline]
+    fn unshare_leaf(&mut self, id: u32) -> Option<&mut [Option<Landmark>; WIDTH]> {
         let mut node = Arc::make_mut(self.root.as_mut()?);
         let mut level = self.levels;
         loop {
@@ -108,7 +115,7 @@ impl LandmarkMap {
                     node = Arc::make_mut(children[slot(id, level)].as_mut()?);
                     level -= 1;
                 }
-                Node::Leaf(items) => return items[slot(id, 0)].as_mut(),
+                Node::Leaf(items) => return Some(items),
             }
         }
     }
@@ -143,17 +150,7 @@ impl LandmarkMap {
             node = children[slot(id, level)].as_deref()?;
             level -= 1;
         }
-        let mut node = Arc::make_mut(self.root.as_mut()?);
-        let mut level = self.levels;
-        loop {
-            match node {
-                Node::Inner(children) => {
-                    node = Arc::make_mut(children[slot(id, level)].as_mut()?);
-                    level -= 1;
-                }
-                Node::Leaf(items) => return Some(items),
-            }
-        }
+        self.unshare_leaf(id)
     }
 
     /// Sets the landmark with `id`, returning the previous one. Copies shared nodes on the path

@@ -283,18 +283,7 @@ impl ParticleLandmark {
         r_cw: &Matrix3<f64>,
         p_wc: &Vector3<f64>,
     ) -> Option<(Vector2<f64>, Matrix2x3<f64>)> {
-        let r_ca = r_cw * self.anchor_r;
-        let t_ca = r_cw * (self.anchor_p - p_wc);
-        let m = Vector3::new(self.x.x, self.x.y, 1.0);
-        let h = r_ca * m + t_ca * self.x.z;
-        if h.z < 1e-6 {
-            return None;
-        }
-        let iz = 1.0 / h.z;
-        let (u, v) = (h.x * iz, h.y * iz);
-        let jp = Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz);
-        let jx = Matrix3::from_columns(&[r_ca.column(0).into(), r_ca.column(1).into(), t_ca]);
-        Some((Vector2::new(u, v), jp * jx))
+        self.predict_full(r_cw, p_wc).map(|(uv, jac, _)| (uv, jac))
     }
 
     /// As [`predict`](Self::predict), also returning the unnormalised camera-frame ray `h`
