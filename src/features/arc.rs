@@ -30,8 +30,6 @@
 // Index loops over the circle read best here (the iterator form costs a call per element).
 #![allow(clippy::needless_range_loop)]
 
-use super::arc_simd;
-
 /// `(dx, dy)` of the radius-3 circle, in the references' order.
 pub const SMALL_CIRCLE: [(i32, i32); 16] = [
     (0, 3),
@@ -85,8 +83,6 @@ pub struct CircleOffsets {
     small: [usize; 16],
     large: [usize; 20],
     reach: usize,
-    /// Whether the CPU runs the AVX2 prologue ([`super::arc_simd`]); asked in `new`.
-    avx2: bool,
 }
 
 impl CircleOffsets {
@@ -101,7 +97,6 @@ impl CircleOffsets {
             small: SMALL_CIRCLE.map(off),
             large: LARGE_CIRCLE.map(off),
             reach,
-            avx2: arc_simd::avx2_available(),
         }
     }
 
@@ -114,40 +109,12 @@ impl CircleOffsets {
             .checked_sub(self.reach)
             .expect("circle centre within 4 rows of the plane's start");
         let window = &plane[lo..=centre + self.reach];
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: `avx2` is set only where the CPU reported AVX2 (`CircleOffsets::new`).
-            return unsafe { self.candidate_avx2(window) };
-        }
         let small = gather::<16, 32>(window, &self.small);
-        let (newest, newest_t, oldest) = arc_simd::extremes::<16>(&small);
-        if !passes::<16, 32>(&small, 3, 6, newest, newest_t, oldest) {
+        if !circle_passes::<16, 32>(&small, 3, 6) {
             return false;
         }
         let large = gather::<20, 40>(window, &self.large);
-        let (newest, newest_t, oldest) = arc_simd::extremes::<20>(&large);
-        passes::<20, 40>(&large, 4, 8, newest, newest_t, oldest)
-    }
-
-    /// [`CircleOffsets::is_candidate`] on the window, with the AVX2 prologue (the same walk).
-    ///
-    /// # Safety
-    /// The CPU must support AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn candidate_avx2(&self, window: &[i64]) -> bool {
-        // SAFETY: AVX2 by this function's contract.
-        let small = unsafe { gather_avx2::<16, 32>(window, &self.small) };
-        // SAFETY: AVX2 by this function's contract.
-        let (newest, newest_t, oldest) = unsafe { arc_simd::extremes_avx2::<16>(&small) };
-        if !passes::<16, 32>(&small, 3, 6, newest, newest_t, oldest) {
-            return false;
-        }
-        // SAFETY: as above.
-        let large = unsafe { gather_avx2::<20, 40>(window, &self.large) };
-        // SAFETY: as above.
-        let (newest, newest_t, oldest) = unsafe { arc_simd::extremes_avx2::<20>(&large) };
-        passes::<20, 40>(&large, 4, 8, newest, newest_t, oldest)
+        circle_passes::<20, 40>(&large, 4, 8)
     }
 }
 
@@ -167,39 +134,6 @@ fn gather<const N: usize, const N2: usize>(window: &[i64], offsets: &[usize; N])
         unsafe { *window.get_unchecked(o) }
     });
     core::array::from_fn(|k| once[k % N])
-}
-
-/// [`gather`] with AVX2 gathers, four circle elements per instruction.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn gather_avx2<const N: usize, const N2: usize>(
-    window: &[i64],
-    offsets: &[usize; N],
-) -> [i64; N2] {
-    use core::arch::x86_64::*;
-    const { assert!(N2 == 2 * N && N % 4 == 0) };
-    debug_assert!(offsets.iter().all(|&o| o < window.len()));
-    let mut out = core::mem::MaybeUninit::<[i64; N2]>::uninit();
-    let dst = out.as_mut_ptr().cast::<i64>();
-    for q in 0..N / 4 {
-        // SAFETY: `offsets` has N elements, read as N / 4 groups of 4 (`usize` is 64 bits on
-        // x86_64); every offset is < window.len() as in `gather` (`CircleOffsets::new`, the
-        // only constructor), so each gathered address lies in `window`; the stores write
-        // elements 4q..4q+4 and N+4q..N+4q+4 of the 2N-element output. Tested against
-        // indexed reads in `tests::gather_equals_indexed_reads`.
-        unsafe {
-            let idx = _mm256_loadu_si256(offsets.as_ptr().add(4 * q).cast());
-            let x = _mm256_i64gather_epi64::<8>(window.as_ptr(), idx);
-            _mm256_storeu_si256(dst.add(4 * q).cast(), x);
-            _mm256_storeu_si256(dst.add(N + 4 * q).cast(), x);
-        }
-    }
-    // SAFETY: all 2N = N2 elements were written above.
-    unsafe { out.assume_init() }
 }
 
 #[inline(always)]
@@ -342,24 +276,18 @@ pub fn branchy_newest_segment_len<const N: usize, const N2: usize>(
     v: &[i64; N2],
     min: usize,
 ) -> usize {
-    let (newest, newest_t, oldest) = arc_simd::extremes::<N>(v);
-    branchy_walk::<N, N2>(v, min, newest, newest_t, oldest)
-}
-
-/// The walk of [`branchy_newest_segment_len`] from the circle's extremes
-/// ([`arc_simd::extremes`]: first strict maximum's index and time, minimum).
-#[inline(always)]
-fn branchy_walk<const N: usize, const N2: usize>(
-    v: &[i64; N2],
-    min: usize,
-    newest: usize,
-    newest_t: i64,
-    oldest: i64,
-) -> usize {
     const { assert!(N2 == 2 * N && N >= 2) };
     debug_assert!((2..N).contains(&min));
-    assert!(newest < N);
-    let mut seg_min = newest_t;
+    let mut seg_min = v[0];
+    let mut oldest = v[0];
+    let mut newest = 0;
+    for i in 1..N {
+        if v[i] > seg_min {
+            seg_min = v[i];
+            newest = i;
+        }
+        oldest = oldest.min(v[i]);
+    }
     // `left` moves down from newest + N − 1, `right` up from newest + 1; after N − 1 steps (each
     // moves one of them and reads there) right ≤ newest + N ≤ 2N − 1 and left ≥ newest ≥ 0.
     let mut left = newest + N - 1;
@@ -412,15 +340,8 @@ fn branchy_walk<const N: usize, const N2: usize>(
 
 /// Whether one circle passes: newest segment in `[min, max]` or `[N − max, N − min]`.
 #[inline(always)]
-fn passes<const N: usize, const N2: usize>(
-    v: &[i64; N2],
-    min: usize,
-    max: usize,
-    newest: usize,
-    newest_t: i64,
-    oldest: i64,
-) -> bool {
-    let size = branchy_walk::<N, N2>(v, min, newest, newest_t, oldest);
+fn circle_passes<const N: usize, const N2: usize>(v: &[i64; N2], min: usize, max: usize) -> bool {
+    let size = branchy_newest_segment_len::<N, N2>(v, min);
     // (newest_segment_len and walk_newest_segment_len give the same size; see the tests.)
     size <= max || (size >= N - max && size <= N - min)
 }
@@ -576,14 +497,6 @@ mod tests {
                     assert_eq!(small[k + 16], plane[i as usize]);
                 }
                 let large = gather::<20, 40>(window, &offs.large);
-                #[cfg(target_arch = "x86_64")]
-                if offs.avx2 {
-                    // SAFETY: `avx2` is set only where the CPU reported AVX2.
-                    unsafe {
-                        assert_eq!(gather_avx2::<16, 32>(window, &offs.small), small);
-                        assert_eq!(gather_avx2::<20, 40>(window, &offs.large), large);
-                    }
-                }
                 for (k, (dx, dy)) in LARGE_CIRCLE.iter().enumerate() {
                     let i = centre as isize + *dy as isize * stride as isize + *dx as isize;
                     assert_eq!(large[k], plane[i as usize]);
@@ -591,38 +504,6 @@ mod tests {
                 }
             }
         }
-    }
-
-    #[test]
-    fn avx2_and_scalar_candidate_tests_agree() {
-        // Where the CPU has no AVX2 both are the scalar path (nothing to compare).
-        use alloc::vec::Vec;
-        let mut rng = crate::rng::SeededRng::new(31);
-        let stride = 23;
-        let fast = CircleOffsets::new(stride);
-        let scalar = CircleOffsets {
-            avx2: false,
-            ..fast
-        };
-        let mut candidates = 0;
-        for case in 0..400u64 {
-            let levels = [2, 3, 4, 8, 50, 1 << 30, u64::MAX / 4][(case % 7) as usize];
-            // Noise over a newer quadrant (corner-like arcs around its apex).
-            let (cx, cy) = (rng.below(stride as u64), rng.below(16));
-            let plane: Vec<i64> = (0..stride * 16)
-                .map(|i| {
-                    let (x, y) = ((i % stride) as u64, (i / stride) as u64);
-                    let newer = if x > cx && y > cy { 1 << 40 } else { 0 };
-                    newer + rng.below(levels) as i64
-                })
-                .collect();
-            for centre in fast.reach..plane.len() - fast.reach {
-                let c = fast.is_candidate(&plane, centre);
-                assert_eq!(c, scalar.is_candidate(&plane, centre), "case {case}");
-                candidates += usize::from(c);
-            }
-        }
-        assert!(candidates > 1000, "{candidates}");
     }
 
     #[test]

@@ -13,7 +13,6 @@
 //! [`TrackUpdate`]: tracker::TrackUpdate
 
 pub mod arc;
-pub mod arc_simd;
 pub mod arc_star;
 pub mod centroid;
 pub mod cluster;
