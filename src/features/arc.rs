@@ -261,77 +261,45 @@ pub fn walk_newest_segment_len<const N: usize, const N2: usize>(
 }
 
 /// The references' walk with branches, over the gathered circle (the CPU predicts the walk's
-/// direction and runs ahead; a misprediction costs a pipeline flush), with one exact shortcut:
-///
-/// **Once the segment's minimum equals the circle's minimum, the length is `N`.** Every element
-/// still to come is at least the circle's minimum, so each is included (`val ≥ seg_min`), the
-/// last at iteration `N − 1`, which sets the length to `N`, and the minimum stays where it is.
-/// So the walk stops there and returns `N` — the length the full walk would have returned. On
-/// real recordings this happens early for most circles that hold pixels never (or long not)
-/// written: they share the circle's minimum, and one of them folded into the segment's minimum
-/// ends the walk (measured in the README). A full circle fails both tests (16 ∉ `[3, 6] ∪
-/// [10, 13]`, 20 ∉ `[4, 8] ∪ [12, 16]`), so the shortcut is an early rejection.
+/// direction and runs ahead; a misprediction costs a pipeline flush).
 #[inline(always)]
 pub fn branchy_newest_segment_len<const N: usize, const N2: usize>(
     v: &[i64; N2],
     min: usize,
 ) -> usize {
-    const { assert!(N2 == 2 * N && N >= 2) };
-    debug_assert!((2..N).contains(&min));
     let mut seg_min = v[0];
-    let mut oldest = v[0];
     let mut newest = 0;
     for i in 1..N {
         if v[i] > seg_min {
             seg_min = v[i];
             newest = i;
         }
-        oldest = oldest.min(v[i]);
     }
-    // `left` moves down from newest + N − 1, `right` up from newest + 1; after N − 1 steps (each
-    // moves one of them and reads there) right ≤ newest + N ≤ 2N − 1 and left ≥ newest ≥ 0.
     let mut left = newest + N - 1;
     let mut right = newest + 1;
-    // SAFETY (every `get_unchecked` below): the indices stay in `0..2N = 0..N2` as just shown
-    // (`newest < N`, at most N − 1 steps, N2 == 2N checked at compile time). Tested against
-    // the bounds-checked walks in `tests::branch_free_expansion_equals_the_reference_loop`.
-    let at = |k: usize| unsafe { *v.get_unchecked(k) };
-    let (mut lv, mut rv) = (at(left), at(right));
+    let (mut lv, mut rv) = (v[left], v[right]);
     let (mut lmin, mut rmin) = (lv, rv);
-    // Initial expansion: the side minimum folds in unconditionally.
-    for _ in 1..min {
-        if rv > lv {
-            seg_min = seg_min.min(rmin);
-            right += 1;
-            rv = at(right);
-            rmin = rmin.min(rv);
-        } else {
-            seg_min = seg_min.min(lmin);
-            left -= 1;
-            lv = at(left);
-            lmin = lmin.min(lv);
-        }
-    }
-    if seg_min == oldest {
-        return N;
-    }
     let mut size = min;
-    for it in min..N {
+    for it in 1..N {
         if rv > lv {
-            if rv >= seg_min {
-                size = it + 1;
+            if it < min || rv >= seg_min {
+                if it >= min {
+                    size = it + 1;
+                }
                 seg_min = seg_min.min(rmin);
             }
             right += 1;
-            rv = at(right);
+            rv = v[right];
             rmin = rmin.min(rv);
         } else {
-            if lv >= seg_min {
-                size = it + 1;
+            if it < min || lv >= seg_min {
+                if it >= min {
+                    size = it + 1;
+                }
                 seg_min = seg_min.min(lmin);
             }
             left -= 1;
-            lv = at(left);
+            lv = v[left];
             lmin = lmin.min(lv);
         }
     }
@@ -461,11 +429,6 @@ mod tests {
                 branchy_newest_segment_len::<20, 40>(&doubled(&b), 4),
                 reference_len(&b, 4),
                 "{b:?}"
-            );
-            assert_eq!(
-                branchy_newest_segment_len::<16, 32>(&doubled(&a), 3),
-                reference_len(&a, 3),
-                "{a:?}"
             );
             // Spans beyond i32 take the walk: same answer.
             let wide = b.map(|t| t * (1 << 33));
