@@ -430,6 +430,11 @@ mod tests {
                 reference_len(&b, 4),
                 "{b:?}"
             );
+            assert_eq!(
+                branchy_newest_segment_len::<16, 32>(&doubled(&a), 3),
+                reference_len(&a, 3),
+                "{a:?}"
+            );
             // Spans beyond i32 take the walk: same answer.
             let wide = b.map(|t| t * (1 << 33));
             assert_eq!(
