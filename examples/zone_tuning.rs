@@ -25,8 +25,13 @@
 //! (like the paper's fixed `κ`, `ν`, `d`, `α`); default 0, the paper's decision. `ETA` `auto` (the
 //! default) is the η above.
 //!
+//! `CACHE` `on` (the default) computes each episode's FA-Harris corner flags once and replays
+//! them for every candidate (`ImCost::new`; FA-Harris has no Table 2 parameter), `off` runs the
+//! whole pipeline per candidate (`ImCost::without_cache`): the same figures, for timing the
+//! cache (the tuning times printed per zone).
+//!
 //! ```sh
-//! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA=auto] [TRAVEL=0]
+//! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA=auto] [TRAVEL=0] [CACHE=on|off]
 //! ```
 
 use std::time::Instant;
@@ -152,6 +157,11 @@ fn main() {
         Some(a) => a.parse().expect("ETA"),
     };
     let travel: f64 = args.get(8).map_or(0.0, |a| a.parse().expect("TRAVEL"));
+    let cache = match args.get(9).map(String::as_str) {
+        None | Some("on") => true,
+        Some("off") => false,
+        Some(x) => panic!("CACHE must be on or off, not {x}"),
+    };
     let began = Instant::now();
 
     // Episodes: zone z uses seeds 10000·(z+1) + 1.. for training, + 5001.. for testing.
@@ -195,11 +205,10 @@ fn main() {
             eta,
             ..AnnealParams::default()
         };
-        let mut cost = ImCost {
-            episodes,
-            tunable,
-            distance: DISTANCE,
-            threads,
+        let mut cost = if cache {
+            ImCost::new(episodes, tunable, DISTANCE, threads)
+        } else {
+            ImCost::without_cache(episodes, tunable, DISTANCE, threads)
         };
         anneal_with(&space, &settings, start, &mut cost).expect("valid space")
     };
@@ -283,8 +292,9 @@ fn main() {
         row(&totals[3])
     );
     println!(
-        "\nepochs {epochs}, eta {eta:.4}, start {}, seed {seed}, track_travel {travel}; total {:.1} s",
+        "\nepochs {epochs}, eta {eta:.4}, start {}, seed {seed}, track_travel {travel}, corner cache {}; total {:.1} s",
         if start_defaults { "defaults" } else { "random" },
+        if cache { "on" } else { "off" },
         began.elapsed().as_secs_f64()
     );
 }

@@ -3,13 +3,13 @@
 //! episodes) with results independent of the thread count.
 
 use evstream::event::{SensorSize, TimeDelta};
-use evstream::features::intrusion::{IntrusionMonitor, IntrusionParams};
+use evstream::features::intrusion::{FlagsMismatch, IntrusionMonitor, IntrusionParams};
 use evstream::features::intrusion_params;
 use evstream::metrics::detection::{Confusion, evaluate};
 use evstream::sim::SceneParams;
 use evstream::spec::{Registry, parse};
 use evstream::stage::run_to_end;
-use evstream::tune::anneal::{AnnealParams, anneal_with};
+use evstream::tune::anneal::{AnnealParams, BatchCost, anneal_with};
 use evstream::tune::episodes::{ImCost, LoadError, load_episodes};
 use evstream::tune::im_params::{
     DEFAULT_DISTANCE, ImTunable, LabelledEpisode, TABLE2_LEN, average, confusion_over, cost_of,
@@ -118,20 +118,136 @@ fn the_cost_is_one_minus_accuracy_over_the_episodes() {
     assert_eq!(confusion_over(episodes, p, DEFAULT_DISTANCE), Some(by_hand));
     let v = ImTunable::vector(&p);
     for threads in [1, 3] {
-        let cost = ImCost {
-            episodes,
-            tunable: ImTunable::default(),
-            distance: DEFAULT_DISTANCE,
-            threads,
-        };
-        assert_eq!(
-            cost.confusions(std::slice::from_ref(&v)),
-            vec![Some(by_hand)]
-        );
+        for cost in [
+            ImCost::new(episodes, ImTunable::default(), DEFAULT_DISTANCE, threads),
+            ImCost::without_cache(episodes, ImTunable::default(), DEFAULT_DISTANCE, threads),
+        ] {
+            assert_eq!(
+                cost.confusions(std::slice::from_ref(&v)),
+                vec![Some(by_hand)]
+            );
+        }
     }
     let j = cost_of(&by_hand);
     assert_eq!(j, 1.0 - by_hand.accuracy().unwrap());
     assert_eq!(cost_of(&Confusion::default()), 1.0);
+}
+
+/// Table 2 vectors at the low corner and the middle of the space, one in between, and the
+/// defaults (the high corner, r = 50 and n^C = 200, is slow in a debug build).
+fn probe_vectors() -> Vec<Vec<f64>> {
+    let space = table2_space();
+    let at = |u: f64| -> Vec<f64> { space.iter().map(|p| p.lo + u * p.range()).collect() };
+    vec![
+        ImTunable::vector(&IntrusionParams::default()),
+        at(0.0),
+        at(0.5),
+        vec![120.0, 0.62, 17.0, 90.0, 4.0, 160.0, 12.0],
+    ]
+}
+
+/// The corner cache is exact: for every probe vector (with the moving-corners test on, so that
+/// the feature tracks' travel matters too), the reports replayed from the corner flags are the
+/// reports of the whole pipeline, and the cached cost gives the same confusion counts (hence
+/// the same J) as the uncached one.
+#[test]
+fn the_corner_cache_gives_the_costs_of_the_whole_pipeline() {
+    let episodes = &shared()[..2];
+    let mut base = IntrusionParams::default();
+    base.centroid.track_travel = 3.0;
+    let tunable = ImTunable { base };
+    let flags: Vec<_> = episodes
+        .iter()
+        .map(|e| e.corner_flags(base.corners).unwrap())
+        .collect();
+    let candidates = probe_vectors();
+    let mut by_reports = Vec::new();
+    for v in &candidates {
+        let p = tunable.params(v);
+        let mut total = Confusion::default();
+        for (e, f) in episodes.iter().zip(&flags) {
+            let full = e.reports(p).unwrap();
+            assert_eq!(
+                e.reports_with(p, Some(f)).as_ref(),
+                Some(&full),
+                "{v:?} on {}",
+                e.name
+            );
+            total += evaluate(&e.labels, &full, DEFAULT_DISTANCE);
+        }
+        by_reports.push(Some(total));
+    }
+    let cached = ImCost::new(episodes, tunable, DEFAULT_DISTANCE, 2);
+    let plain = ImCost::without_cache(episodes, tunable, DEFAULT_DISTANCE, 2);
+    assert!(cached.is_cached() && !plain.is_cached());
+    let a = cached.confusions(&candidates);
+    assert_eq!(a, by_reports);
+    assert_eq!(a, plain.confusions(&candidates));
+    // Not a trivial agreement: the probes do not all score the same.
+    let js: Vec<f64> = a.iter().map(|c| cost_of(&c.unwrap())).collect();
+    assert!(js.iter().any(|j| *j != js[0]), "{js:?}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(4))]
+
+    /// The same on random vectors of the space: the cached J is the uncached J.
+    #[test]
+    fn the_cached_cost_is_the_uncached_cost(
+        v in prop::collection::vec(0.0f64..=1.0, TABLE2_LEN),
+    ) {
+        let episodes = &shared()[..1];
+        let space = table2_space();
+        let x: Vec<f64> = v.iter().zip(&space).map(|(u, p)| p.lo + u * p.range()).collect();
+        let t = ImTunable::default();
+        let mut a = [0.0];
+        let mut b = [0.0];
+        ImCost::new(episodes, t, DEFAULT_DISTANCE, 1).costs(std::slice::from_ref(&x), &mut a);
+        ImCost::without_cache(episodes, t, DEFAULT_DISTANCE, 1)
+            .costs(std::slice::from_ref(&x), &mut b);
+        prop_assert_eq!(a, b);
+    }
+}
+
+/// Flags are only replayed where they belong: other corner parameters, another stream or a
+/// monitor that has seen events already are refused (and the episode then runs the whole
+/// pipeline); the flags count the corners the monitor counts.
+#[test]
+fn corner_flags_that_do_not_fit_are_refused() {
+    let e = &shared()[0];
+    let p = IntrusionParams::default();
+    let flags = e.corner_flags(p.corners).unwrap();
+    let mut im = IntrusionMonitor::new(e.sensor, p).unwrap();
+    let full = run_to_end(&mut im, &e.events);
+    assert_eq!(flags.corners() as u64, im.counts().corners);
+    assert!(flags.corners() > 0);
+    assert_eq!(flags.len(), e.events.len());
+    // A monitor that has run already.
+    let mut out = Vec::new();
+    assert_eq!(
+        im.process_with_corners(&e.events, &flags, &mut out),
+        Err(FlagsMismatch)
+    );
+    assert!(out.is_empty());
+    // Another stream (one event short).
+    let mut fresh = IntrusionMonitor::new(e.sensor, p).unwrap();
+    let short = &e.events[..e.events.len() - 1];
+    assert!(fresh.process_with_corners(short, &flags, &mut out).is_err());
+    assert_eq!(fresh.counts().events, 0);
+    // Other corner parameters: refused by the monitor, and `reports_with` runs FA-Harris.
+    let mut q = p;
+    q.corners.threshold = 2.0;
+    let mut other = IntrusionMonitor::new(e.sensor, q).unwrap();
+    assert!(
+        other
+            .process_with_corners(&e.events, &flags, &mut out)
+            .is_err()
+    );
+    assert_eq!(e.reports_with(q, Some(&flags)), e.reports(q));
+    let lower = e.corner_flags(q.corners).unwrap();
+    assert!(lower.corners() > flags.corners());
+    // And the fitting flags replay the full run.
+    assert_eq!(e.reports_with(p, Some(&flags)).unwrap(), full);
 }
 
 #[test]
@@ -145,12 +261,7 @@ fn annealing_the_im_is_independent_of_threads_and_never_worse_than_its_start() {
     };
     let start = ImTunable::vector(&IntrusionParams::default());
     let run = |threads| {
-        let mut cost = ImCost {
-            episodes,
-            tunable: ImTunable::default(),
-            distance: DEFAULT_DISTANCE,
-            threads,
-        };
+        let mut cost = ImCost::new(episodes, ImTunable::default(), DEFAULT_DISTANCE, threads);
         anneal_with(&table2_space(), &settings, Some(&start), &mut cost).unwrap()
     };
     let a = run(1);

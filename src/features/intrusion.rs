@@ -232,10 +232,27 @@ impl IntrusionMonitor {
 
     /// Algorithm 1 for one event; reports of windows that closed before it go to `reports`.
     pub fn step(&mut self, e: &Event, reports: &mut Vec<Detection>) -> Step {
+        let corner = self.corners.is_corner(e);
+        self.step_with_corner(e, corner, reports)
+    }
+
+    /// Algorithm 1 for one event whose FA-Harris decision (line 2) is already known: `corner`
+    /// replaces the monitor's own corner detector, which is not run (its state does not change).
+    /// Lines 3–8 are exactly [`step`](Self::step)'s. FA-Harris depends only on the events and
+    /// its own parameters (none of them is tuned, Table 2), so replaying the flags a detector
+    /// with [`params`](Self::params)`().corners` gave on the same stream from its start
+    /// ([`CornerFlags`]) produces the same steps and reports as `step` — see
+    /// [`process_with_corners`](Self::process_with_corners), which checks that the flags fit.
+    pub fn step_with_corner(
+        &mut self,
+        e: &Event,
+        corner: bool,
+        reports: &mut Vec<Detection>,
+    ) -> Step {
         self.report_until(e.t.0, reports);
         self.counts.events += 1;
         let mut step = Step::default();
-        if self.corners.is_corner(e) {
+        if corner {
             step.corner = true;
             self.counts.corners += 1;
             step.track = self.tracker.track(e);
@@ -248,6 +265,33 @@ impl IntrusionMonitor {
             step.cluster = Some(slot);
         }
         step
+    }
+
+    /// [`Stage::process`] of a whole stream from its start with precomputed corner flags: on a
+    /// fresh monitor, the same reports as `process(events)`, without running FA-Harris. Fails
+    /// (touching nothing) unless `flags` were computed for this monitor's sensor and corner
+    /// parameters over exactly `events.len()` events, or if this monitor has seen events
+    /// already (the flags hold the detector's decisions from the stream's start).
+    pub fn process_with_corners(
+        &mut self,
+        events: &[Event],
+        flags: &CornerFlags,
+        out: &mut Vec<Detection>,
+    ) -> Result<(), FlagsMismatch> {
+        if flags.sensor != self.corners.sensor()
+            || flags.params != self.params.corners
+            || flags.len != events.len()
+            || self.counts.events != 0
+        {
+            return Err(FlagsMismatch);
+        }
+        let before = out.len();
+        for (i, e) in events.iter().enumerate() {
+            self.step_with_corner(e, flags.get(i), out);
+        }
+        self.stats.items_in += events.len() as u64;
+        self.stats.items_out += (out.len() - before) as u64;
+        Ok(())
     }
 
     /// `true` if the cluster in `slot` was reported as an intruder at the last report.
@@ -292,6 +336,83 @@ impl Stage for IntrusionMonitor {
 
     fn name(&self) -> &str {
         "intrusion"
+    }
+}
+
+/// FA-Harris decisions (Algorithm 1, line 2) over one event stream from its start, one bit per
+/// event: what [`IntrusionMonitor::step`] would compute, kept so that many parameter sets can be
+/// run over the same stream without running the detector again (the tuning of issue 9: none
+/// of FA-Harris's parameters is in Table 2, so every candidate sees the same corners).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CornerFlags {
+    sensor: SensorSize,
+    params: FaHarrisParams,
+    len: usize,
+    bits: Vec<u64>,
+}
+
+impl CornerFlags {
+    /// Runs a fresh FA-Harris detector for `sensor` with `params` over `events`.
+    pub fn compute(
+        sensor: SensorSize,
+        params: FaHarrisParams,
+        events: &[Event],
+    ) -> Result<Self, ParamError> {
+        let mut detector = FaHarris::new(sensor, params)?;
+        let mut bits = alloc::vec![0u64; events.len().div_ceil(64)];
+        for (i, e) in events.iter().enumerate() {
+            if detector.is_corner(e) {
+                bits[i / 64] |= 1 << (i % 64);
+            }
+        }
+        Ok(CornerFlags {
+            sensor,
+            params,
+            len: events.len(),
+            bits,
+        })
+    }
+
+    /// The decision for event `i` (`false` past the end).
+    pub fn get(&self, i: usize) -> bool {
+        i < self.len && self.bits[i / 64] >> (i % 64) & 1 == 1
+    }
+
+    /// Number of events covered.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// `true` if no event is covered.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Number of corners.
+    pub fn corners(&self) -> usize {
+        self.bits.iter().map(|w| w.count_ones() as usize).sum()
+    }
+
+    /// The detector parameters the flags were computed with.
+    pub fn params(&self) -> FaHarrisParams {
+        self.params
+    }
+
+    /// The sensor the flags were computed for.
+    pub fn sensor(&self) -> SensorSize {
+        self.sensor
+    }
+}
+
+/// [`CornerFlags`] that do not belong to the stream or the monitor they were given with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FlagsMismatch;
+
+impl core::fmt::Display for FlagsMismatch {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(
+            "corner flags computed for another sensor, corner parameters or stream, or the monitor is not fresh",
+        )
     }
 }
 

@@ -14,6 +14,7 @@ use super::anneal::BatchCost;
 use super::im_params::{ImTunable, LabelledEpisode, cost_of};
 use super::parallel::par_map;
 use crate::event::{Event, SensorSize};
+use crate::features::intrusion::CornerFlags;
 use crate::io::ReadError;
 use crate::io::ecd::EcdReader;
 use crate::metrics::detection::{Confusion, ParseDetectionError, parse_detections};
@@ -103,6 +104,11 @@ pub fn load_episodes(
 /// The Table 2 cost `J = 1 − A` over labelled episodes as a [`BatchCost`]: every
 /// (candidate, episode) pair is one work item of [`par_map`], and each candidate's confusion
 /// counts are summed in episode order — integer sums, so the costs do not depend on `threads`.
+///
+/// [`ImCost::new`] runs FA-Harris once per episode (with the base's corner parameters, which no
+/// candidate changes) and replays its decisions for every candidate
+/// ([`LabelledEpisode::reports_with`]): the same costs as running the whole pipeline per
+/// candidate ([`ImCost::without_cache`]), at the cost of the rest of it.
 #[derive(Debug)]
 pub struct ImCost<'a> {
     /// The episodes.
@@ -113,9 +119,54 @@ pub struct ImCost<'a> {
     pub distance: f64,
     /// Threads (0 = available parallelism).
     pub threads: usize,
+    /// Corner flags per episode, for `tunable.base.corners` (empty: none kept). Flags that do
+    /// not fit a candidate's parameters are not used.
+    corners: Vec<Option<CornerFlags>>,
 }
 
-impl ImCost<'_> {
+impl<'a> ImCost<'a> {
+    /// The cost over `episodes`, with each episode's FA-Harris decisions computed now (on
+    /// `threads` threads) and reused by every evaluation.
+    pub fn new(
+        episodes: &'a [LabelledEpisode],
+        tunable: ImTunable,
+        distance: f64,
+        threads: usize,
+    ) -> Self {
+        let corners = par_map(threads, episodes.len(), |i| {
+            episodes[i].corner_flags(tunable.base.corners)
+        });
+        ImCost {
+            episodes,
+            tunable,
+            distance,
+            threads,
+            corners,
+        }
+    }
+
+    /// The same cost without the corner cache: every evaluation runs the whole pipeline (for
+    /// comparisons of speed and of exactness).
+    pub fn without_cache(
+        episodes: &'a [LabelledEpisode],
+        tunable: ImTunable,
+        distance: f64,
+        threads: usize,
+    ) -> Self {
+        ImCost {
+            episodes,
+            tunable,
+            distance,
+            threads,
+            corners: Vec::new(),
+        }
+    }
+
+    /// `true` if corner flags are kept (built by [`new`](Self::new)).
+    pub fn is_cached(&self) -> bool {
+        !self.corners.is_empty()
+    }
+
     /// Summed confusion of each candidate (`None` for a candidate whose parameters are invalid).
     pub fn confusions(&self, candidates: &[Vec<f64>]) -> Vec<Option<Confusion>> {
         let n = self.episodes.len();
@@ -124,7 +175,8 @@ impl ImCost<'_> {
         }
         let params: Vec<_> = candidates.iter().map(|v| self.tunable.params(v)).collect();
         let per = par_map(self.threads, candidates.len() * n, |i| {
-            self.episodes[i % n].confusion(params[i / n], self.distance)
+            let flags = self.corners.get(i % n).and_then(Option::as_ref);
+            self.episodes[i % n].confusion_with(params[i / n], flags, self.distance)
         });
         per.chunks(n)
             .map(|c| {

@@ -20,6 +20,12 @@
 //! 100 ms reports with the episode's labels by the §V-B rules ([`evaluate`]); the confusion
 //! counts are summed over the episodes, and `J = 1 − (TP + TN) / (TP + FP + TN + FN)`.
 //!
+//! FA-Harris (line 2 of Algorithm 1) has no Table 2 parameter: its decisions depend on the
+//! events and the base's fixed corner parameters only, so they are the same for every candidate
+//! of an episode. [`LabelledEpisode::corner_flags`] computes them once and
+//! [`LabelledEpisode::reports_with`] replays them (the same reports, without re-running the
+//! detector) — what [`ImCost`](super::episodes::ImCost) does for every candidate and epoch.
+//!
 //! [`TrackerParams::buffer`]: crate::features::tracker::TrackerParams::buffer
 //! [`ApmParams::omega`]: crate::filter::apm::ApmParams::omega
 //! [`ApmParams::l`]: crate::filter::apm::ApmParams::l
@@ -34,7 +40,8 @@ use core::fmt::Write;
 
 use super::anneal::Param;
 use crate::event::{Event, SensorSize};
-use crate::features::intrusion::{IntrusionMonitor, IntrusionParams};
+use crate::features::fa_harris::FaHarrisParams;
+use crate::features::intrusion::{CornerFlags, IntrusionMonitor, IntrusionParams};
 use crate::metrics::detection::{Confusion, Detection, evaluate};
 use crate::stage::Stage;
 
@@ -168,6 +175,44 @@ impl LabelledEpisode {
     /// The §V-B confusion counts of `params` on this episode (`None` for invalid `params`).
     pub fn confusion(&self, params: IntrusionParams, distance: f64) -> Option<Confusion> {
         self.reports(params)
+            .map(|r| evaluate(&self.labels, &r, distance))
+    }
+
+    /// The FA-Harris decisions on this episode's events with `corners` (`None` for invalid
+    /// parameters): computed once, they serve every candidate with these corner parameters
+    /// ([`reports_with`](Self::reports_with)).
+    pub fn corner_flags(&self, corners: FaHarrisParams) -> Option<CornerFlags> {
+        CornerFlags::compute(self.sensor, corners, &self.events).ok()
+    }
+
+    /// [`reports`](Self::reports) with the corner decisions taken from `flags` when they were
+    /// computed on this episode with `params.corners` (then FA-Harris is not run again; the
+    /// reports are the same, [`IntrusionMonitor::process_with_corners`]); with `None` or flags
+    /// that do not fit, the whole pipeline runs.
+    pub fn reports_with(
+        &self,
+        params: IntrusionParams,
+        flags: Option<&CornerFlags>,
+    ) -> Option<Vec<Detection>> {
+        let mut im = IntrusionMonitor::new(self.sensor, params).ok()?;
+        let mut out = Vec::new();
+        let replayed =
+            flags.is_some_and(|f| im.process_with_corners(&self.events, f, &mut out).is_ok());
+        if !replayed {
+            im.process(&self.events, &mut out);
+        }
+        im.flush(&mut out);
+        Some(out)
+    }
+
+    /// [`confusion`](Self::confusion) through [`reports_with`](Self::reports_with).
+    pub fn confusion_with(
+        &self,
+        params: IntrusionParams,
+        flags: Option<&CornerFlags>,
+        distance: f64,
+    ) -> Option<Confusion> {
+        self.reports_with(params, flags)
             .map(|r| evaluate(&self.labels, &r, distance))
     }
 }

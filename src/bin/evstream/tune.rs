@@ -127,12 +127,7 @@ pub(crate) fn tune(a: TuneArgs) -> Result<(), CliError> {
         Start::Random => None,
         Start::Defaults => Some(ImTunable::vector(&IntrusionParams::default())),
     };
-    let mut cost = ImCost {
-        episodes: &episodes,
-        tunable,
-        distance: a.distance,
-        threads,
-    };
+    let mut cost = ImCost::new(&episodes, tunable, a.distance, threads);
     let began = Instant::now();
     let epochs = a.epochs;
     let result = anneal_observed(
