@@ -149,6 +149,51 @@ fn a_fixed_track_travel_is_carried_into_the_spec_that_runs() {
 }
 
 #[test]
+fn fixed_base_parameters_are_carried_into_the_spec_that_runs() {
+    let root = common::tmp_dir("tune-cli-base");
+    let dir = episodes(&root);
+    let o = tune(
+        &dir,
+        &[
+            "--base",
+            "intrusion(threshold=6, min_tracks=2, track_travel=2, apm_l=7)",
+            "--start",
+            "defaults",
+            "--threads",
+            "2",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8(o.stdout.clone()).unwrap();
+    let spec = stdout.lines().last().unwrap().to_string();
+    assert!(spec.starts_with("intrusion(tracker_n="), "{spec}");
+    assert!(
+        spec.ends_with(", threshold=6, min_tracks=2, track_travel=2)"),
+        "{spec}"
+    );
+    assert_eq!(score(&root, &dir, &spec), reported(&o));
+    // A non-zero --track-travel overrides the base's.
+    let o = tune(
+        &dir,
+        &["--base", "intrusion(track_travel=2)", "--track-travel", "4"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8(o.stdout).unwrap();
+    assert!(stdout.trim_end().ends_with(", track_travel=4)"), "{stdout}");
+    // Bad bases are usage errors that say what is wrong.
+    for (base, says) in [
+        ("apm(l=5)", "intrusion"),
+        ("intrusion(bogus=1)", "bogus"),
+        ("intrusion(gate=-1)", "gate"),
+        ("intrusion(", "--base"),
+    ] {
+        let o = tune(&dir, &["--base", base]);
+        assert_eq!(o.status.code(), Some(2), "{base}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{base}: {}", stderr(&o));
+    }
+}
+
+#[test]
 fn bad_input_is_a_clear_error() {
     let root = root();
     let missing = root.join("nothing-here");

@@ -102,6 +102,33 @@ proptest! {
         prop_assert_eq!(spec.contains("track_travel"), travel != 0.0);
         prop_assert_eq!(spec_params(&spec), p);
     }
+
+    /// With other fixed parameters in the base, the spec carries every one that differs from
+    /// the default and still builds exactly the parameters.
+    #[test]
+    fn spec_round_trip_with_a_base(
+        v in prop::collection::vec(0.0f64..1.0, TABLE2_LEN),
+        threshold in 0.0f64..20.0,
+        min_tracks in 0usize..4,
+        margin in 0.0f64..10.0,
+        kappa in 1usize..20,
+        max_age_ms in 0i64..1000,
+    ) {
+        let space = table2_space();
+        let x: Vec<f64> = v.iter().zip(&space).map(|(u, p)| p.lo + u * p.range()).collect();
+        let mut base = IntrusionParams::default();
+        base.corners.threshold = threshold;
+        base.centroid.min_tracks = min_tracks;
+        base.centroid.margin = margin;
+        base.cluster.samples = kappa;
+        base.centroid.max_age = TimeDelta::from_millis(max_age_ms);
+        let t = ImTunable { base };
+        let mut p = t.params(&x);
+        p.period = TimeDelta::from_millis(100);
+        let spec = t.spec(&x);
+        prop_assert_eq!(spec_params(&spec), p);
+        prop_assert_eq!(spec.contains("min_tracks="), min_tracks != 1);
+    }
 }
 
 #[test]

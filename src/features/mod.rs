@@ -22,4 +22,4 @@ pub mod sae;
 mod spec;
 pub mod tracker;
 
-pub use spec::{intrusion_docs, intrusion_params, register_stages};
+pub use spec::{intrusion_docs, intrusion_params, intrusion_values, register_stages};

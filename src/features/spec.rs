@@ -1,7 +1,7 @@
 //! The features' entries in the spec [`Registry`]: every stage with all its parameters.
 
 use alloc::boxed::Box;
-use alloc::string::ToString;
+use alloc::string::{String, ToString};
 
 use alloc::vec::Vec;
 
@@ -193,6 +193,41 @@ pub fn intrusion_params(p: &mut ParamReader<'_>) -> Result<IntrusionParams, Spec
         },
         period: p.micros("period_us", crate::event::TimeDelta::from_millis(100))?,
     })
+}
+
+/// Every parameter of the `intrusion` preset with its value in `p`, formatted so that
+/// [`intrusion_params`] reads it back exactly (integers as integers, `f64` in Rust's shortest
+/// round-trip form, times in microseconds), in [`intrusion_docs`] order. `period_us` is the
+/// period in effect (a zero period stands for the default 100 ms).
+pub fn intrusion_values(p: &IntrusionParams) -> Vec<(&'static str, String)> {
+    let period = if p.period.as_micros() == 0 {
+        100_000
+    } else {
+        p.period.as_micros()
+    };
+    alloc::vec![
+        ("filter_us", p.corners.filter.as_micros().to_string()),
+        ("threshold", p.corners.threshold.to_string()),
+        ("tracker_n", p.tracker.buffer.to_string()),
+        ("tracker_nu", p.tracker.nu.to_string()),
+        ("tracker_radius", p.tracker.radius.to_string()),
+        ("tracker_d", p.tracker.max_distance.to_string()),
+        ("apm_l", p.apm.l.to_string()),
+        ("apm_n", p.apm.n_a.to_string()),
+        ("apm_omega", p.apm.omega.to_string()),
+        ("cluster_n", p.cluster.buffer.to_string()),
+        ("cluster_r", p.cluster.radius.to_string()),
+        ("cluster_kappa", p.cluster.samples.to_string()),
+        ("cluster_alpha", p.cluster.alpha.to_string()),
+        ("cluster_seed", p.cluster.seed.to_string()),
+        ("lambda", p.centroid.min_events.to_string()),
+        ("min_tracks", p.centroid.min_tracks.to_string()),
+        ("margin", p.centroid.margin.to_string()),
+        ("gate", p.centroid.gate.to_string()),
+        ("max_age_us", p.centroid.max_age.as_micros().to_string()),
+        ("track_travel", p.centroid.track_travel.to_string()),
+        ("period_us", period.to_string()),
+    ]
 }
 
 fn spec_err(p: &crate::spec::ParamReader<'_>, e: ParamError) -> SpecError {

@@ -42,6 +42,7 @@ use super::anneal::Param;
 use crate::event::{Event, SensorSize};
 use crate::features::fa_harris::FaHarrisParams;
 use crate::features::intrusion::{CornerFlags, IntrusionMonitor, IntrusionParams};
+use crate::features::intrusion_values;
 use crate::metrics::detection::{Confusion, Detection, evaluate};
 use crate::stage::Stage;
 
@@ -115,9 +116,11 @@ impl ImTunable {
     }
 
     /// The `intrusion` pipeline spec of `v`: `intrusion(tracker_n=…, apm_omega=…, …)` with the
-    /// seven Table 2 parameters (ω printed exactly: Rust's shortest round-trip form), then
-    /// `track_travel=…` if the base's differs from the default. It builds
-    /// [`params`](Self::params)`(v)` when the base is otherwise the default.
+    /// seven Table 2 parameters (ω printed exactly: Rust's shortest round-trip form), then every
+    /// other parameter of the base that differs from the default (in the order of
+    /// [`intrusion_docs`](crate::features::intrusion_docs); with the default base nothing, with
+    /// only a `track_travel`, `, track_travel=…`). It builds [`params`](Self::params)`(v)`
+    /// (with the report period the default 0 stands for, 100 ms).
     pub fn spec(&self, v: &[f64]) -> String {
         let p = self.params(v);
         let values = Self::vector(&p);
@@ -129,9 +132,11 @@ impl ImTunable {
             // Integers print without a fraction, ω in its shortest exact form.
             let _ = write!(s, "{name}={value}");
         }
-        let travel = p.centroid.track_travel;
-        if travel != IntrusionParams::default().centroid.track_travel {
-            let _ = write!(s, ", track_travel={travel}");
+        let defaults = intrusion_values(&IntrusionParams::default());
+        for ((name, value), (_, default)) in intrusion_values(&p).into_iter().zip(defaults) {
+            if value != default && !TABLE2_SPEC_NAMES.contains(&name) {
+                let _ = write!(s, ", {name}={value}");
+            }
         }
         s.push(')');
         s

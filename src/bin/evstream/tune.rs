@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use evstream::event::SensorSize;
-use evstream::features::intrusion::IntrusionParams;
+use evstream::features::intrusion::{IntrusionMonitor, IntrusionParams};
+use evstream::features::intrusion_params;
+use evstream::spec::{Registry, parse};
 use evstream::tune::anneal::{AnnealParams, Epoch, anneal_observed, check};
 use evstream::tune::episodes::{ImCost, load_episodes};
 use evstream::tune::im_params::{DEFAULT_DISTANCE, ImTunable, table2_space};
@@ -77,6 +79,14 @@ pub(crate) struct TuneArgs {
         allow_negative_numbers = true
     )]
     track_travel: f64,
+    /// Fixed (not tuned) parameters of every candidate, as an `intrusion(…)` spec, e.g.
+    /// `intrusion(min_tracks=2, threshold=6)`: each candidate replaces its seven Table 2
+    /// parameters (with `--start defaults`, the search starts from the Table 2 values it
+    /// names, the defaults for the others). Every parameter of it that differs from the default
+    /// is carried into the printed spec. A non-zero --track-travel overrides its `track_travel`.
+    /// Default: the defaults.
+    #[arg(long, value_name = "SPEC")]
+    base: Option<String>,
     /// Sensor size of every episode. Default: per episode, the smallest size holding its events
     /// (what `evstream run` assumes for ECD text).
     #[arg(long, value_name = "WxH")]
@@ -107,8 +117,13 @@ pub(crate) fn tune(a: TuneArgs) -> Result<(), CliError> {
     };
     let space = table2_space();
     check(&space, &settings, None).map_err(|e| CliError::usage(format!("tune: {e}")))?;
-    let mut base = IntrusionParams::default();
-    base.centroid.track_travel = a.track_travel;
+    let mut base = match &a.base {
+        Some(text) => base_params(text)?,
+        None => IntrusionParams::default(),
+    };
+    if a.track_travel != 0.0 || a.base.is_none() {
+        base.centroid.track_travel = a.track_travel;
+    }
     base.centroid
         .validate()
         .map_err(|e| CliError::usage(format!("--track-travel: {e}")))?;
@@ -125,7 +140,7 @@ pub(crate) fn tune(a: TuneArgs) -> Result<(), CliError> {
     let tunable = ImTunable { base };
     let start = match a.start {
         Start::Random => None,
-        Start::Defaults => Some(ImTunable::vector(&IntrusionParams::default())),
+        Start::Defaults => Some(ImTunable::vector(&base)),
     };
     let mut cost = ImCost::new(&episodes, tunable, a.distance, threads);
     let began = Instant::now();
@@ -178,6 +193,30 @@ pub(crate) fn tune(a: TuneArgs) -> Result<(), CliError> {
     }
     println!("{spec}");
     Ok(())
+}
+
+/// The parameters of a `--base` spec: one `intrusion(…)` stage, every parameter valid.
+fn base_params(text: &str) -> Result<IntrusionParams, CliError> {
+    let bad = |m: String| CliError::usage(format!("--base: {m}"));
+    let parsed = parse(text).map_err(|e| bad(e.to_string()))?;
+    let [stage] = parsed.stages.as_slice() else {
+        return Err(bad(format!(
+            "expected one `intrusion(…)` stage, got {}",
+            parsed.stages.len()
+        )));
+    };
+    if stage.name != "intrusion" {
+        return Err(bad(format!(
+            "expected an `intrusion(…)` stage, got `{}`",
+            stage.name
+        )));
+    }
+    let p = Registry::standard()
+        .read_params(stage, intrusion_params)
+        .map_err(|e| bad(e.to_string()))?;
+    // The Table 2 values are replaced by every candidate; the rest must be valid as given.
+    IntrusionMonitor::new(SensorSize::DAVIS346, p).map_err(|e| bad(e.to_string()))?;
+    Ok(p)
 }
 
 /// J over the epochs as a PNG (see `--plot`). Epoch 0 is the start.
