@@ -28,13 +28,16 @@
 //! `CACHE` `on` (the default) computes each episode's FA-Harris corner flags once and replays
 //! them for every candidate (`ImCost::new`; FA-Harris has no Table 2 parameter), `off` runs the
 //! whole pipeline per candidate (`ImCost::without_cache`): the same figures, for timing the
-//! cache (the tuning times printed per zone).
+//! cache (the tuning times printed per zone: wall time and the calling thread's CPU time, which
+//! is all of the tuning's CPU time with `THREADS=1`).
 //!
 //! ```sh
 //! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA=auto] [TRAVEL=0] [CACHE=on|off]
 //! ```
 
 use std::time::Instant;
+
+mod common;
 
 use evstream::event::{SensorSize, TimeDelta};
 use evstream::features::intrusion::IntrusionParams;
@@ -216,13 +219,15 @@ fn main() {
     let mut per_zone: Vec<Vec<f64>> = Vec::new();
     for (z, set) in train_sets.iter().enumerate() {
         let t = Instant::now();
+        let cpu = common::thread_cpu_ns();
         let r = tune(set, seed + z as u64);
         println!(
-            "zone {} tuned: J start {:.3} -> best {:.3} (training) in {:.1} s; J(v^) at epochs 1/20/50/100/last: {}",
+            "zone {} tuned: J start {:.3} -> best {:.3} (training) in {:.1} s (this thread's CPU {:.1} s); J(v^) at epochs 1/20/50/100/last: {}",
             z + 1,
             r.start_cost,
             r.best_cost,
             t.elapsed().as_secs_f64(),
+            (common::thread_cpu_ns() - cpu) * 1e-9,
             [0usize, 19, 49, 99, epochs.saturating_sub(1)]
                 .iter()
                 .filter_map(|&i| r.history.get(i).map(|e| format!("{:.3}", e.current)))
@@ -234,12 +239,14 @@ fn main() {
     }
     let all_train: Vec<LabelledEpisode> = train_sets.iter().flatten().cloned().collect();
     let t = Instant::now();
+    let cpu = common::thread_cpu_ns();
     let all = tune(&all_train, seed + 100);
     println!(
-        "all zones tuned: J start {:.3} -> best {:.3} (training) in {:.1} s\n    {}",
+        "all zones tuned: J start {:.3} -> best {:.3} (training) in {:.1} s (this thread's CPU {:.1} s)\n    {}",
         all.start_cost,
         all.best_cost,
         t.elapsed().as_secs_f64(),
+        (common::thread_cpu_ns() - cpu) * 1e-9,
         tunable.spec(&all.best)
     );
     let averaged = average(&per_zone);
