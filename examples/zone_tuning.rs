@@ -25,11 +25,19 @@
 //! (like the paper's fixed `κ`, `ν`, `d`, `α`); default 0, the paper's decision. `ETA` `auto` (the
 //! default) is the η above.
 //!
+//! `CACHE` `on` (the default) computes each episode's FA-Harris corner flags once and replays
+//! them for every candidate (`ImCost::new`; FA-Harris has no Table 2 parameter), `off` runs the
+//! whole pipeline per candidate (`ImCost::without_cache`): the same figures, for timing the
+//! cache (the tuning times printed per zone: wall time and the calling thread's CPU time, which
+//! is all of the tuning's CPU time with `THREADS=1`).
+//!
 //! ```sh
-//! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA=auto] [TRAVEL=0]
+//! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA=auto] [TRAVEL=0] [CACHE=on|off]
 //! ```
 
 use std::time::Instant;
+
+mod common;
 
 use evstream::event::{SensorSize, TimeDelta};
 use evstream::features::intrusion::IntrusionParams;
@@ -152,6 +160,11 @@ fn main() {
         Some(a) => a.parse().expect("ETA"),
     };
     let travel: f64 = args.get(8).map_or(0.0, |a| a.parse().expect("TRAVEL"));
+    let cache = match args.get(9).map(String::as_str) {
+        None | Some("on") => true,
+        Some("off") => false,
+        Some(x) => panic!("CACHE must be on or off, not {x}"),
+    };
     let began = Instant::now();
 
     // Episodes: zone z uses seeds 10000·(z+1) + 1.. for training, + 5001.. for testing.
@@ -195,11 +208,10 @@ fn main() {
             eta,
             ..AnnealParams::default()
         };
-        let mut cost = ImCost {
-            episodes,
-            tunable,
-            distance: DISTANCE,
-            threads,
+        let mut cost = if cache {
+            ImCost::new(episodes, tunable, DISTANCE, threads)
+        } else {
+            ImCost::without_cache(episodes, tunable, DISTANCE, threads)
         };
         anneal_with(&space, &settings, start, &mut cost).expect("valid space")
     };
@@ -207,13 +219,15 @@ fn main() {
     let mut per_zone: Vec<Vec<f64>> = Vec::new();
     for (z, set) in train_sets.iter().enumerate() {
         let t = Instant::now();
+        let cpu = common::thread_cpu_ns();
         let r = tune(set, seed + z as u64);
         println!(
-            "zone {} tuned: J start {:.3} -> best {:.3} (training) in {:.1} s; J(v^) at epochs 1/20/50/100/last: {}",
+            "zone {} tuned: J start {:.3} -> best {:.3} (training) in {:.1} s (this thread's CPU {:.1} s); J(v^) at epochs 1/20/50/100/last: {}",
             z + 1,
             r.start_cost,
             r.best_cost,
             t.elapsed().as_secs_f64(),
+            (common::thread_cpu_ns() - cpu) * 1e-9,
             [0usize, 19, 49, 99, epochs.saturating_sub(1)]
                 .iter()
                 .filter_map(|&i| r.history.get(i).map(|e| format!("{:.3}", e.current)))
@@ -225,12 +239,14 @@ fn main() {
     }
     let all_train: Vec<LabelledEpisode> = train_sets.iter().flatten().cloned().collect();
     let t = Instant::now();
+    let cpu = common::thread_cpu_ns();
     let all = tune(&all_train, seed + 100);
     println!(
-        "all zones tuned: J start {:.3} -> best {:.3} (training) in {:.1} s\n    {}",
+        "all zones tuned: J start {:.3} -> best {:.3} (training) in {:.1} s (this thread's CPU {:.1} s)\n    {}",
         all.start_cost,
         all.best_cost,
         t.elapsed().as_secs_f64(),
+        (common::thread_cpu_ns() - cpu) * 1e-9,
         tunable.spec(&all.best)
     );
     let averaged = average(&per_zone);
@@ -283,8 +299,9 @@ fn main() {
         row(&totals[3])
     );
     println!(
-        "\nepochs {epochs}, eta {eta:.4}, start {}, seed {seed}, track_travel {travel}; total {:.1} s",
+        "\nepochs {epochs}, eta {eta:.4}, start {}, seed {seed}, track_travel {travel}, corner cache {}; total {:.1} s",
         if start_defaults { "defaults" } else { "random" },
+        if cache { "on" } else { "off" },
         began.elapsed().as_secs_f64()
     );
 }

@@ -20,6 +20,12 @@
 //! 100 ms reports with the episode's labels by the §V-B rules ([`evaluate`]); the confusion
 //! counts are summed over the episodes, and `J = 1 − (TP + TN) / (TP + FP + TN + FN)`.
 //!
+//! FA-Harris (line 2 of Algorithm 1) has no Table 2 parameter: its decisions depend on the
+//! events and the base's fixed corner parameters only, so they are the same for every candidate
+//! of an episode. [`LabelledEpisode::corner_flags`] computes them once and
+//! [`LabelledEpisode::reports_with`] replays them (the same reports, without re-running the
+//! detector) — what [`ImCost`](super::episodes::ImCost) does for every candidate and epoch.
+//!
 //! [`TrackerParams::buffer`]: crate::features::tracker::TrackerParams::buffer
 //! [`ApmParams::omega`]: crate::filter::apm::ApmParams::omega
 //! [`ApmParams::l`]: crate::filter::apm::ApmParams::l
@@ -34,7 +40,9 @@ use core::fmt::Write;
 
 use super::anneal::Param;
 use crate::event::{Event, SensorSize};
-use crate::features::intrusion::{IntrusionMonitor, IntrusionParams};
+use crate::features::fa_harris::FaHarrisParams;
+use crate::features::intrusion::{CornerFlags, IntrusionMonitor, IntrusionParams};
+use crate::features::intrusion_values;
 use crate::metrics::detection::{Confusion, Detection, evaluate};
 use crate::stage::Stage;
 
@@ -108,9 +116,11 @@ impl ImTunable {
     }
 
     /// The `intrusion` pipeline spec of `v`: `intrusion(tracker_n=…, apm_omega=…, …)` with the
-    /// seven Table 2 parameters (ω printed exactly: Rust's shortest round-trip form), then
-    /// `track_travel=…` if the base's differs from the default. It builds
-    /// [`params`](Self::params)`(v)` when the base is otherwise the default.
+    /// seven Table 2 parameters (ω printed exactly: Rust's shortest round-trip form), then every
+    /// other parameter of the base that differs from the default (in the order of
+    /// [`intrusion_docs`](crate::features::intrusion_docs); with the default base nothing, with
+    /// only a `track_travel`, `, track_travel=…`). It builds [`params`](Self::params)`(v)`
+    /// (with the report period the default 0 stands for, 100 ms).
     pub fn spec(&self, v: &[f64]) -> String {
         let p = self.params(v);
         let values = Self::vector(&p);
@@ -122,9 +132,11 @@ impl ImTunable {
             // Integers print without a fraction, ω in its shortest exact form.
             let _ = write!(s, "{name}={value}");
         }
-        let travel = p.centroid.track_travel;
-        if travel != IntrusionParams::default().centroid.track_travel {
-            let _ = write!(s, ", track_travel={travel}");
+        let defaults = intrusion_values(&IntrusionParams::default());
+        for ((name, value), (_, default)) in intrusion_values(&p).into_iter().zip(defaults) {
+            if value != default && !TABLE2_SPEC_NAMES.contains(&name) {
+                let _ = write!(s, ", {name}={value}");
+            }
         }
         s.push(')');
         s
@@ -168,6 +180,44 @@ impl LabelledEpisode {
     /// The §V-B confusion counts of `params` on this episode (`None` for invalid `params`).
     pub fn confusion(&self, params: IntrusionParams, distance: f64) -> Option<Confusion> {
         self.reports(params)
+            .map(|r| evaluate(&self.labels, &r, distance))
+    }
+
+    /// The FA-Harris decisions on this episode's events with `corners` (`None` for invalid
+    /// parameters): computed once, they serve every candidate with these corner parameters
+    /// ([`reports_with`](Self::reports_with)).
+    pub fn corner_flags(&self, corners: FaHarrisParams) -> Option<CornerFlags> {
+        CornerFlags::compute(self.sensor, corners, &self.events).ok()
+    }
+
+    /// [`reports`](Self::reports) with the corner decisions taken from `flags` when they were
+    /// computed on this episode with `params.corners` (then FA-Harris is not run again; the
+    /// reports are the same, [`IntrusionMonitor::process_with_corners`]); with `None` or flags
+    /// that do not fit, the whole pipeline runs.
+    pub fn reports_with(
+        &self,
+        params: IntrusionParams,
+        flags: Option<&CornerFlags>,
+    ) -> Option<Vec<Detection>> {
+        let mut im = IntrusionMonitor::new(self.sensor, params).ok()?;
+        let mut out = Vec::new();
+        let replayed =
+            flags.is_some_and(|f| im.process_with_corners(&self.events, f, &mut out).is_ok());
+        if !replayed {
+            im.process(&self.events, &mut out);
+        }
+        im.flush(&mut out);
+        Some(out)
+    }
+
+    /// [`confusion`](Self::confusion) through [`reports_with`](Self::reports_with).
+    pub fn confusion_with(
+        &self,
+        params: IntrusionParams,
+        flags: Option<&CornerFlags>,
+        distance: f64,
+    ) -> Option<Confusion> {
+        self.reports_with(params, flags)
             .map(|r| evaluate(&self.labels, &r, distance))
     }
 }
