@@ -29,6 +29,7 @@
 
 use std::time::Instant;
 
+use evstream::estimate::ekf::msckf::{MsckfParams, msckf_stage};
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
 use evstream::estimate::pf::slam::{SlamLikelihood, SlamParams};
@@ -45,6 +46,7 @@ use nalgebra::{DMatrix, DVector};
 enum Kind {
     Pf(usize),
     Ekf,
+    Msckf,
     ImuOnly,
 }
 
@@ -53,6 +55,7 @@ impl Kind {
         match self {
             Kind::Pf(n) => format!("PF N={n}"),
             Kind::Ekf => "EKF".into(),
+            Kind::Msckf => "MSCKF-EKF".into(),
             Kind::ImuOnly => "IMU-only PF (N=64)".into(),
         }
     }
@@ -111,6 +114,28 @@ fn run(
             s.process(&inputs, &mut out);
             s.flush(&mut out);
             updates = out.len() as u64;
+        }
+        Kind::Msckf => {
+            let mut p = MsckfParams::default();
+            if let Ok(v) = std::env::var("VIO_MSCKF_WINDOW") {
+                p.window = v.parse().expect("VIO_MSCKF_WINDOW");
+            }
+            if let Ok(v) = std::env::var("VIO_MSCKF_EVERY") {
+                p.clone_every = v.parse().expect("VIO_MSCKF_EVERY");
+            }
+            if std::env::var("VIO_MSCKF_NOMATURE").is_ok() {
+                p.use_mature = false;
+            }
+            let mut s = msckf_stage(p, vio, cam, init, t0).unwrap();
+            if known_map {
+                for l in &flight.warehouse.landmarks {
+                    s.map_mut().insert_known(l.position, 0.002);
+                }
+            }
+            started = Instant::now();
+            s.process(&inputs, &mut out);
+            s.flush(&mut out);
+            updates = s.vio_stats().updates;
         }
         Kind::Ekf => {
             let mut s = ekf_stage(EkfParams::default(), vio, cam, init, t0).unwrap();
@@ -205,6 +230,7 @@ fn main() {
         Kind::Pf(64),
         Kind::Pf(128),
         Kind::Ekf,
+        Kind::Msckf,
         Kind::ImuOnly,
     ];
     let mut known_map = false;
@@ -263,8 +289,9 @@ fn main() {
                     .split(',')
                     .map(|k| match k {
                         "ekf" => Kind::Ekf,
+                        "msckf" => Kind::Msckf,
                         "imu" => Kind::ImuOnly,
-                        n => Kind::Pf(n.parse().expect("--only 64,ekf,imu")),
+                        n => Kind::Pf(n.parse().expect("--only 64,ekf,msckf,imu")),
                     })
                     .collect();
             }

@@ -346,6 +346,7 @@ fn static_scene(particles: usize, pose_tol: f64) {
                     index: i as u32,
                     serial: 0,
                 }),
+                mature: false,
             });
         }
         pf.update(&obs, 0.01);

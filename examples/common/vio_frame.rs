@@ -33,6 +33,7 @@ pub fn observations(state: &NavState, m: usize, seed: u64) -> Vec<MatchedObserva
                 rel_r: Rotation3::new(Vector3::new(0.0, 0.0, 1e-4 * rng.unit())).into_inner(),
                 rel_p: Vector3::new(1e-3 * rng.unit(), 0.0, 0.0),
                 slot: None,
+                mature: true,
             }
         })
         .collect()

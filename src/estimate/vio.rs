@@ -54,6 +54,10 @@ pub struct MatchedObservation {
     /// The shared map's slot of the landmark (`None` for a landmark of a known map): what a
     /// filter with its own landmark estimates ([`VioFilter::own_landmarks`]) keys them by.
     pub slot: Option<LandmarkSlot>,
+    /// The shared map's landmark is mature (its `world` is usable as a fixed point). Filters
+    /// with [`VioFilter::own_landmarks`] or [`VioFilter::immature_observations`] are also
+    /// handed immature ones.
+    pub mature: bool,
 }
 
 /// A landmark's slot in the shared [`LandmarkMap`] and the serial of the landmark holding it
@@ -95,6 +99,14 @@ pub trait VioFilter {
     /// shared map only associates tracks with landmarks. Default `false`: only mature
     /// landmarks, used at the shared map's estimate.
     fn own_landmarks(&self) -> bool {
+        false
+    }
+    /// `true` if the filter uses the bearings of landmarks that are not mature yet (the
+    /// multi-state constraint filter, [`ekf::msckf`](crate::estimate::ekf::msckf)): unless
+    /// the map holds known landmarks, it is then handed every bound observation with its
+    /// [`LandmarkSlot`] and [`MatchedObservation::mature`], mature ones still at the shared
+    /// map's estimate. Default `false`.
+    fn immature_observations(&self) -> bool {
         false
     }
 }
@@ -326,7 +338,8 @@ impl<F: VioFilter> VioStage<F> {
         self.matched.clear();
         self.bound.clear();
         // Against a known map the filter localises on the shared map's estimates.
-        let own = self.filter.own_landmarks() && !self.map.has_known();
+        let own = (self.filter.own_landmarks() || self.filter.immature_observations())
+            && !self.map.has_known();
         for e in &self.frame {
             let index = self.map.bind(e.id, e.t, e.uv, &e.r, &e.p, focal);
             self.bound.push(index);
@@ -348,6 +361,7 @@ impl<F: VioFilter> VioStage<F> {
                         index: i as u32,
                         serial,
                     }),
+                    mature: l.mature,
                 });
             }
         }

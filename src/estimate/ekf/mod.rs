@@ -23,6 +23,8 @@
 //! EKF-VIO; the residual of each later observation is taken against the accumulated correction.
 //! The correction is injected into the nominal state once per frame, and `P` is kept symmetric.
 
+pub mod msckf;
+
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix6, SMatrix, SVector, Vector2, Vector3};
 
 use super::camera::PinholeCamera;

@@ -286,6 +286,7 @@ mod tests {
                     rel_r: Matrix3::identity(),
                     rel_p: Vector3::zeros(),
                     slot: None,
+                    mature: true,
                 }
             })
             .collect()
