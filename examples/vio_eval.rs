@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! cargo run --release --example vio_eval                 # evaluation flights: seeds 1–10
-//! cargo run --release --example vio_eval -- --tuning     # tuning flights: seeds 1001–1005
+//! cargo run --release --example vio_eval -- --tuning     # tuning flights: seeds 1001–1010
 //! cargo run --release --example vio_eval -- --seeds 1-3 --duration 10
 //! cargo run --release --example vio_eval -- --known-map     # localisation against the true map
 //! cargo run --release --example vio_eval -- --shared-map    # PF on the shared map (no per-particle maps)
@@ -123,8 +123,8 @@ fn run(
             if let Ok(v) = std::env::var("VIO_MSCKF_EVERY") {
                 p.clone_every = v.parse().expect("VIO_MSCKF_EVERY");
             }
-            if std::env::var("VIO_MSCKF_NOMATURE").is_ok() {
-                p.use_mature = false;
+            if std::env::var("VIO_MSCKF_MATURE").is_ok() {
+                p.use_mature = true;
             }
             let mut s = msckf_stage(p, vio, cam, init, t0).unwrap();
             if known_map {
@@ -235,9 +235,13 @@ fn main() {
     ];
     let mut known_map = false;
     let mut slam = SlamParams::default();
-    // Tuning overrides (used on the tuning flights only): VIO_SLAM_PX, VIO_SLAM_WRS, VIO_SLAM_TEMP.
+    // Tuning overrides (used on the tuning flights only): VIO_SLAM_PX, VIO_SLAM_WRS, VIO_SLAM_TEMP,
+    // VIO_SLAM_ANCHOR; VIO_MSCKF_WINDOW, VIO_MSCKF_EVERY, VIO_MSCKF_MATURE (the MSCKF's).
     if let Ok(v) = std::env::var("VIO_SLAM_PX") {
         slam.pixel_sigma = v.parse().expect("VIO_SLAM_PX");
+    }
+    if let Ok(v) = std::env::var("VIO_SLAM_ANCHOR") {
+        slam.anchor_sigma = v.parse().expect("VIO_SLAM_ANCHOR");
     }
     if std::env::var("VIO_SLAM_NOMARGINAL").is_ok() {
         slam.marginal_weight = false;
@@ -273,7 +277,7 @@ fn main() {
                 i += 1;
                 front.tracker.max_distance = args[i].parse().expect("--tracker-d PIXELS");
             }
-            "--tuning" => seeds = (1001..=1005).collect(),
+            "--tuning" => seeds = (1001..=1010).collect(),
             "--seeds" => {
                 i += 1;
                 let (a, b) = args[i].split_once('-').expect("--seeds A-B");

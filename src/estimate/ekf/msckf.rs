@@ -83,8 +83,13 @@ pub struct MsckfParams {
     pub max_depth: f64,
     /// Largest RMS reprojection error of a triangulated feature, pixels. Default 3.
     pub triangulation_px: f64,
-    /// Use mature landmarks of the shared map as the ESKF does. Default `true` (without them
-    /// the filter is visual-inertial odometry: no revisited landmark pulls drift back).
+    /// Also use the shared map's mature landmarks as the ESKF does (fixed points at the map's
+    /// estimate with its covariance). Default `false`: their errors are correlated with the
+    /// poses that built them, which no state holds, and they made the filter overconfident —
+    /// tuning flights 1001–1010, 30 s: 44.9 ± 23.5 cm, 4.19°, position NEES 3·10⁴ with them,
+    /// 14.8 ± 4.7 cm, 1.26°, NEES 1.2 without (`VIO_MSCKF_MATURE=1 cargo run --release
+    /// --example vio_eval -- --tuning --only msckf`, seeds 1001–1010). Without them the filter
+    /// is visual-inertial odometry: a revisited landmark does not pull drift back.
     pub use_mature: bool,
 }
 
@@ -100,7 +105,7 @@ impl Default for MsckfParams {
             min_depth: 0.2,
             max_depth: 40.0,
             triangulation_px: 3.0,
-            use_mature: true,
+            use_mature: false,
         }
     }
 }
@@ -444,7 +449,7 @@ impl Msckf {
         };
         let s_inv_r = chol.solve(&r0);
         let d2 = (r0.transpose() * &s_inv_r)[0];
-        if !(d2 <= chi2_quantile(n0, self.params.gate_probability)) {
+        if d2.is_nan() || d2 > chi2_quantile(n0, self.params.gate_probability) {
             self.stats.features_gated += 1;
             return;
         }
@@ -708,8 +713,10 @@ mod tests {
         let truth = |t: f64| -> (UnitQuaternion<f64>, Vector3<f64>) {
             (UnitQuaternion::from_scaled_axis(omega * t), vel * t)
         };
-        let mut start = NavState::default();
-        start.v = vel;
+        let start = NavState {
+            v: vel,
+            ..NavState::default()
+        };
         f.reset(&start);
         let cam = PinholeCamera::DVS240;
         let dt = 0.005;
