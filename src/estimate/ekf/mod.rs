@@ -22,6 +22,9 @@
 //! (χ²₂ 99 % = 9.21) so that outlier tracks do not pull the estimate — the usual practice in
 //! EKF-VIO; the residual of each later observation is taken against the accumulated correction.
 //! The correction is injected into the nominal state once per frame, and `P` is kept symmetric.
+//!
+//! [`msckf`] is this filter with cloned poses in its state, for the bearings of landmarks that
+//! are not mature yet.
 
 pub mod msckf;
 

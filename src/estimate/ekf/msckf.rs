@@ -40,8 +40,11 @@
 //! of `H_f` (three Householder reflections), which removes the point: `r₀ = H₀ δx + n₀`,
 //! `n₀ ~ 𝒩(0, σ² I)`, `2m − 3` rows for `m` observations. The update is gated by
 //! `χ²_{2m−3}(gate_probability)` (Wilson–Hilferty) and applied as a standard EKF update.
-//! Mature landmarks are used as by the ESKF (sequential 2 × 2 updates against the shared map's
-//! estimate with its covariance), so every observation is used once.
+//! Landmarks of a known map (localisation) are used as by the ESKF (sequential 2 × 2 updates
+//! against the given point and covariance). The shared map's own mature landmarks are not used
+//! by default ([`MsckfParams::use_mature`]): their errors are correlated with the poses that
+//! built them, which no state holds — the defect described above, and on the tuning flights the
+//! largest error source of the ESKF. The filter is then visual-inertial odometry.
 //!
 //! Corrections are accumulated over the frame (each later residual against the accumulated
 //! correction, as in the ESKF) and injected into the nominal state and the clones once.
@@ -66,10 +69,13 @@ type M15 = SMatrix<f64, 15, 15>;
 pub struct MsckfParams {
     /// The IMU noise, pixel noise, mature-landmark gate and initial uncertainty, as the ESKF's.
     pub ekf: EkfParams,
-    /// Clone slots. Default 10.
+    /// Clone slots. Default 30.
     pub window: usize,
-    /// Clone every this many measurement frames. Default 3 (30 ms at 100 Hz frames: a 0.3 s
-    /// window).
+    /// Clone every this many measurement frames. Default 3 (30 ms at 100 Hz frames: a 0.9 s
+    /// window). Chosen on the tuning flights 1001–1010 (30 s, position RMSE mean ± sd):
+    /// window × every = 10 × 1: 21.7 ± 5.0 cm, 10 × 3: 14.8 ± 4.7, 10 × 5: 13.2 ± 3.5,
+    /// 20 × 3: 11.8 ± 2.1, 20 × 5: 11.7 ± 3.3, 30 × 3: 10.1 ± 2.4, 30 × 5: 11.3 ± 2.6,
+    /// 40 × 3: 9.8 ± 1.9 at three times the cost of 30 × 3.
     pub clone_every: usize,
     /// A feature is used only with this many observations (clones). Default 3.
     pub min_observations: usize,
@@ -97,7 +103,7 @@ impl Default for MsckfParams {
     fn default() -> Self {
         MsckfParams {
             ekf: EkfParams::default(),
-            window: 10,
+            window: 30,
             clone_every: 3,
             min_observations: 3,
             max_features: 256,
@@ -596,10 +602,13 @@ impl VioFilter for Msckf {
         let clone_now = (self.frames - 1) % self.params.clone_every as u64 == 0;
         self.dx.fill(0.0);
         let serial = clone_now.then(|| self.augment());
-        if self.params.use_mature {
-            for o in observations.iter().filter(|o| o.mature || o.slot.is_none()) {
-                self.update_mature(o);
-            }
+        // Known landmarks (no slot: localisation against a known map) are fixed points indeed.
+        let use_mature = self.params.use_mature;
+        for o in observations
+            .iter()
+            .filter(|o| o.slot.is_none() || (use_mature && o.mature))
+        {
+            self.update_mature(o);
         }
         if let Some(serial) = serial {
             for o in observations.iter().filter(|o| !o.mature) {
@@ -773,10 +782,15 @@ mod tests {
         let cam = PinholeCamera::DVS240;
         let mut ekf = Eskf::new(EkfParams::default(), cam).unwrap();
         let (rot_ekf, bias_ekf) = run(&mut ekf, 8.0, false);
-        let mut msckf = Msckf::new(MsckfParams::default(), cam).unwrap();
+        // A short window keeps the debug-build test fast.
+        let params = MsckfParams {
+            window: 10,
+            clone_every: 3,
+            ..MsckfParams::default()
+        };
+        let mut msckf = Msckf::new(params, cam).unwrap();
         let (rot, bias) = run(&mut msckf, 8.0, true);
         // Dead reckoning: 0.5 °/s for 4 s; the bias error stays 0.5 °/s.
-        eprintln!("msckf {rot}° {bias}°/s ekf {rot_ekf}° {bias_ekf}");
         assert!(rot_ekf > 1.5 && bias_ekf > 0.45, "{rot_ekf}° {bias_ekf}°/s");
         assert!(msckf.stats().features > 100, "{:?}", msckf.stats());
         assert!(bias < 0.15, "bias error {bias}°/s, {:?}", msckf.stats());
@@ -795,7 +809,8 @@ mod tests {
                 ..MsckfParams::default()
             },
             MsckfParams {
-                min_observations: 11,
+                window: 4,
+                min_observations: 5,
                 ..MsckfParams::default()
             },
             MsckfParams {
