@@ -599,7 +599,10 @@ impl VioFilter for Msckf {
             return;
         }
         self.frames += 1;
-        let clone_now = (self.frames - 1) % self.params.clone_every as u64 == 0;
+        // Clones only serve features: none when no immature landmark is observed (localisation
+        // against a known map, where this filter reduces to the ESKF).
+        let clone_now = (self.frames - 1) % self.params.clone_every as u64 == 0
+            && observations.iter().any(|o| !o.mature && o.slot.is_some());
         self.dx.fill(0.0);
         let serial = clone_now.then(|| self.augment());
         // Known landmarks (no slot: localisation against a known map) are fixed points indeed.
