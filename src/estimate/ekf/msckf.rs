@@ -479,7 +479,12 @@ impl Msckf {
         let (u, v) = (xc.x * iz, xc.y * iz);
         let jp = Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal;
         let drt = o.rel_r.transpose();
-        let d = self.p.nrows();
+        // Without clones only the 15-block is non-zero: work on it alone (localisation).
+        let d = if self.clones.iter().any(|c| c.active) {
+            self.p.nrows()
+        } else {
+            15
+        };
         let mut h = DMatrix::zeros(2, d);
         h.view_mut((0, 0), (2, 3)).copy_from(&(jp * (-(drt * r_t))));
         h.view_mut((0, 6), (2, 3))
@@ -487,10 +492,10 @@ impl Msckf {
         let jw = jp * drt * r_t;
         let sig2 = self.params.ekf.pixel_sigma * self.params.ekf.pixel_sigma;
         let rn = nalgebra::Matrix2::identity() * sig2 + jw * o.world_cov * jw.transpose();
-        let hdx = &h * &self.dx;
+        let hdx = &h * self.dx.rows(0, d);
         let nu =
             nalgebra::Vector2::new((o.uv.0 - u) * focal - hdx[0], (o.uv.1 - v) * focal - hdx[1]);
-        let ph = &self.p * h.transpose();
+        let ph = self.p.view((0, 0), (d, d)) * h.transpose();
         let hph = &h * &ph;
         let s = nalgebra::Matrix2::new(
             hph[(0, 0)] + rn[(0, 0)],
@@ -508,8 +513,10 @@ impl Msckf {
         }
         let s_inv_d = DMatrix::from_column_slice(2, 2, s_inv.as_slice());
         let k = &ph * s_inv_d;
-        self.dx += &k * DVector::from_column_slice(nu.as_slice());
-        self.p -= &k * ph.transpose();
+        let mut dx = self.dx.rows_mut(0, d);
+        dx += &k * DVector::from_column_slice(nu.as_slice());
+        let mut p = self.p.view_mut((0, 0), (d, d));
+        p -= &k * ph.transpose();
         self.stats.applied += 1;
     }
 
