@@ -92,8 +92,8 @@ pub struct MsckfParams {
     /// Also use the shared map's mature landmarks as the ESKF does (fixed points at the map's
     /// estimate with its covariance). Default `false`: their errors are correlated with the
     /// poses that built them, which no state holds, and they made the filter overconfident —
-    /// tuning flights 1001–1010, 30 s: 44.9 ± 23.5 cm, 4.19°, position NEES 3·10⁴ with them,
-    /// 14.8 ± 4.7 cm, 1.26°, NEES 1.2 without (`VIO_MSCKF_MATURE=1 cargo run --release
+    /// tuning flights 1001–1010, 30 s, window 10 × 3: 44.9 ± 23.5 cm, 4.19°, position NEES
+    /// 3·10⁴ with them, 14.8 ± 4.7 cm, 1.26°, NEES 1.2 without (`VIO_MSCKF_MATURE=1 cargo run --release
     /// --example vio_eval -- --tuning --only msckf`, seeds 1001–1010). Without them the filter
     /// is visual-inertial odometry: a revisited landmark does not pull drift back.
     pub use_mature: bool,
