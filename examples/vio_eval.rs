@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! cargo run --release --example vio_eval                 # evaluation flights: seeds 1–10
-//! cargo run --release --example vio_eval -- --tuning     # tuning flights: seeds 1001–1005
+//! cargo run --release --example vio_eval -- --tuning     # tuning flights: seeds 1001–1010
 //! cargo run --release --example vio_eval -- --seeds 1-3 --duration 10
 //! cargo run --release --example vio_eval -- --known-map     # localisation against the true map
 //! cargo run --release --example vio_eval -- --shared-map    # PF on the shared map (no per-particle maps)
@@ -29,6 +29,7 @@
 
 use std::time::Instant;
 
+use evstream::estimate::ekf::msckf::{MsckfParams, msckf_stage};
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
 use evstream::estimate::pf::slam::{SlamLikelihood, SlamParams};
@@ -45,6 +46,7 @@ use nalgebra::{DMatrix, DVector};
 enum Kind {
     Pf(usize),
     Ekf,
+    Msckf,
     ImuOnly,
 }
 
@@ -53,6 +55,7 @@ impl Kind {
         match self {
             Kind::Pf(n) => format!("PF N={n}"),
             Kind::Ekf => "EKF".into(),
+            Kind::Msckf => "MSCKF-EKF".into(),
             Kind::ImuOnly => "IMU-only PF (N=64)".into(),
         }
     }
@@ -111,6 +114,28 @@ fn run(
             s.process(&inputs, &mut out);
             s.flush(&mut out);
             updates = out.len() as u64;
+        }
+        Kind::Msckf => {
+            let mut p = MsckfParams::default();
+            if let Ok(v) = std::env::var("VIO_MSCKF_WINDOW") {
+                p.window = v.parse().expect("VIO_MSCKF_WINDOW");
+            }
+            if let Ok(v) = std::env::var("VIO_MSCKF_EVERY") {
+                p.clone_every = v.parse().expect("VIO_MSCKF_EVERY");
+            }
+            if std::env::var("VIO_MSCKF_MATURE").is_ok() {
+                p.use_mature = true;
+            }
+            let mut s = msckf_stage(p, vio, cam, init, t0).unwrap();
+            if known_map {
+                for l in &flight.warehouse.landmarks {
+                    s.map_mut().insert_known(l.position, 0.002);
+                }
+            }
+            started = Instant::now();
+            s.process(&inputs, &mut out);
+            s.flush(&mut out);
+            updates = s.vio_stats().updates;
         }
         Kind::Ekf => {
             let mut s = ekf_stage(EkfParams::default(), vio, cam, init, t0).unwrap();
@@ -205,13 +230,18 @@ fn main() {
         Kind::Pf(64),
         Kind::Pf(128),
         Kind::Ekf,
+        Kind::Msckf,
         Kind::ImuOnly,
     ];
     let mut known_map = false;
     let mut slam = SlamParams::default();
-    // Tuning overrides (used on the tuning flights only): VIO_SLAM_PX, VIO_SLAM_WRS, VIO_SLAM_TEMP.
+    // Tuning overrides (used on the tuning flights only): VIO_SLAM_PX, VIO_SLAM_WRS, VIO_SLAM_TEMP,
+    // VIO_SLAM_ANCHOR; VIO_MSCKF_WINDOW, VIO_MSCKF_EVERY, VIO_MSCKF_MATURE (the MSCKF's).
     if let Ok(v) = std::env::var("VIO_SLAM_PX") {
         slam.pixel_sigma = v.parse().expect("VIO_SLAM_PX");
+    }
+    if let Ok(v) = std::env::var("VIO_SLAM_ANCHOR") {
+        slam.anchor_sigma = v.parse().expect("VIO_SLAM_ANCHOR");
     }
     if std::env::var("VIO_SLAM_NOMARGINAL").is_ok() {
         slam.marginal_weight = false;
@@ -247,7 +277,7 @@ fn main() {
                 i += 1;
                 front.tracker.max_distance = args[i].parse().expect("--tracker-d PIXELS");
             }
-            "--tuning" => seeds = (1001..=1005).collect(),
+            "--tuning" => seeds = (1001..=1010).collect(),
             "--seeds" => {
                 i += 1;
                 let (a, b) = args[i].split_once('-').expect("--seeds A-B");
@@ -263,8 +293,9 @@ fn main() {
                     .split(',')
                     .map(|k| match k {
                         "ekf" => Kind::Ekf,
+                        "msckf" => Kind::Msckf,
                         "imu" => Kind::ImuOnly,
-                        n => Kind::Pf(n.parse().expect("--only 64,ekf,imu")),
+                        n => Kind::Pf(n.parse().expect("--only 64,ekf,msckf,imu")),
                     })
                     .collect();
             }
