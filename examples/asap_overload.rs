@@ -52,6 +52,71 @@ struct PerEventLatency {
     t0: Timestamp,
     speed: f64,
     histogram: Arc<Mutex<[LatencyHistogram; 2]>>,
+    timeline: Option<Timeline>,
+}
+
+/// One row of a run's per-packet timeline (`--timeline PREFIX`): times in µs since the run's
+/// start (when its first event is due).
+#[derive(Clone, Copy, Debug)]
+enum Mark {
+    /// The stage began a packet of `n` kept events, due `first`..`last`.
+    Start {
+        at: i64,
+        n: usize,
+        first: i64,
+        last: i64,
+    },
+    /// The stage finished it with `n` output events.
+    End { at: i64, n: usize },
+    /// The sink got an output packet of `n` events, due `first`..`last`.
+    Sink {
+        at: i64,
+        n: usize,
+        first: i64,
+        last: i64,
+    },
+}
+
+/// The per-packet timeline of one run, and how to read instants into it.
+#[derive(Clone)]
+struct Timeline {
+    start: Instant,
+    t0: Timestamp,
+    speed: f64,
+    marks: Arc<Mutex<Vec<Mark>>>,
+}
+
+impl Timeline {
+    fn us(&self, at: Instant) -> i64 {
+        if at >= self.start {
+            at.duration_since(self.start).as_micros() as i64
+        } else {
+            -(self.start.duration_since(at).as_micros() as i64)
+        }
+    }
+
+    fn due_us(&self, e: &Event) -> i64 {
+        ((e.t - self.t0).as_micros() as f64 / self.speed) as i64
+    }
+
+    fn push(&self, mark: Mark) {
+        self.marks.lock().unwrap().push(mark);
+    }
+
+    /// Writes the marks as CSV: `kind,at_us,n,first_due_us,last_due_us`.
+    fn write(&self, path: &str) -> std::io::Result<()> {
+        use std::io::Write;
+        let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+        writeln!(f, "kind,at_us,n,first_due_us,last_due_us")?;
+        for m in self.marks.lock().unwrap().iter() {
+            match *m {
+                Mark::Start { at, n, first, last } => writeln!(f, "start,{at},{n},{first},{last}")?,
+                Mark::End { at, n } => writeln!(f, "end,{at},{n},,")?,
+                Mark::Sink { at, n, first, last } => writeln!(f, "sink,{at},{n},{first},{last}")?,
+            }
+        }
+        f.flush()
+    }
 }
 
 /// Wall time after which a run counts as settled.
@@ -60,6 +125,14 @@ const SETTLED: Duration = Duration::from_millis(250);
 impl PacketSink<Event> for PerEventLatency {
     fn packet(&mut self, items: &[Event]) -> Flow {
         let now = Instant::now();
+        if let (Some(tl), Some(first), Some(last)) = (&self.timeline, items.first(), items.last()) {
+            tl.push(Mark::Sink {
+                at: tl.us(now),
+                n: items.len(),
+                first: tl.due_us(first),
+                last: tl.due_us(last),
+            });
+        }
         let mut h = self.histogram.lock().unwrap();
         for e in items {
             let offset = (e.t - self.t0).as_micros().max(0) as f64 / self.speed;
@@ -123,6 +196,7 @@ fn main() {
         .skip_while(|a| a != "--batchers")
         .nth(1)
         .map(|v| v.split(',').map(str::to_string).collect());
+    let timeline_prefix: Option<String> = std::env::args().skip_while(|a| a != "--timeline").nth(1);
     let sample = recording(300_000);
     let native_rate = sample.len() as f64 / (sample.last().unwrap().t - sample[0].t).as_secs_f64();
     let capacity = capacity_on(&sample);
@@ -174,22 +248,52 @@ fn main() {
                 LatencyHistogram::new(),
             ]));
             let start = Instant::now() + Duration::from_millis(5);
+            let timeline = timeline_prefix.as_ref().map(|_| Timeline {
+                start,
+                t0: events[0].t,
+                speed,
+                marks: Arc::new(Mutex::new(Vec::new())),
+            });
             let sink = PerEventLatency {
                 start,
                 t0: events[0].t,
                 speed,
                 histogram: Arc::clone(&histogram),
+                timeline: timeline.clone(),
             };
             // Copies what the pipeline is fed (the events the batcher kept) for the offline
             // capacity measurement.
             let tap = {
                 let kept = Arc::clone(&kept_events);
+                let tl = timeline.clone();
                 PassThrough::new("tap", move |p: &[Event]| {
+                    if let Some(tl) = &tl {
+                        // An empty packet (everything thinned) has no due times: -1.
+                        let due = |e: Option<&Event>| e.map_or(-1, |e| tl.due_us(e));
+                        tl.push(Mark::Start {
+                            at: tl.us(Instant::now()),
+                            n: p.len(),
+                            first: due(p.first()),
+                            last: due(p.last()),
+                        });
+                    }
                     kept.lock().unwrap().extend_from_slice(p)
                 })
             };
+            // Marks the end of each packet's processing (timeline only).
+            let end_tap = {
+                let tl = timeline.clone();
+                PassThrough::new("end", move |p: &[Event]| {
+                    if let Some(tl) = &tl {
+                        tl.push(Mark::End {
+                            at: tl.us(Instant::now()),
+                            n: p.len(),
+                        });
+                    }
+                })
+            };
             let running = Pipeline::input("input", QueueConfig::new(Backpressure::Block, 1 << 20))
-                .batched_stage("pipeline", batch, tap.then(pipeline_stage()))
+                .batched_stage("pipeline", batch, tap.then(pipeline_stage()).then(end_tap))
                 .sink(sink)
                 .spawn();
             let packets = events.chunks(1024).map(|c| Ok::<_, ()>(c.to_vec()));
@@ -201,6 +305,12 @@ fn main() {
             feed(source, running.sender()).unwrap();
             let report = running.finish().unwrap();
             let wall = start.elapsed().as_secs_f64();
+            if let (Some(prefix), Some(tl)) = (&timeline_prefix, &timeline) {
+                let path = format!("{prefix}{load}x-{}.csv", name.replace([' ', '='], "_"));
+                if let Err(e) = tl.write(&path) {
+                    eprintln!("cannot write {path}: {e}");
+                }
+            }
             let b = report.groups[0].batcher.clone().unwrap();
             let kept = 1.0 - b.thinned as f64 / b.input as f64;
             let kept_events = std::mem::take(&mut *kept_events.lock().unwrap());

@@ -445,63 +445,80 @@ fn a_stage_that_gets_dearer_as_it_warms_up_is_thinned_soon() {
     );
 }
 
-/// An abrupt overload from zero (no warm-up at a lower rate), at 2×, 4× and 8× capacity, with
-/// a stage whose first packets are cheap (as a denoiser with an empty map): thinning engages
-/// and sheds the backlog of the onset soon enough that the p99 latency of the delivered events
-/// over a 2 s run (as `examples/asap_overload.rs` replays) — onset included — stays within two
-/// packet spans (median), and the kept fraction after the onset is within 10% of
-/// ρ·capacity/rate. With `shed_after_packets: None` (the backlog of the onset drained over τ,
-/// not shed) p99 is above two spans (3.7 / 3.8 / 6.1 here; with it 1.99 / 1.86 / 1.92).
-/// (Near capacity, 1.1–1.3×, engagement takes 30–70 ms with this cost ramp and p99 is
-/// 2.2–3.5 spans — not covered.)
+/// An abrupt overload from zero (no warm-up at a lower rate), at 1.1×, 1.2×, 1.5×, 2×, 4× and
+/// 8× capacity, with a stage whose first packets are cheap (as a denoiser with an empty map)
+/// and with one of constant cost: thinning engages and sheds the backlog of the onset soon
+/// enough that the p99 latency of the delivered events over a 2 s run (as
+/// `examples/asap_overload.rs` replays) — onset included — stays within two packet spans
+/// (median), and the kept fraction after the onset is within 10% of ρ·capacity/rate.
+///
+/// Before the fast cost window, the first rate estimate after 0.5 ms of birth time and the
+/// short packets while an overload is being established (`runtime::asap`'s docs), p99 was 2.95
+/// / 2.18 spans at 1.2× / 1.5× with the cost ramp (engaged at 41.5 / 23 ms) and 2.56 spans at
+/// 8× with a constant cost (the first rate estimate took 2 ms of birth time, 16 ms of service);
+/// now 1.86–1.92 everywhere (engaged at 26.5 / 17.5 ms and 0.5 ms). With
+/// `shed_after_packets: None` (the backlog of the onset drained over τ, not shed) p99 is above
+/// two spans from 2× up.
 #[test]
 fn an_abrupt_overload_keeps_p99_latency_within_two_packet_spans() {
     let steady = 1.0 / RATE; // capacity = RATE
-    for load in [2.0, 4.0, 8.0] {
-        let out = sim::run(
-            BatchMode::Controller(ControllerParams::default()),
-            Duration::from_millis(2000),
-            |_| load * RATE,
-            |k| steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0)),
-            &[],
-        );
-        let p99 = out.latency.quantile_us(0.99) as f64;
-        let span = out.stats.span_p50_us() as f64;
-        assert!(
-            p99 <= 2.0 * span,
-            "{load}×: p99 {p99} µs, span p50 {span} µs, max {} µs",
-            out.latency.summary().max_us
-        );
-        assert_eq!(out.stats.thinning_episodes, 1, "{load}×");
-        assert!(
-            out.stats.shed > 0 && out.stats.shed <= out.stats.thinned,
-            "{load}×: shed {} of {} thinned",
-            out.stats.shed,
-            out.stats.thinned
-        );
-        let unshed = sim::run(
-            BatchMode::Controller(ControllerParams {
-                shed_after_packets: None,
-                ..ControllerParams::default()
-            }),
-            Duration::from_millis(2000),
-            |_| load * RATE,
-            |k| steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0)),
-            &[],
-        );
-        assert_eq!(unshed.stats.shed, 0, "{load}×: shedding off");
-        let p99_unshed = unshed.latency.quantile_us(0.99) as f64;
-        assert!(
-            p99_unshed > 2.0 * span,
-            "{load}×: without shedding p99 {p99_unshed} µs"
-        );
-        let (input, kept) = out.between(100.0, 2000.0);
-        let fraction = kept as f64 / input as f64;
-        let target = 0.8 / load;
-        assert!(
-            (fraction - target).abs() <= 0.1 * target,
-            "{load}×: kept {fraction:.3}, target {target:.3}"
-        );
+    for ramp in [true, false] {
+        let cost = move |k: u64| {
+            if ramp {
+                steady * (0.1 + 0.9 * (k as f64 / 10.0).min(1.0))
+            } else {
+                steady
+            }
+        };
+        for load in [1.1, 1.2, 1.5, 2.0, 4.0, 8.0] {
+            let out = sim::run(
+                BatchMode::Controller(ControllerParams::default()),
+                Duration::from_millis(2000),
+                |_| load * RATE,
+                cost,
+                &[],
+            );
+            let p99 = out.latency.quantile_us(0.99) as f64;
+            let span = out.stats.span_p50_us() as f64;
+            assert!(
+                p99 <= 2.0 * span,
+                "{load}× (ramp {ramp}): p99 {p99} µs, span p50 {span} µs, max {} µs",
+                out.latency.summary().max_us
+            );
+            assert_eq!(out.stats.thinning_episodes, 1, "{load}× (ramp {ramp})");
+            assert!(
+                out.stats.shed > 0 && out.stats.shed <= out.stats.thinned,
+                "{load}× (ramp {ramp}): shed {} of {} thinned",
+                out.stats.shed,
+                out.stats.thinned
+            );
+            let (input, kept) = out.between(100.0, 2000.0);
+            let fraction = kept as f64 / input as f64;
+            let target = 0.8 / load;
+            assert!(
+                (fraction - target).abs() <= 0.1 * target,
+                "{load}× (ramp {ramp}): kept {fraction:.3}, target {target:.3}"
+            );
+            if !ramp || load < 2.0 {
+                continue;
+            }
+            let unshed = sim::run(
+                BatchMode::Controller(ControllerParams {
+                    shed_after_packets: None,
+                    ..ControllerParams::default()
+                }),
+                Duration::from_millis(2000),
+                |_| load * RATE,
+                cost,
+                &[],
+            );
+            assert_eq!(unshed.stats.shed, 0, "{load}×: shedding off");
+            let p99_unshed = unshed.latency.quantile_us(0.99) as f64;
+            assert!(
+                p99_unshed > 2.0 * span,
+                "{load}×: without shedding p99 {p99_unshed} µs"
+            );
+        }
     }
 }
 

@@ -89,17 +89,29 @@ pub(super) const WARM_UP_PACKETS: u32 = 3;
 /// Service time, seconds, the controller's cost estimate spans.
 const COST_WINDOW_SECS: f64 = 0.1;
 
+/// Service time, seconds, the fast cost estimate spans (a few packets at ρ and T = 2 ms).
+const FAST_COST_WINDOW_SECS: f64 = 0.01;
+
+/// Birth time, seconds, the first arrival-rate window spans.
+const FIRST_RATE_WINDOW_SECS: f64 = 0.0005;
+
 /// Mutable state of the controller.
 #[derive(Clone, Debug)]
 pub(super) struct ControllerState {
-    /// Seconds of service per delivered event: `service / delivered` (after the warm-up, whose
-    /// smallest sample stands until then).
+    /// Seconds of service per delivered event: the larger of `service / delivered` and
+    /// `fast_service / fast_delivered` (after the warm-up, whose smallest sample stands until
+    /// then).
     cost: Option<f64>,
     /// Cost samples taken; the first packets (cold caches, first page touches) are a warm-up.
     samples: u32,
     /// Service time (s) and delivered events in the cost window, older packets decayed.
     service: f64,
     delivered: f64,
+    /// The same over the fast window (≈ 10 ms of service).
+    fast_service: f64,
+    fast_delivered: f64,
+    /// Service time (s) measured since the warm-up, up to `COST_WINDOW_SECS`.
+    served: f64,
     /// Wall-clock arrival rate, events per second.
     rate: Option<f64>,
     window_start: Option<Instant>,
@@ -141,6 +153,9 @@ impl ControllerState {
             samples: 0,
             service: 0.0,
             delivered: 0.0,
+            fast_service: 0.0,
+            fast_delivered: 0.0,
+            served: 0.0,
             rate: None,
             window_start: None,
             window_events: 0,
@@ -153,6 +168,12 @@ impl ControllerState {
             backlog_over_since: None,
             under: 0,
         }
+    }
+
+    /// Whether the cost estimate is still young: less than the slow window's span of service
+    /// measured since the warm-up (a stage may still be getting dearer as it fills its state).
+    fn untrusted(&self) -> bool {
+        self.served < COST_WINDOW_SECS
     }
 
     /// The keep probability now.
@@ -208,9 +229,15 @@ impl ControllerState {
             }
         };
         let elapsed = born.saturating_duration_since(start).as_secs_f64();
-        // The first estimate comes after 2 ms (a flood must be seen early); later windows
+        // The first estimate comes after 0.5 ms of birth time (a flood must be seen early:
+        // behind a backlog the batcher receives birth time at the stage's pace, so at 8× a
+        // 2 ms window took 13 ms of wall time, all of it in s_min packets); later windows
         // span at least 10 ms.
-        let window = if self.rate.is_none() { 0.002 } else { 0.01 };
+        let window = if self.rate.is_none() {
+            FIRST_RATE_WINDOW_SECS
+        } else {
+            0.01
+        };
         if elapsed >= window {
             let r = self.window_events as f64 / elapsed;
             let a = p.smoothing;
@@ -237,6 +264,8 @@ impl ControllerState {
             self.cost = Some(self.cost.map_or(cost, |old| old.min(cost)));
             self.service += service;
             self.delivered += delivered as f64;
+            self.fast_service += service;
+            self.fast_delivered += delivered as f64;
         } else {
             // Service time over delivered events in a window of the last ≈ 100 ms of
             // service (older packets weigh less as service accumulates): a ratio of
@@ -245,7 +274,19 @@ impl ControllerState {
             let w = (service / COST_WINDOW_SECS).min(1.0);
             self.service = self.service * (1.0 - w) + service;
             self.delivered = self.delivered * (1.0 - w) + delivered as f64;
-            self.cost = Some(self.service / self.delivered);
+            // The same over ≈ 10 ms of service: a stage whose cost rises as it fills its
+            // state (a denoiser's map) leaves its cheap first packets in the slow window for
+            // ≈ 100 ms of service, and near capacity an estimate biased low hides the
+            // overload for as long (engagement took 40–90 ms at 1.05–1.2× on the injected
+            // clock). The estimate is the larger of the two: a cost that rises is followed
+            // within a few packets, one that falls at the slow window's pace.
+            let f = (service / FAST_COST_WINDOW_SECS).min(1.0);
+            self.fast_service = self.fast_service * (1.0 - f) + service;
+            self.fast_delivered = self.fast_delivered * (1.0 - f) + delivered as f64;
+            self.served = (self.served + service).min(COST_WINDOW_SECS);
+            let slow = self.service / self.delivered;
+            let fast = self.fast_service / self.fast_delivered;
+            self.cost = Some(slow.max(fast));
         }
         self.samples += 1;
     }
@@ -300,14 +341,17 @@ impl ControllerState {
         (gamma, engaged)
     }
 
-    /// Input events per packet, `r·T` — but during the warm-up `s_min`, and while not thinning
-    /// at most what the host processes in T (`T/c`), so that the packets that establish an
-    /// overload are short and the backlog they leave small.
+    /// Input events per packet, `r·T` — but during the warm-up `s_min`; while the cost
+    /// estimate is young and the rate alone overloads the stage before thinning has engaged,
+    /// `s_min` too (the events that wait for the decision are late by a shorter span); and
+    /// while not thinning at most what the host processes in T (`T/c`), so that the packets
+    /// that establish an overload are short and the backlog they leave small.
     pub(super) fn target(&self, p: ControllerParams) -> usize {
         let t = p.packet_time.as_secs_f64();
         let mut n = self.rate.unwrap_or(0.0) * t;
         match self.cost {
             _ if self.samples < WARM_UP_PACKETS => n = 0.0,
+            _ if !self.thinning && self.rate_over > 0 && self.untrusted() => n = 0.0,
             Some(cost) if !self.thinning && cost > 0.0 => n = n.min(t / cost),
             _ => {}
         }

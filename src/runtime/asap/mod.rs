@@ -60,7 +60,24 @@
 //! first three packets only warm the estimate up (their smallest cost wins; nothing is thinned
 //! meanwhile); after that `c` is service time over delivered events in a window of about 100 ms
 //! of service (a ratio of sums, as utilisation is: every preempted packet counts, but a 20 ms
-//! preemption raises the estimate by at most 20%, which the hysteresis below absorbs).
+//! preemption raises the estimate by at most 20%, which the hysteresis below absorbs) — or the
+//! same ratio over the last ≈ 10 ms of service if that is larger. A stage whose cost rises as it
+//! fills its state (BAF passes more events once its map has neighbours: in
+//! `examples/asap_overload.rs` the first packets cost 0.2–0.6 µs per event, the fifth 1.5 µs)
+//! leaves its cheap first packets in the slow window for ≈ 100 ms of service; near capacity an
+//! estimate biased low hides the overload for as long (on the injected clock, a stage ramping
+//! from 0.1 to 1 of its cost over ten packets was thinned from 41.5 / 23 ms at 1.2× / 1.5×, and
+//! the p99 latency was 2.95 / 2.18 packet spans; with the fast window 26.5 / 17.5 ms and 1.86
+//! spans). A rise in cost is so followed within a few packets and a fall at the slow window's
+//! pace; a preemption raises the fast estimate for ≈ 10 ms of service, which the hysteresis's
+//! backlog evidence absorbs as it did the slow one's (the preemption tests are unchanged).
+//!
+//! **Where the service goes.** The service time includes the host's work on the events it
+//! thins (the batcher copies, draws and accounts for every input event: ≈ 10–30 ns each,
+//! `benches/runtime.rs`), so the kept fraction is `(ρ − a·r)/(c_k·r)` for a cost `a` per input
+//! and `c_k` per kept event, not `ρ/(c_k·r)`: at 8× in the overload example, `a·r` is
+//! ≈ 0.1–0.15 of the host's time and the controller keeps ≈ 0.85 of what the kept events alone
+//! would allow at ρ. That is the controller keeping the host — not the stage alone — at ρ.
 //!
 //! **Hysteresis.** Nothing is thinned (γ = 1) until an overload is established: either the
 //! arrival rate alone exceeds the capacity (`c·r > 1`) over 3 consecutive packets with a
@@ -77,11 +94,24 @@
 //!
 //! **Packets** close at `n = clamp(r·T, s_min, s_max)` input events (T = 2 ms, `s_min` = 256,
 //! `s_max` = 8000; `s_min` during the warm-up, and while not thinning at most `T/c`, what the
-//! host processes in T, so that the packets that establish an overload are short), or on time: when their events' birth times span T, or when the oldest has
-//! waited T and nothing more is queued ([`Batcher::deadline`]; the thread host waits for input
-//! only until then and calls [`Batcher::poll`]). The rate is measured on the packets' birth
+//! host processes in T, so that the packets that establish an overload are short), or on time:
+//! when their events' birth times span T, or when the oldest has waited T and nothing more is
+//! queued ([`Batcher::deadline`]; the thread host waits for input only until then and calls
+//! [`Batcher::poll`]). While the cost estimate is young (less than ≈ 100 ms of service measured
+//! since the warm-up) and the arrival rate alone overloads the stage but thinning has not
+//! engaged yet, packets are `s_min`: the latency of an event grows with the span of its packet
+//! (≈ (1 + u)·span at utilisation u), and near capacity, where establishing the overload takes
+//! tens of milliseconds, the events that wait for that decision are then late by less — on the
+//! injected clock p99 went from 2.05 to 1.86–1.92 spans at 1.05–1.1× with the cost ramp above.
+//! (Only while the estimate is young: behind a long preemption, at utilisation 0.9, it made most
+//! packets `s_min` for the hundreds of milliseconds the backlog takes to drain — the same latency
+//! in milliseconds, packets half as long.) The rate is measured on the packets' birth
 //! times at the source (behind a backlog the batcher receives at the host's pace, which would
-//! hide the overload). An event then waits at most about T for its packet to close and, at
+//! hide the overload); its first estimate comes after 0.5 ms of birth time, later windows span
+//! 10 ms. (The first window was 2 ms: at 8× in the overload example the host reached 2 ms of
+//! birth time only after 13 ms of service in `s_min` packets, with the rate unknown, and the
+//! events of those packets were up to 11 ms late; on the injected clock at 8× with a constant
+//! cost p99 was 2.56 spans, now 1.86.) An event then waits at most about T for its packet to close and, at
 //! utilisation ρ, about ρ·T for it to be processed: latency ≈ (1 + ρ)·T, under two spans, when
 //! the host is not preempted — and, with the shedding, within two spans for all but the
 //! events of the few packets that establish an overload.
