@@ -118,11 +118,7 @@
 //!
 //! Thinning draws from a seeded generator, so a run is reproducible for given feedback. Every
 //! thinned event is counted, per packet, in the packet's [`Gap`], which the pipeline reports
-//! downstream like any other loss. The controller draws geometric skips — how many events to
-//! thin before the next kept one, `⌊ln u / ln(1 − γ)⌋`, the same distribution as a draw per
-//! event — so that it spends one draw per *kept* event: the host's work on the events it thins
-//! is part of its service time (above), and at 8× the draw and the test per thinned event were
-//! most of it. (ASAP keeps a draw per event: its cut replays those draws to count kept events.)
+//! downstream like any other loss.
 
 mod controller;
 mod mode;
@@ -140,7 +136,7 @@ use published::AsapState;
 pub use stats::BatcherStats;
 
 use super::Gap;
-use crate::event::{Timed, Timestamp};
+use crate::event::Timed;
 use crate::rng::SeededRng;
 
 /// One packet formed by a [`Batcher`].
@@ -437,64 +433,40 @@ impl<T: Timed + Clone> Batcher<T> {
             self.buf.get(n - 1).map(|e| e.time()),
         );
         let mut items = Vec::with_capacity(n);
+        let mut thinned: Option<Gap> = None;
         let thin = gamma < 1.0;
         let floor = self.controller_params().map_or(0.0, |p| p.gamma_floor);
         let mut shed = 0;
-        // The thinned events' count and time range, kept in locals (the packet's gap).
-        let mut lost = 0u64;
-        let (mut first, mut last) = (Timestamp(i64::MAX), Timestamp(i64::MIN));
-        if thin && matches!(self.mode, BatchMode::Controller(_)) {
-            // The stale prefix event by event; the rest by geometric skips.
-            for i in 0..stale {
-                let item = &self.buf[i];
-                if self.rng.unit() < floor {
-                    items.push(item.clone());
-                } else {
-                    shed += 1;
-                    lost += 1;
-                    let t = item.time();
-                    first = first.min(t);
-                    last = last.max(t);
-                }
-            }
-            let mut next = stale;
-            loop {
-                let kept_at = next.saturating_add(geometric_skip(&mut self.rng, gamma));
-                let end = kept_at.min(n);
-                lost += (end - next) as u64;
-                for item in self.buf.range(next..end) {
-                    let t = item.time();
-                    first = first.min(t);
-                    last = last.max(t);
-                }
-                if kept_at >= n {
-                    break;
-                }
-                items.push(self.buf[kept_at].clone());
-                next = kept_at + 1;
-            }
-            self.buf.drain(..n);
-        } else {
-            for (i, item) in self.buf.drain(..n).enumerate() {
-                let keep = if i < stale {
-                    self.rng.unit() < floor
-                } else {
-                    !thin || self.rng.unit() < gamma
-                };
-                if keep {
-                    items.push(item);
-                } else {
-                    shed += u64::from(i < stale);
-                    lost += 1;
-                    let t = item.time();
-                    first = first.min(t);
-                    last = last.max(t);
+        for (i, item) in self.buf.drain(..n).enumerate() {
+            let keep = if i < stale {
+                self.rng.unit() < floor
+            } else {
+                !thin || self.rng.unit() < gamma
+            };
+            if keep {
+                items.push(item);
+            } else {
+                shed += u64::from(i < stale);
+                let t = item.time();
+                match thinned.as_mut() {
+                    Some(g) => {
+                        g.lost += 1;
+                        g.first = g.first.min(t);
+                        g.last = g.last.max(t);
+                    }
+                    None => {
+                        thinned = Some(Gap {
+                            lost: 1,
+                            first: t,
+                            last: t,
+                        })
+                    }
                 }
             }
         }
-        let thinned = (lost > 0).then_some(Gap { lost, first, last });
         // The look-ahead is spent: the next packet's decisions start from the generator's state.
         self.probe = None;
+        let lost = thinned.map_or(0, |g| g.lost);
         self.stats.packets += 1;
         self.stats.thinned += lost;
         self.stats.shed += shed;
@@ -538,22 +510,6 @@ impl<T: Timed + Clone> Batcher<T> {
             }
         }
     }
-}
-
-/// How many events to thin before the next kept one, each kept independently with probability
-/// `gamma` < 1: `⌊ln u / ln(1 − γ)⌋` for `u` uniform in (0, 1], so that P(skip ≥ k) = (1 − γ)^k
-/// — one draw per kept event instead of one per input event. `gamma` ≤ 0 (or NaN) keeps nothing.
-fn geometric_skip(rng: &mut SeededRng, gamma: f64) -> usize {
-    if gamma.is_nan() || gamma <= 0.0 {
-        return usize::MAX;
-    }
-    if gamma >= 1.0 {
-        return 0;
-    }
-    let u = 1.0 - rng.unit(); // (0, 1]
-    let skip = u.ln() / (1.0 - gamma).ln();
-    // Saturating: a skip past the packet's end keeps nothing more of it.
-    skip as usize
 }
 
 #[cfg(test)]
@@ -697,33 +653,6 @@ mod tests {
                 assert_eq!(kept, input, "nothing is thinned below capacity");
             }
         }
-    }
-
-    #[test]
-    fn geometric_skips_keep_each_event_with_probability_gamma() {
-        for gamma in [0.01, 0.25, 0.5, 0.9] {
-            let mut rng = SeededRng::new(7);
-            let draws = 200_000;
-            let (mut zeros, mut sum) = (0usize, 0.0);
-            for _ in 0..draws {
-                let k = geometric_skip(&mut rng, gamma);
-                zeros += usize::from(k == 0);
-                sum += k as f64;
-            }
-            // P(skip = 0) = γ; E[skip] = (1 − γ)/γ (events thinned per kept one).
-            let p0 = zeros as f64 / draws as f64;
-            let mean = sum / draws as f64;
-            let expected = (1.0 - gamma) / gamma;
-            assert!((p0 - gamma).abs() < 0.01, "γ {gamma}: P(0) = {p0}");
-            assert!(
-                (mean - expected).abs() < 0.02 * expected.max(1.0),
-                "γ {gamma}: mean skip {mean}, expected {expected}"
-            );
-        }
-        let mut rng = SeededRng::new(1);
-        assert_eq!(geometric_skip(&mut rng, 0.0), usize::MAX);
-        assert_eq!(geometric_skip(&mut rng, f64::NAN), usize::MAX);
-        assert_eq!(geometric_skip(&mut rng, 1.0), 0);
     }
 
     #[test]
