@@ -102,6 +102,8 @@ pub(super) struct ControllerState {
     /// `fast_service / fast_delivered` (after the warm-up, whose smallest sample stands until
     /// then).
     cost: Option<f64>,
+    /// The slow window's ratio alone (`service / delivered`): what γ and the release read.
+    slow_cost: Option<f64>,
     /// Cost samples taken; the first packets (cold caches, first page touches) are a warm-up.
     samples: u32,
     /// Service time (s) and delivered events in the cost window, older packets decayed.
@@ -139,6 +141,8 @@ struct Evidence {
     offered: f64,
     /// `c·(r + B'/τ)`, B' the backlog beyond `steady_swing`.
     demand: f64,
+    /// The same with the slow window's cost alone (what γ and the release read).
+    held: f64,
     /// Events waiting, in the batcher and upstream.
     backlog: usize,
     /// One packet's input, `r·T`: how much a steady host's backlog swings.
@@ -150,6 +154,7 @@ impl ControllerState {
     pub(super) fn new() -> Self {
         ControllerState {
             cost: None,
+            slow_cost: None,
             samples: 0,
             service: 0.0,
             delivered: 0.0,
@@ -262,6 +267,7 @@ impl ControllerState {
             // a cost that changes as the stages fill their state (a denoiser's map, for
             // one, passes more events once it has neighbours).
             self.cost = Some(self.cost.map_or(cost, |old| old.min(cost)));
+            self.slow_cost = self.cost;
             self.service += service;
             self.delivered += delivered as f64;
             self.fast_service += service;
@@ -278,8 +284,8 @@ impl ControllerState {
             // state (a denoiser's map) leaves its cheap first packets in the slow window for
             // ≈ 100 ms of service, and near capacity an estimate biased low hides the
             // overload for as long (engagement took 40–90 ms at 1.05–1.2× on the injected
-            // clock). The estimate is the larger of the two: a cost that rises is followed
-            // within a few packets, one that falls at the slow window's pace.
+            // clock). The estimate that establishes an overload is the larger of the two
+            // (a cost that rises is seen within a few packets); γ reads the slow one.
             let f = (service / FAST_COST_WINDOW_SECS).min(1.0);
             self.fast_service = self.fast_service * (1.0 - f) + service;
             self.fast_delivered = self.fast_delivered * (1.0 - f) + delivered as f64;
@@ -287,6 +293,7 @@ impl ControllerState {
             let slow = self.service / self.delivered;
             let fast = self.fast_service / self.fast_delivered;
             self.cost = Some(slow.max(fast));
+            self.slow_cost = Some(slow);
         }
         self.samples += 1;
     }
@@ -318,19 +325,25 @@ impl ControllerState {
                 let excess = backlog.saturating_sub(steady_swing) as f64;
                 // Demand: the utilisation if everything were kept, with the excess backlog
                 // to be drained over τ.
-                let demand = cost * (rate + excess / p.drain_horizon.as_secs_f64());
+                let wanted = rate + excess / p.drain_horizon.as_secs_f64();
+                let demand = cost * wanted;
+                // γ and the release read the slow window alone: the larger, fast estimate
+                // is what establishes an overload soon, but as the larger of two noisy
+                // ratios it is biased high, and each preemption would thin more.
+                let held = self.slow_cost.unwrap_or(cost) * wanted;
                 engaged = self.decide(
                     p,
                     Evidence {
                         offered: cost * rate,
                         demand,
+                        held,
                         backlog,
                         steady_swing,
                     },
                     now,
                 );
-                if self.thinning && demand > 0.0 {
-                    (p.target_utilisation / demand).clamp(p.gamma_floor, 1.0)
+                if self.thinning && held > 0.0 {
+                    (p.target_utilisation / held).clamp(p.gamma_floor, 1.0)
                 } else {
                     1.0
                 }
@@ -371,11 +384,12 @@ impl ControllerState {
         let Evidence {
             offered,
             demand,
+            held,
             backlog,
             steady_swing,
         } = e;
         if self.thinning {
-            self.under = if demand <= p.target_utilisation {
+            self.under = if held <= p.target_utilisation {
                 self.under + 1
             } else {
                 0

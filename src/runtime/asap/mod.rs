@@ -60,24 +60,32 @@
 //! first three packets only warm the estimate up (their smallest cost wins; nothing is thinned
 //! meanwhile); after that `c` is service time over delivered events in a window of about 100 ms
 //! of service (a ratio of sums, as utilisation is: every preempted packet counts, but a 20 ms
-//! preemption raises the estimate by at most 20%, which the hysteresis below absorbs) — or the
-//! same ratio over the last ≈ 10 ms of service if that is larger. A stage whose cost rises as it
+//! preemption raises the estimate by at most 20%, which the hysteresis below absorbs). To
+//! *establish* an overload (the hysteresis below) and to size packets, `c` is the larger of
+//! that and the same ratio over the last ≈ 10 ms of service; γ and the release read the slow
+//! window alone (the larger of two noisy ratios is biased high: on the loaded machine γ from it
+//! kept 5–10 % less at 1–4×, each preemption thinning more). A stage whose cost rises as it
 //! fills its state (BAF passes more events once its map has neighbours: in
 //! `examples/asap_overload.rs` the first packets cost 0.2–0.6 µs per event, the fifth 1.5 µs)
 //! leaves its cheap first packets in the slow window for ≈ 100 ms of service; near capacity an
 //! estimate biased low hides the overload for as long (on the injected clock, a stage ramping
 //! from 0.1 to 1 of its cost over ten packets was thinned from 41.5 / 23 ms at 1.2× / 1.5×, and
 //! the p99 latency was 2.95 / 2.18 packet spans; with the fast window 26.5 / 17.5 ms and 1.86
-//! spans). A rise in cost is so followed within a few packets and a fall at the slow window's
-//! pace; a preemption raises the fast estimate for ≈ 10 ms of service, which the hysteresis's
-//! backlog evidence absorbs as it did the slow one's (the preemption tests are unchanged).
+//! spans). A rise in cost is so detected within a few packets; a preemption raises the fast
+//! estimate for ≈ 10 ms of service, which the hysteresis's backlog evidence absorbs as it did
+//! the slow one's (the preemption tests are unchanged and pass).
 //!
 //! **Where the service goes.** The service time includes the host's work on the events it
-//! thins (the batcher copies, draws and accounts for every input event: ≈ 10–30 ns each,
-//! `benches/runtime.rs`), so the kept fraction is `(ρ − a·r)/(c_k·r)` for a cost `a` per input
-//! and `c_k` per kept event, not `ρ/(c_k·r)`: at 8× in the overload example, `a·r` is
-//! ≈ 0.1–0.15 of the host's time and the controller keeps ≈ 0.85 of what the kept events alone
-//! would allow at ρ. That is the controller keeping the host — not the stage alone — at ρ.
+//! thins (the batcher copies, draws and accounts for every input event: `Batcher::form` alone
+//! is ≈ 46 instructions per input event under callgrind in `benches/runtime.rs`'s
+//! `batcher/auto`, the whole batcher 10–30 ns per event by its criterion figures), so the kept
+//! fraction is `(ρ − a·r)/(c_k·r)` for a cost `a` per input and `c_k` per kept event, not
+//! `ρ/(c_k·r)`: at 8× in the overload example (`r` ≈ 5 M ev/s) `a·r` is ≈ 0.1–0.15 of the
+//! host's time, and the controller keeps ≈ 0.85 of what the kept events alone would allow at
+//! ρ — the 10–16 % shortfall the quiet runs showed at 4–8×. That is the controller keeping the
+//! host, not the stage alone, at ρ; keeping the stage at ρ would run the host above it and
+//! lengthen every packet's service (latency ≈ (1 + u)·span). (Tried: drawing geometric skips,
+//! one draw per kept event — more instructions at γ ≈ 0.4, 54.5 M against 48.1 M; dropped.)
 //!
 //! **Hysteresis.** Nothing is thinned (γ = 1) until an overload is established: either the
 //! arrival rate alone exceeds the capacity (`c·r > 1`) over 3 consecutive packets with a
