@@ -63,8 +63,10 @@
 //! preemption raises the estimate by at most 20%, which the hysteresis below absorbs). To
 //! *establish* an overload (the hysteresis below) and to size packets, `c` is the larger of
 //! that and the same ratio over the last ≈ 10 ms of service; γ and the release read the slow
-//! window alone (the larger of two noisy ratios is biased high: on the loaded machine γ from it
-//! kept 5–10 % less at 1–4×, each preemption thinning more). A stage whose cost rises as it
+//! window alone (the larger of two noisy ratios is biased high, and each preemption would thin
+//! more: in one loaded A/B against `main`, with γ from the larger, the example kept 5–10 % less
+//! at 1–4× — another change was in that build too; with γ from the slow window the next A/B was
+//! level with `main`). A stage whose cost rises as it
 //! fills its state (BAF passes more events once its map has neighbours: in
 //! `examples/asap_overload.rs` the first packets cost 0.2–0.6 µs per event, the fifth 1.5 µs)
 //! leaves its cheap first packets in the slow window for ≈ 100 ms of service; near capacity an
