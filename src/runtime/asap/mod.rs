@@ -284,9 +284,16 @@ impl<T: Timed + Clone> Batcher<T> {
         }
     }
 
-    /// Closes whatever is held into a last packet (end of stream).
+    /// Closes whatever is held into one last packet (end of stream) and returns the first
+    /// packet not yet taken — that last one if [`next_batch`](Self::next_batch) has been
+    /// drained before, as a host does.
+    ///
+    /// The held events are not cut again first: the feedback of the packets just taken can
+    /// shrink ASAP's size (or make the controller's held events due), and a cut here left
+    /// more than one packet behind, of which a host that takes one last packet lost the rest
+    /// — uncounted (`tests/runtime_asap.rs`'s packetisation-invariance test lost 772 of
+    /// 24 493 output events so in 1 of 20 runs on a loaded machine).
     pub fn finish(&mut self, now: Instant) -> Option<Batch<T>> {
-        self.close_ready(now);
         if !self.buf.is_empty() {
             let n = self.buf.len();
             self.form(n, now);
@@ -663,6 +670,26 @@ mod tests {
                 assert_eq!(kept, input, "nothing is thinned below capacity");
             }
         }
+    }
+
+    #[test]
+    fn finish_returns_everything_held_in_one_packet() {
+        let now = Instant::now();
+        // ASAP without thinning: a slow packet sets the size to s_max = 8000, 5000 events are
+        // held, then a fast one shrinks it to s_min = 1000.
+        let mut b = Batcher::new(BatchMode::Asap(AsapParams {
+            g_min: 1.0,
+            g_max: 1.0,
+            ..AsapParams::default()
+        }));
+        b.feedback(Duration::from_millis(20), 1);
+        let events: Vec<Event> = (0..5000).map(|i| ev(i * 3)).collect();
+        b.push(&events, now, now, 0);
+        assert!(b.next_batch().is_none());
+        b.feedback(Duration::from_micros(500), 1);
+        let last = b.finish(now).expect("the held events");
+        assert_eq!(last.items, events);
+        assert!(b.next_batch().is_none(), "nothing left behind");
     }
 
     #[test]
