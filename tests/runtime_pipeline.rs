@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 use common::baf;
 use evstream::event::{Event, ImuSample, SensorSize, TimeDelta, Timestamp};
 use evstream::runtime::{
-    Backpressure, Callback, FeedError, Flow, Message, PacedReplay, Packet, Pipeline, QueueConfig,
-    collect, feed, merge_sources, run_inline,
+    Backpressure, BatchMode, Callback, FeedError, Flow, Message, PacedReplay, Packet, Pipeline,
+    QueueConfig, collect, feed, merge_sources, run_inline,
 };
 use evstream::stage::{Either, Stage, StageStats, filter_fn, run_to_end};
 use evstream::testing::PassThrough;
@@ -442,4 +442,32 @@ fn paced_replay_keeps_order_and_never_runs_ahead_of_the_clock() {
             .iter()
             .all(|p| p.items.last().unwrap().t - p.items[0].t < TimeDelta::from_millis(2))
     );
+}
+
+#[test]
+fn each_packet_a_push_completes_reaches_the_sink_before_the_next_one_runs() {
+    // One push of 1 000 events through a SIZE(100) batcher completes ten packets at once; the
+    // sink must see each packet's output before the stage starts on the next, so that the
+    // first packet's events are not held back while the others run.
+    let log = Arc::new(std::sync::Mutex::new(Vec::<&'static str>::new()));
+    let (stage_log, sink_log) = (Arc::clone(&log), Arc::clone(&log));
+    let stage = PassThrough::new("tap", move |_: &[Event]| {
+        stage_log.lock().unwrap().push("run");
+    });
+    let running = Pipeline::input("in", QueueConfig::new(Backpressure::Block, 10_000))
+        .batched_stage("batched", BatchMode::Size(100), stage)
+        .sink(Callback(move |items: &[Event]| {
+            assert!(!items.is_empty());
+            sink_log.lock().unwrap().push("sink");
+            Flow::Continue
+        }))
+        .spawn();
+    running.send(stream(1_000)).unwrap();
+    let report = running.finish().unwrap();
+    assert_eq!(report.groups[0].batcher.as_ref().unwrap().packets, 10);
+    let log = log.lock().unwrap();
+    assert_eq!(log.len(), 20, "{log:?}");
+    for pair in log.chunks(2) {
+        assert_eq!(pair, ["run", "sink"], "{log:?}");
+    }
 }

@@ -642,9 +642,38 @@ where
             return Ok(emits);
         };
         batcher.push(&packet.items, packet.born, Instant::now(), backlog);
-        let result = self.drain_batches(&mut batcher, &mut emits);
+        let result = self.run_next_batch(&mut batcher, &mut emits);
         self.batcher = Some(batcher);
-        result.map(|()| emits)
+        result.map(|_| emits)
+    }
+
+    /// Runs the next batch the batcher has ready, if any, and returns its emissions. The hosts
+    /// call this after handing on what [`on_data`](Self::on_data) or
+    /// [`on_timeout`](Self::on_timeout) returned, until it gives `None`: one push can complete
+    /// several packets (ASAP cuts a large push into `s_min` packets at an overload's onset), and
+    /// each packet's output goes downstream as soon as it is ready rather than after all of them
+    /// (at 8× the first of four 256-event packets waited ≈ 1.2 ms for the other three). The
+    /// batcher's decisions are the same either way: no input arrives between the batches.
+    fn next_ready_batch(&mut self) -> Result<Option<Vec<Emit<S::Out>>>, ()> {
+        let Some(mut batcher) = self.batcher.take() else {
+            return Ok(None);
+        };
+        let mut emits = Vec::new();
+        let result = self.run_next_batch(&mut batcher, &mut emits);
+        self.batcher = Some(batcher);
+        Ok(result?.then_some(emits))
+    }
+
+    /// Runs one ready batch into `emits`; `false` if none was ready.
+    fn run_next_batch(
+        &mut self,
+        batcher: &mut Batcher<S::In>,
+        emits: &mut Vec<Emit<S::Out>>,
+    ) -> Result<bool, ()> {
+        match batcher.next_batch() {
+            Some(batch) => self.run_batch(batcher, batch, emits).map(|()| true),
+            None => Ok(false),
+        }
     }
 
     fn drain_batches(
@@ -810,9 +839,26 @@ where
             return Ok(emits);
         };
         batcher.poll(Instant::now());
-        let result = self.drain_batches(&mut batcher, &mut emits);
+        let result = self.run_next_batch(&mut batcher, &mut emits);
         self.batcher = Some(batcher);
-        result.map(|()| emits)
+        result.map(|_| emits)
+    }
+
+    /// Hands on the output of every further ready batch, one batch at a time
+    /// ([`next_ready_batch`](Self::next_ready_batch)); `Stop` if the stage failed or the output
+    /// stopped.
+    fn emit_ready_batches_blocking(&mut self) -> Next {
+        loop {
+            match self.next_ready_batch() {
+                Err(()) => return Next::Stop,
+                Ok(None) => return Next::Go,
+                Ok(Some(emits)) => {
+                    if let Next::Stop = self.emit_blocking(emits) {
+                        return Next::Stop;
+                    }
+                }
+            }
+        }
     }
 
     fn run_blocking(mut self, rx: Receiver<S::In>) {
@@ -823,6 +869,9 @@ where
                     Err(()) => return,
                     Ok(emits) => {
                         if let Next::Stop = self.emit_blocking(emits) {
+                            return;
+                        }
+                        if let Next::Stop = self.emit_ready_batches_blocking() {
                             return;
                         }
                     }
@@ -844,6 +893,9 @@ where
                 Message::Gap(g) => vec![Emit::Gap(g)],
             };
             if let Next::Stop = self.emit_blocking(emits) {
+                return;
+            }
+            if let Next::Stop = self.emit_ready_batches_blocking() {
                 return;
             }
         }
@@ -885,6 +937,21 @@ where
             };
             if let Next::Stop = self.emit_async(&mut tx, emits).await {
                 ended = false;
+                break;
+            }
+            loop {
+                match self.next_ready_batch() {
+                    Err(()) => return,
+                    Ok(None) => break,
+                    Ok(Some(emits)) => {
+                        if let Next::Stop = self.emit_async(&mut tx, emits).await {
+                            ended = false;
+                            break;
+                        }
+                    }
+                }
+            }
+            if !ended {
                 break;
             }
             // Let other tasks run between packets.
