@@ -130,6 +130,47 @@ fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     v.cross_matrix()
 }
 
+/// The error-state transition `Φ ≈ I + F·dt` of the 15-dimensional error state
+/// `δp, δv, δθ, δb_g, δb_a` over one IMU step at the nominal state `x` (paper 001 §2.2.3,
+/// eq. 2.4): `δṗ = δv`, `δv̇ = −R[f]ₓδθ − Rδb_a`, `δθ̇ = −[ω]ₓδθ − δb_g`, with `f`, `ω` the
+/// bias-corrected specific force and rate. Shared by the [`Eskf`] and the MSCKF (whose clones
+/// are constant).
+pub(super) fn error_transition(
+    x: &NavState,
+    accel: &Vector3<f64>,
+    gyro: &Vector3<f64>,
+    dt: f64,
+) -> M15 {
+    let r = x.q.to_rotation_matrix().into_inner();
+    let f = accel - x.ba;
+    let w = gyro - x.bg;
+    let mut a = M15::identity();
+    let i3 = Matrix3::identity() * dt;
+    a.fixed_view_mut::<3, 3>(0, 3).copy_from(&i3);
+    a.fixed_view_mut::<3, 3>(3, 6)
+        .copy_from(&(-(r * skew(&f)) * dt));
+    a.fixed_view_mut::<3, 3>(3, 12).copy_from(&(-r * dt));
+    a.fixed_view_mut::<3, 3>(6, 6)
+        .copy_from(&(Matrix3::identity() - skew(&w) * dt));
+    a.fixed_view_mut::<3, 3>(6, 9).copy_from(&(-i3));
+    a
+}
+
+/// Adds the IMU's process noise over `dt` to the 15-block `p` (white accelerometer and gyro
+/// noise on `δv`, `δθ`; random walks of the biases), as both EKFs do.
+pub(super) fn add_imu_noise(p: &mut M15, params: &EkfParams, dt: f64) {
+    for (o, s) in [
+        (3, params.accel_noise),
+        (6, params.gyro_noise),
+        (9, params.gyro_bias_walk),
+        (12, params.accel_bias_walk),
+    ] {
+        for k in 0..3 {
+            p[(o + k, o + k)] += s * s * dt;
+        }
+    }
+}
+
 impl Eskf {
     /// A filter for observations from `camera`; fails if `params` are out of range.
     pub fn new(params: EkfParams, camera: PinholeCamera) -> Result<Self, ParamError> {
@@ -184,31 +225,9 @@ impl VioFilter for Eskf {
         if !(dt > 0.0 && dt.is_finite()) {
             return;
         }
-        let r = self.x.q.to_rotation_matrix().into_inner();
-        let f = accel - self.x.ba;
-        let w = gyro - self.x.bg;
-        let mut a = M15::identity();
-        let i3 = Matrix3::identity() * dt;
-        a.fixed_view_mut::<3, 3>(0, 3).copy_from(&i3);
-        a.fixed_view_mut::<3, 3>(3, 6)
-            .copy_from(&(-(r * skew(&f)) * dt));
-        a.fixed_view_mut::<3, 3>(3, 12).copy_from(&(-r * dt));
-        a.fixed_view_mut::<3, 3>(6, 6)
-            .copy_from(&(Matrix3::identity() - skew(&w) * dt));
-        a.fixed_view_mut::<3, 3>(6, 9).copy_from(&(-i3));
+        let a = error_transition(&self.x, accel, gyro, dt);
         self.p = a * self.p * a.transpose();
-        let pa = &self.params;
-        let q = [
-            (3, pa.accel_noise),
-            (6, pa.gyro_noise),
-            (9, pa.gyro_bias_walk),
-            (12, pa.accel_bias_walk),
-        ];
-        for (o, s) in q {
-            for k in 0..3 {
-                self.p[(o + k, o + k)] += s * s * dt;
-            }
-        }
+        add_imu_noise(&mut self.p, &self.params, dt);
         self.x.propagate(accel, gyro, dt, &self.g_w);
     }
 

@@ -55,7 +55,7 @@ use alloc::vec::Vec;
 
 use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuaternion, Vector3};
 
-use super::EkfParams;
+use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
 use crate::estimate::imu::{NavState, gravity_world};
 use crate::estimate::vio::{MatchedObservation, VioFilter, VioParams, VioStage};
@@ -566,31 +566,10 @@ impl VioFilter for Msckf {
         if !(dt > 0.0 && dt.is_finite()) {
             return;
         }
-        let r = self.x.q.to_rotation_matrix().into_inner();
-        let f = accel - self.x.ba;
-        let w = gyro - self.x.bg;
-        let mut a = M15::identity();
-        let i3 = Matrix3::identity() * dt;
-        a.fixed_view_mut::<3, 3>(0, 3).copy_from(&i3);
-        a.fixed_view_mut::<3, 3>(3, 6)
-            .copy_from(&(-(r * f.cross_matrix()) * dt));
-        a.fixed_view_mut::<3, 3>(3, 12).copy_from(&(-r * dt));
-        a.fixed_view_mut::<3, 3>(6, 6)
-            .copy_from(&(Matrix3::identity() - w.cross_matrix() * dt));
-        a.fixed_view_mut::<3, 3>(6, 9).copy_from(&(-i3));
+        let a = error_transition(&self.x, accel, gyro, dt);
         let mut pii: M15 = self.p.fixed_view::<15, 15>(0, 0).into_owned();
         pii = a * pii * a.transpose();
-        let pa = &self.params.ekf;
-        for (o, s) in [
-            (3, pa.accel_noise),
-            (6, pa.gyro_noise),
-            (9, pa.gyro_bias_walk),
-            (12, pa.accel_bias_walk),
-        ] {
-            for k in 0..3 {
-                pii[(o + k, o + k)] += s * s * dt;
-            }
-        }
+        add_imu_noise(&mut pii, &self.params.ekf, dt);
         self.p.fixed_view_mut::<15, 15>(0, 0).copy_from(&pii);
         let c = self.p.ncols() - 15;
         let pic = a * self.p.view((0, 15), (15, c));
