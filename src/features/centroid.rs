@@ -129,9 +129,16 @@ pub struct CentroidTracker {
     seen_deaths: Option<u64>,
     /// Earliest time after which an unbound track expires (`None`: no unbound track).
     next_expiry: Option<Timestamp>,
-    /// Index of the track last updated (a hint for the lookup by cluster).
-    hint: usize,
+    /// For each cluster slot, the index in `tracks` of the track bound to it (`NO_TRACK`:
+    /// none). At most one track is bound to a slot: a track binds only to a cluster no track
+    /// holds, and the tracks of a cluster that died are unbound before its slot can be looked
+    /// up again. Rebuilt whenever tracks are unbound or removed (on cluster deaths and
+    /// expiries), kept up to date on binding.
+    by_slot: Vec<usize>,
 }
+
+/// No track in [`CentroidTracker::by_slot`].
+const NO_TRACK: usize = usize::MAX;
 
 impl CentroidTracker {
     /// A tracker; fails if `params` are out of range.
@@ -143,7 +150,7 @@ impl CentroidTracker {
             next_id: 0,
             seen_deaths: None,
             next_expiry: None,
-            hint: 0,
+            by_slot: Vec::new(),
         })
     }
 
@@ -186,22 +193,16 @@ impl CentroidTracker {
                 .filter(|tr| tr.cluster.is_none())
                 .map(|tr| tr.t.saturating_add(max_age))
                 .min();
+            self.rebuild_slot_index();
         }
         let Some(c) = clusters.get(slot) else {
             return;
         };
         let (cx, cy) = c.centroid();
         let key = (slot, c.id());
-        // At most one track is bound to a cluster (a track only binds to a cluster no track
-        // holds), so the last one updated, if still bound to it, is the one `find` would return.
-        let hinted = self
-            .tracks
-            .get(self.hint)
-            .is_some_and(|tr| tr.cluster == Some(key));
-        if !hinted && let Some(k) = self.tracks.iter().position(|tr| tr.cluster == Some(key)) {
-            self.hint = k;
-        }
-        if let Some(tr) = self.tracks.get_mut(self.hint)
+        // The track bound to this cluster, if any (at most one: see `by_slot`).
+        let bound = self.by_slot.get(slot).copied().unwrap_or(NO_TRACK);
+        if let Some(tr) = self.tracks.get_mut(bound)
             && tr.cluster == Some(key)
         {
             (tr.cx, tr.cy, tr.t) = (cx, cy, t);
@@ -214,16 +215,18 @@ impl CentroidTracker {
         let nearest = self
             .tracks
             .iter_mut()
-            .filter(|tr| tr.cluster.is_none())
-            .map(|tr| {
+            .enumerate()
+            .filter(|(_, tr)| tr.cluster.is_none())
+            .map(|(k, tr)| {
                 let d2 = (tr.cx - cx) * (tr.cx - cx) + (tr.cy - cy) * (tr.cy - cy);
-                (d2, tr)
+                (d2, k, tr)
             })
-            .filter(|(d2, _)| *d2 <= gate2)
-            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.id.cmp(&b.1.id)));
-        match nearest {
-            Some((_, tr)) => {
+            .filter(|(d2, _, _)| *d2 <= gate2)
+            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.2.id.cmp(&b.2.id)));
+        let bound_to = match nearest {
+            Some((_, k, tr)) => {
                 (tr.cluster, tr.cx, tr.cy, tr.t) = (Some(key), cx, cy, t);
+                k
             }
             None => {
                 let id = self.next_id;
@@ -235,6 +238,24 @@ impl CentroidTracker {
                     cy,
                     t,
                 });
+                self.tracks.len() - 1
+            }
+        };
+        if self.by_slot.len() <= slot {
+            self.by_slot.resize(slot + 1, NO_TRACK);
+        }
+        self.by_slot[slot] = bound_to;
+    }
+
+    /// Recomputes [`by_slot`](Self::by_slot) from the tracks' bindings.
+    fn rebuild_slot_index(&mut self) {
+        self.by_slot.fill(NO_TRACK);
+        for (k, tr) in self.tracks.iter().enumerate() {
+            if let Some((slot, _)) = tr.cluster {
+                if self.by_slot.len() <= slot {
+                    self.by_slot.resize(slot + 1, NO_TRACK);
+                }
+                self.by_slot[slot] = k;
             }
         }
     }
@@ -383,5 +404,60 @@ mod tests {
             };
             assert!(CentroidTracker::new(p).is_err());
         }
+    }
+
+    #[test]
+    fn the_slot_index_finds_exactly_the_track_a_linear_scan_finds() {
+        // A small buffer over a wandering stream: clusters die, their slots are reused, tracks
+        // are unbound, rebound and expire. After every event the slot index must name the
+        // one track bound to each live cluster, as a scan of all tracks does.
+        let mut clusters = Clusterer::new(ClusterParams {
+            buffer: 40,
+            ..ClusterParams::default()
+        })
+        .unwrap();
+        let mut ct = CentroidTracker::new(CentroidParams {
+            min_events: 3,
+            max_age: crate::event::TimeDelta(300),
+            ..CentroidParams::default()
+        })
+        .unwrap();
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let (mut deaths_seen, mut rebinds) = (0, 0);
+        for k in 0..5_000i64 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let blob = (state % 6) as u16;
+            // The scene jumps every 100 events, so the clusters left behind die.
+            let shift = ((k / 100) * 37 % 150) as u16;
+            let x = 10 + 30 * blob + (state >> 8) as u16 % 5;
+            let y = 10 + shift + (state >> 16) as u16 % 5;
+            let e = Event::new(Timestamp(10 * k), x, y, true);
+            let slot = clusters.add(&e);
+            let before = ct.tracks().iter().filter(|tr| tr.cluster.is_some()).count();
+            ct.update(&clusters, slot, e.t);
+            if ct.tracks().iter().filter(|tr| tr.cluster.is_some()).count() > before {
+                rebinds += 1;
+            }
+            for (k, tr) in ct.tracks().iter().enumerate() {
+                let Some((s, id)) = tr.cluster else { continue };
+                let scanned: Vec<usize> = ct
+                    .tracks()
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, t)| t.cluster == Some((s, id)))
+                    .map(|(j, _)| j)
+                    .collect();
+                assert_eq!(scanned, [k], "one track per cluster");
+                if clusters.get(s).is_some_and(|c| c.id() == id) {
+                    assert_eq!(ct.by_slot[s], k, "event {k}: slot {s}");
+                }
+            }
+            deaths_seen = clusters.deaths();
+        }
+        // The stream exercised what the index must survive.
+        assert!(deaths_seen > 50, "{deaths_seen} deaths");
+        assert!(rebinds > 20, "{rebinds} bindings");
     }
 }
