@@ -34,8 +34,8 @@ use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
 use evstream::estimate::pf::slam::{SlamLikelihood, SlamParams};
 use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
-use evstream::estimate::track::{TrackUpdate, merge_inputs};
-use evstream::estimate::vio::{PoseEstimate, VioParams};
+use evstream::estimate::track::{TrackUpdate, VioInput, merge_inputs};
+use evstream::estimate::vio::{PoseEstimate, VioFilter, VioParams, VioStage};
 use evstream::event::{Pose, SensorSize, TimeDelta};
 use evstream::metrics::trajectory3d as m;
 use evstream::sim::flight::{Flight, FlightConfig};
@@ -69,6 +69,26 @@ struct Run {
     us_per_update: f64,
 }
 
+/// Runs a VIO stage over the whole flight (its map seeded with the true landmarks first when
+/// `known_map`), returning when processing started and the number of filter updates.
+fn run_stage<F: VioFilter>(
+    mut s: VioStage<F>,
+    flight: &Flight,
+    known_map: bool,
+    inputs: &[VioInput],
+    out: &mut Vec<PoseEstimate>,
+) -> (Instant, u64) {
+    if known_map {
+        for l in &flight.warehouse.landmarks {
+            s.map_mut().insert_known(l.position, 0.002);
+        }
+    }
+    let started = Instant::now();
+    s.process(inputs, out);
+    s.flush(out);
+    (started, s.vio_stats().updates)
+}
+
 fn run(
     kind: Kind,
     flight: &Flight,
@@ -93,16 +113,8 @@ fn run(
                 slam,
                 ..PfParams::default()
             };
-            let mut s = pf_stage(params, vio, cam, init, t0).unwrap();
-            if known_map {
-                for l in &flight.warehouse.landmarks {
-                    s.map_mut().insert_known(l.position, 0.002);
-                }
-            }
-            started = Instant::now();
-            s.process(&inputs, &mut out);
-            s.flush(&mut out);
-            updates = s.vio_stats().updates;
+            let s = pf_stage(params, vio, cam, init, t0).unwrap();
+            (started, updates) = run_stage(s, flight, known_map, &inputs, &mut out);
         }
         Kind::ImuOnly => {
             let params = PfParams {
@@ -126,28 +138,12 @@ fn run(
             if std::env::var("VIO_MSCKF_MATURE").is_ok() {
                 p.use_mature = true;
             }
-            let mut s = msckf_stage(p, vio, cam, init, t0).unwrap();
-            if known_map {
-                for l in &flight.warehouse.landmarks {
-                    s.map_mut().insert_known(l.position, 0.002);
-                }
-            }
-            started = Instant::now();
-            s.process(&inputs, &mut out);
-            s.flush(&mut out);
-            updates = s.vio_stats().updates;
+            let s = msckf_stage(p, vio, cam, init, t0).unwrap();
+            (started, updates) = run_stage(s, flight, known_map, &inputs, &mut out);
         }
         Kind::Ekf => {
-            let mut s = ekf_stage(EkfParams::default(), vio, cam, init, t0).unwrap();
-            if known_map {
-                for l in &flight.warehouse.landmarks {
-                    s.map_mut().insert_known(l.position, 0.002);
-                }
-            }
-            started = Instant::now();
-            s.process(&inputs, &mut out);
-            s.flush(&mut out);
-            updates = s.vio_stats().updates;
+            let s = ekf_stage(EkfParams::default(), vio, cam, init, t0).unwrap();
+            (started, updates) = run_stage(s, flight, known_map, &inputs, &mut out);
         }
     }
     let wall = started.elapsed().as_secs_f64();

@@ -67,9 +67,7 @@ fn the_tuned_spec_runs_and_scores_what_tune_reports() {
             "2",
         ],
     );
-    assert!(o.status.success(), "{}", stderr(&o));
-    let stdout = String::from_utf8(o.stdout.clone()).unwrap();
-    let spec = stdout.lines().last().unwrap().to_string();
+    let spec = printed_spec(&o);
     assert!(spec.starts_with("intrusion(tracker_n="), "{spec}");
     // Without --track-travel the spec is the one scripts have always read.
     assert!(!spec.contains("track_travel"), "{spec}");
@@ -87,14 +85,17 @@ fn the_tuned_spec_runs_and_scores_what_tune_reports() {
 
     // Same seed, another thread count: the same spec.
     let again = tune(&dir, &["--threads", "1"]);
-    assert!(again.status.success(), "{}", stderr(&again));
-    assert_eq!(
-        String::from_utf8(again.stdout).unwrap().lines().last(),
-        Some(spec.as_str())
-    );
+    assert_eq!(printed_spec(&again), spec);
 }
 
 /// The confusion `tune` reports on stderr for its best parameters.
+/// The tuned spec: the last line of a successful run's stdout.
+fn printed_spec(o: &Output) -> String {
+    assert!(o.status.success(), "{}", stderr(o));
+    let stdout = String::from_utf8(o.stdout.clone()).unwrap();
+    stdout.lines().last().unwrap().to_string()
+}
+
 fn reported(o: &Output) -> Confusion {
     let err = stderr(o);
     let summary = err
@@ -141,9 +142,7 @@ fn a_fixed_track_travel_is_carried_into_the_spec_that_runs() {
     let root = common::tmp_dir("tune-cli-travel");
     let dir = episodes(&root);
     let o = tune(&dir, &["--track-travel", "3", "--threads", "2"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let stdout = String::from_utf8(o.stdout.clone()).unwrap();
-    let spec = stdout.lines().last().unwrap().to_string();
+    let spec = printed_spec(&o);
     assert!(spec.ends_with(", track_travel=3)"), "{spec}");
     assert_eq!(score(&root, &dir, &spec), reported(&o));
 }
@@ -163,9 +162,7 @@ fn fixed_base_parameters_are_carried_into_the_spec_that_runs() {
             "2",
         ],
     );
-    assert!(o.status.success(), "{}", stderr(&o));
-    let stdout = String::from_utf8(o.stdout.clone()).unwrap();
-    let spec = stdout.lines().last().unwrap().to_string();
+    let spec = printed_spec(&o);
     assert!(spec.starts_with("intrusion(tracker_n="), "{spec}");
     assert!(
         spec.ends_with(", threshold=6, min_tracks=2, track_travel=2)"),
