@@ -239,6 +239,27 @@ fn main() {
     if let Ok(v) = std::env::var("VIO_SLAM_ANCHOR") {
         slam.anchor_sigma = v.parse().expect("VIO_SLAM_ANCHOR");
     }
+    // The PF's shared MSCKF part: VIO_SLAM_MSCKF=0 (off: the FastSLAM 2.0 pose step),
+    // VIO_SLAM_WINDOW, VIO_SLAM_EVERY, VIO_SLAM_NOWEIGH (no weighting by the landmarks).
+    if let Ok(v) = std::env::var("VIO_SLAM_MSCKF") {
+        slam.msckf = v != "0";
+    }
+    if let Ok(v) = std::env::var("VIO_SLAM_WINDOW") {
+        slam.msckf_window = v.parse().expect("VIO_SLAM_WINDOW");
+    }
+    if let Ok(v) = std::env::var("VIO_SLAM_EVERY") {
+        slam.msckf_every = v.parse().expect("VIO_SLAM_EVERY");
+    }
+    if let Ok(v) = std::env::var("VIO_SLAM_ROUGHEN") {
+        let r: Vec<f64> = v
+            .split(',')
+            .map(|x| x.parse().expect("VIO_SLAM_ROUGHEN=m,deg,m/s"))
+            .collect();
+        slam.roughen = [r[0], r[1].to_radians(), r[2]];
+    }
+    if std::env::var("VIO_SLAM_NOWEIGH").is_ok() {
+        slam.weigh_mature = false;
+    }
     if std::env::var("VIO_SLAM_NOMARGINAL").is_ok() {
         slam.marginal_weight = false;
     }

@@ -261,6 +261,18 @@ impl Msckf {
         &self.p
     }
 
+    /// The nominal state.
+    pub fn nominal(&self) -> NavState {
+        self.x
+    }
+
+    /// Replaces the nominal state (covariance, clones and features are kept): for a filter
+    /// that moves its estimate by more than this filter's own corrections (the particle
+    /// filter's shared Gaussian part, [`pf::slam`](crate::estimate::pf::slam)).
+    pub fn set_nominal(&mut self, x: &NavState) {
+        self.x = *x;
+    }
+
     /// Active clones.
     pub fn clones(&self) -> usize {
         self.clones.iter().filter(|c| c.active).count()

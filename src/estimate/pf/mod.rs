@@ -297,7 +297,7 @@ impl ParticleFilter {
             maps: params
                 .slam
                 .per_particle
-                .then(|| ParticleMaps::new(n, &params.slam, m)),
+                .then(|| ParticleMaps::new(n, &params.slam, m, camera)),
             slam_started: false,
             params,
         };
@@ -674,7 +674,13 @@ impl VioFilter for ParticleFilter {
     }
 
     fn estimate(&self) -> (NavState, Matrix6<f64>) {
-        (self.mean, self.cov)
+        // With the shared MSCKF part (Rao-Blackwellised SLAM, `pf::slam`) each particle is a
+        // Gaussian: the mixture's covariance is the particles' spread plus the Gaussian part's
+        // pose covariance.
+        match self.maps.as_ref().and_then(|m| m.msckf()) {
+            Some(ms) if self.slam_started => (self.mean, self.cov + ms.estimate().1),
+            _ => (self.mean, self.cov),
+        }
     }
 
     fn name(&self) -> &'static str {

@@ -39,6 +39,48 @@
 //! (`marginal_weight`); the landmarks' `−½ ln det S_j` normalisers are left out by default
 //! (`normaliser`, which explains why).
 //!
+//! # Rao-Blackwellised pose step with cloned poses (default: `SlamParams::msckf`)
+//!
+//! The FastSLAM 2.0 step above uses each particle's converged landmarks as near-fixed points
+//! (a 3 × 3 covariance conditioned on the particle's poses, plus `anchor_sigma`), although
+//! their errors are correlated with the drifting poses that built them, and the 15 × 15 shared
+//! covariance holds none of those poses. The multi-state constraint EKF of the baseline
+//! ([`ekf::msckf`](crate::estimate::ekf::msckf)) removed the same defect in the EKF (tuning
+//! flights: 51.8 → 10.1 cm). Here the **shared vehicle covariance is that filter's state**:
+//! the 15-state plus `msckf_window` cloned poses `(δp_c, δθ_c)` every `msckf_every` frames,
+//! and the pose step is its update with the multi-state constraints of the tracks of
+//! immature landmarks (each track triangulated over the clones, the point removed by the
+//! left null space, `χ²` gate).
+//!
+//! *Which part is Rao-Blackwellised, and why.* Paper 000 §3 samples the whole 6-DoF pose per
+//! particle (§3.2 eq. 1) and weighs it (§3.4); paper 001 §2.2.3 factorises SLAM so that what
+//! is linear-Gaussian given the sampled part is handled analytically (FastSLAM: landmarks
+//! given the trajectory). The pose step is done **once, on the shared Gaussian part**, not per
+//! particle: the constraint of a track is linear in the error state around the mean to first
+//! order (the geometry differs between particles by the roughening only, millimetres), so
+//! every particle gets the same correction `Δx = K r₀` and the covariance is updated once,
+//! `P ← P − K S Kᵀ` — the particles are offsets from the Gaussian part's nominal state, and
+//! the filter is the mixture `Σᵢ wᵢ 𝒩(xᵢ, P)` (its reported pose covariance is the particles'
+//! spread plus `P`'s pose block). A per-particle MSCKF (clones, triangulation and a
+//! `(15 + 6W)`-dimensional covariance per particle) would cost `N` times the baseline for a
+//! difference the linearisation does not resolve.
+//!
+//! *The per-particle landmarks* are still built and updated by every particle from its own
+//! poses (FastSLAM), and could weigh the particles (`weigh_mature`). They do not by default:
+//! the weights then select among particles that differ only by their roughening random walk
+//! (no per-particle correction pulls an offset back), resampling concentrates the mean on a
+//! few of those walks, and the landmarks cannot tell the walks apart because each particle's
+//! landmarks agree with its own drift — the same correlation of anchor and pose that the
+//! MSCKF avoids. Tuning flights 1001–1010, 30 s, N = 64, position RMSE mean ± sd: weighing
+//! 36.7 ± 15.5 cm (1.70°), weighing with a tenth of the velocity roughening 18.3 ± 7.2 cm,
+//! weighing at temperature 10 86.2 ± 31.5 cm, **not weighing 10.5 ± 2.4 cm (0.64°, NEES
+//! 1.7)**; the FastSLAM 2.0 step (`msckf = false`) 54.8 ± 36.8 cm. Without weights the
+//! particles add nothing to the Gaussian part's estimate (no roughening: 10.6 ± 2.1 cm): the
+//! evidence says that, on these flights, the filter's accuracy is the MSCKF's.
+//!
+//! This path allocates in its updates (the MSCKF's dynamic matrices and feature lists);
+//! `msckf = false` is the allocation-free FastSLAM 2.0 path.
+//!
 //! # The FastSLAM 1.0 path (`pose_proposal = false`)
 //!
 //! The IMU proposal, then the predictive density of each landmark EKF as the likelihood,
@@ -61,6 +103,8 @@ use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix6, SMatrix, SVector, Vector2, 
 
 use alloc::vec::Vec;
 
+use crate::estimate::camera::PinholeCamera;
+use crate::estimate::ekf::msckf::{Msckf, MsckfParams};
 use crate::estimate::ekf::{EkfParams, Eskf};
 
 use super::ParticleFilter;
@@ -151,6 +195,24 @@ pub struct SlamParams {
     /// tell them apart picks survivors at random, and the mean inherits their drift (tuning
     /// flights 1001–1005, 30 s, N = 64: 163 cm / 22.4° sampled, 57 cm / 6.8° collapsed).
     pub sample_initial: bool,
+    /// The shared Gaussian part is a multi-state constraint filter ([`Msckf`]): the shared
+    /// vehicle covariance carries a window of cloned poses, the pose step uses the
+    /// multi-state constraints of the tracks of immature landmarks (the point marginalised
+    /// by the left null space), and the per-particle landmarks only weigh (see the
+    /// [module docs](self), "Rao-Blackwellised pose step"). `false`: the FastSLAM 2.0 pose
+    /// step on the converged per-particle landmarks with a 15 × 15 covariance. With it an
+    /// update **allocates** (the MSCKF's dynamic matrices). Default `true`.
+    pub msckf: bool,
+    /// Clone slots of the shared MSCKF part. Default 30 (as the MSCKF baseline; tuning
+    /// flights, N = 64, not weighing: 20 slots 11.8 ± 2.6 cm, 30 slots 10.5 ± 2.4 cm).
+    pub msckf_window: usize,
+    /// Clone every this many measurement frames. Default 3.
+    pub msckf_every: usize,
+    /// With `msckf`: weigh the particles with their converged landmarks (the FastSLAM part,
+    /// the weight of the FastSLAM 2.0 path without its pose correction). Default `false`:
+    /// no weighting; the particles differ by the roughening only. Tuning flights 1001–1010,
+    /// N = 64: 36.7 ± 15.5 cm with it, 10.5 ± 2.4 cm without (see the [module docs](self)).
+    pub weigh_mature: bool,
 }
 
 impl Default for SlamParams {
@@ -170,6 +232,10 @@ impl Default for SlamParams {
             anchor_sigma: 0.01,
             posterior_draw: false,
             sample_initial: false,
+            msckf: true,
+            msckf_window: 30,
+            msckf_every: 3,
+            weigh_mature: false,
             marginal_weight: true,
             normaliser: false,
             roughen: [0.001, 0.01f64.to_radians(), 0.01],
@@ -203,6 +269,14 @@ impl SlamParams {
                 self.roughen[0],
                 "≥ 0",
             ));
+        }
+        if self.msckf {
+            MsckfParams {
+                window: self.msckf_window,
+                clone_every: self.msckf_every,
+                ..MsckfParams::default()
+            }
+            .validate()?;
         }
         if !(self.outlier_probability > 0.0 && self.outlier_probability < 1.0) {
             return Err(ParamError::new(
@@ -341,8 +415,11 @@ pub struct ParticleMaps {
     /// model averages 2 per observation).
     pub d2_sum: f64,
     lin: Vec<Linearised>,
-    /// The shared vehicle covariance (its propagation; nominal state reset to the mean).
+    /// The shared vehicle covariance (its propagation; nominal state reset to the mean), when
+    /// `SlamParams::msckf` is off.
     ekf: Eskf,
+    /// The shared Gaussian part with clones, with `SlamParams::msckf`.
+    msckf: Option<Msckf>,
 }
 
 /// One observation linearised at a particle's predicted pose.
@@ -376,8 +453,24 @@ impl Linearised {
 
 impl ParticleMaps {
     /// Maps for `particles` particles.
-    pub fn new(particles: usize, params: &SlamParams, max_observations: usize) -> Self {
+    pub fn new(
+        particles: usize,
+        params: &SlamParams,
+        max_observations: usize,
+        camera: PinholeCamera,
+    ) -> Self {
         ParticleMaps {
+            msckf: params.msckf.then(|| {
+                Msckf::new(
+                    MsckfParams {
+                        window: params.msckf_window,
+                        clone_every: params.msckf_every,
+                        ..MsckfParams::default()
+                    },
+                    camera,
+                )
+                .expect("SlamParams::validate checks the MSCKF window")
+            }),
             ekf: Eskf::new(
                 EkfParams::default(),
                 crate::estimate::camera::PinholeCamera::DVS240,
@@ -403,13 +496,24 @@ impl ParticleMaps {
     /// Propagates the shared vehicle covariance with one IMU reading.
     pub fn vehicle_propagate(&mut self, accel: &Vector3<f64>, gyro: &Vector3<f64>, dt: f64) {
         use crate::estimate::vio::VioFilter;
-        self.ekf.propagate(accel, gyro, dt);
+        match self.msckf.as_mut() {
+            Some(m) => m.propagate(accel, gyro, dt),
+            None => self.ekf.propagate(accel, gyro, dt),
+        }
     }
 
     /// Restarts the shared vehicle covariance at `state`.
     pub fn vehicle_reset(&mut self, state: &crate::estimate::imu::NavState) {
         use crate::estimate::vio::VioFilter;
         self.ekf.reset(state);
+        if let Some(m) = self.msckf.as_mut() {
+            m.reset(state);
+        }
+    }
+
+    /// The shared MSCKF part, with `SlamParams::msckf`.
+    pub fn msckf(&self) -> Option<&Msckf> {
+        self.msckf.as_ref()
     }
 }
 
@@ -593,8 +697,33 @@ impl ParticleFilter {
         let Some(maps) = self.maps.as_mut() else {
             return;
         };
+        // Rao-Blackwellised pose step: the shared Gaussian part (the MSCKF on the mean, its
+        // clones in the shared covariance) corrects the mean with the multi-state
+        // constraints; every particle is moved by the same correction (the particles are
+        // offsets from the Gaussian part's nominal state).
+        let with_msckf = maps.msckf.is_some();
+        let big_p = if let Some(ms) = maps.msckf.as_mut() {
+            use crate::estimate::vio::VioFilter;
+            let before = ms.nominal();
+            ms.update(obs, dt);
+            let after = ms.nominal();
+            let dp = after.p - before.p;
+            let dv = after.v - before.v;
+            let dq = before.q.inverse() * after.q;
+            let (dbg, dba) = (after.bg - before.bg, after.ba - before.ba);
+            for x in &mut self.particles {
+                x.p += dp;
+                x.v += dv;
+                x.q *= dq;
+                x.bg += dbg;
+                x.ba += dba;
+            }
+            ms.covariance().fixed_view::<15, 15>(0, 0).into_owned()
+        } else {
+            *maps.ekf.covariance_mut()
+        };
+        let weigh_landmarks = !with_msckf || sp.weigh_mature;
         // The shared vehicle covariance and its pose block `P_x = H P Hᵀ` (H picks δp, δθ).
-        let big_p = *maps.ekf.covariance_mut();
         let mut ph = SMatrix::<f64, 15, 6>::zeros();
         ph.fixed_view_mut::<15, 3>(0, 0)
             .copy_from(&big_p.fixed_view::<15, 3>(0, 0));
@@ -665,7 +794,11 @@ impl ParticleFilter {
                 } else {
                     2
                 };
+                if !weigh_landmarks && lin.kind == 2 {
+                    lin.kind = 3;
+                }
                 match lin.kind {
+                    1 if !weigh_landmarks => {}
                     1 => {
                         let hs = hp.transpose() * s_inv;
                         lam += hs * hp;
@@ -690,7 +823,19 @@ impl ParticleFilter {
             // information of its own landmarks, `Δx = P Hᵀ (Λ̄ P_x + I)⁻¹ η`, the gain from
             // the first particle's information `Λ̄` (the geometry is the same for all).
             let mut dx = SVector::<f64, 15>::zeros();
-            if any {
+            if any && with_msckf {
+                // The landmarks weigh only (their pose information would count the tracks
+                // the MSCKF already used a second time, and their anchor errors are
+                // correlated with the poses): the marginal over `P_x`, no correction.
+                if sp.marginal_weight
+                    && let Some(ch) = nalgebra::Cholesky::new(pp_inv + lam)
+                {
+                    let mu = ch.solve(&eta);
+                    let l = ch.l();
+                    let log_det_info: f64 = (0..6).map(|k| 2.0 * libm::log(l[(k, k)])).sum();
+                    ll += 0.5 * eta.dot(&mu) - 0.5 * (log_det_info + log_det_pp);
+                }
+            } else if any {
                 if gain.is_none() {
                     let g = (lam * pp + Matrix6::identity())
                         .try_inverse()
@@ -786,6 +931,9 @@ impl ParticleFilter {
         self.recompute_estimate();
         if let Some(maps) = self.maps.as_mut() {
             maps.ekf.set_nominal(&self.mean);
+            if let Some(ms) = maps.msckf.as_mut() {
+                ms.set_nominal(&self.mean);
+            }
         }
     }
 }
