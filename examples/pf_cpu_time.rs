@@ -14,6 +14,12 @@
 //! them. With a hovering camera the landmarks never gain parallax, so the weighing threshold
 //! `weigh_relative_sigma` is raised to 10 for this timing: every observation is linearised,
 //! weighed, enters the pose step and updates its landmark — the full per-update cost.
+//!
+//! The SLAM observations are immature in the shared map (`mature: false`), so that the
+//! default pose step — the shared MSCKF part (`SlamParams::msckf`) — clones every third frame
+//! and uses the tracks' multi-state constraints (here a track is used when it fills the
+//! 30-clone window: all 50 every 90 frames); the FastSLAM 2.0 pose step (`msckf: false`) and
+//! the MSCKF-EKF baseline alone are timed on the same frames.
 
 mod common;
 #[path = "common/vio_frame.rs"]
@@ -22,6 +28,7 @@ mod vio_frame;
 use nalgebra::Vector3;
 
 use evstream::estimate::camera::PinholeCamera;
+use evstream::estimate::ekf::msckf::{Msckf, MsckfParams};
 use evstream::estimate::ekf::{EkfParams, Eskf};
 use evstream::estimate::imu::{NavState, gravity_world};
 use evstream::estimate::pf::slam::SlamParams;
@@ -95,16 +102,29 @@ fn main() {
                 index: k as u32,
                 serial: 0,
             }),
+            mature: false,
             ..*o
         })
         .collect();
-    println!("SLAM mode (per-particle landmark maps, 50 landmarks each):");
-    for n in [16usize, 32, 64, 128] {
+    let mut msckf = Msckf::new(MsckfParams::default(), PinholeCamera::DVS240).unwrap();
+    msckf.reset(&state);
+    let (m_cpu, m_wall) = time_filter(&mut msckf, &hover, &slam_obs, iters);
+    println!(
+        "SLAM mode, immature landmarks: MSCKF-EKF cpu {m_cpu:8.2} µs  wall {m_wall:8.2} µs ({} features used)",
+        msckf.stats().features
+    );
+    println!("PF with per-particle landmark maps, 50 landmarks each:");
+    for (n, with_msckf) in [16usize, 32, 64, 128]
+        .into_iter()
+        .map(|n| (n, true))
+        .chain([16usize, 32, 64, 128].into_iter().map(|n| (n, false)))
+    {
         let mut pf = ParticleFilter::new(
             PfParams {
                 particles: n,
                 slam: SlamParams {
                     weigh_relative_sigma: 10.0,
+                    msckf: with_msckf,
                     ..SlamParams::default()
                 },
                 ..PfParams::default()
@@ -116,7 +136,12 @@ fn main() {
         let (cpu, wall) = time_filter(&mut pf, &hover, &slam_obs, iters);
         let maps = pf.particle_maps().unwrap();
         println!(
-            "PF N={n:<3} cpu {cpu:8.2} µs  wall {wall:8.2} µs  ({:.1}× the EKF's CPU time; {} resamplings, {} chunk copies, {} chunks in use)",
+            "PF N={n:<3} {} cpu {cpu:8.2} µs  wall {wall:8.2} µs  ({:.1}× the EKF's CPU time; {} resamplings, {} chunk copies, {} chunks in use)",
+            if with_msckf {
+                "MSCKF part   "
+            } else {
+                "FastSLAM 2.0 "
+            },
             cpu / ekf_cpu,
             pf.stats().resamples,
             maps.store.copies(),

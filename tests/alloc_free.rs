@@ -169,8 +169,13 @@ fn the_counter_sees_allocations() {
     drop(v);
 }
 
+/// The particle filter's allocation-free SLAM path: the FastSLAM 2.0 pose step
+/// (`SlamParams::msckf = false`). The default pose step runs the shared MSCKF part, which
+/// allocates in its updates (its feature lists and the dynamic matrices of each multi-state
+/// constraint, `ekf::msckf`), as its docs state.
 #[test]
 fn a_particle_filter_update_allocates_nothing() {
+    use evstream::estimate::pf::slam::SlamParams;
     use evstream::estimate::pf::{PfParams, pf_stage};
     use evstream::estimate::track::{VioInput, merge_inputs};
     use evstream::estimate::vio::VioParams;
@@ -181,7 +186,13 @@ fn a_particle_filter_update_allocates_nothing() {
     });
     let inputs: Vec<VioInput> = merge_inputs(&flight.imu, &flight.tracks);
     let mut stage = pf_stage(
-        PfParams::default(),
+        PfParams {
+            slam: SlamParams {
+                msckf: false,
+                ..SlamParams::default()
+            },
+            ..PfParams::default()
+        },
         VioParams::default(),
         flight.config.camera,
         flight.initial_state(),

@@ -257,19 +257,29 @@ fn slam_builds_a_map_and_tracks_the_pose_on_a_short_flight() {
 /// A camera accelerating back and forth past a static scene of 40 points (constant velocity
 /// would leave the scale unobservable), exact IMU and
 /// 0.3 px observations keyed by landmark slot: the per-particle maps must converge to the
-/// points, the pose must stay on the true trajectory, and resampling must share storage.
+/// points, the pose must stay on the true trajectory, and resampling must share storage —
+/// on the FastSLAM 2.0 pose step (`msckf: false`), where the landmarks weigh and correct.
 #[test]
 fn per_particle_maps_converge_on_a_static_scene_and_share_storage() {
     for (particles, pose_tol) in [(1usize, 0.02), (32, 0.08)] {
-        static_scene(particles, pose_tol);
+        static_scene(particles, pose_tol, false);
     }
 }
 
-fn static_scene(particles: usize, pose_tol: f64) {
+/// The same scene with the default pose step (the shared MSCKF part, per-particle landmarks
+/// neither weighing nor maintained): the multi-state constraints are used and keep the pose
+/// on the trajectory (dead reckoning alone is exact here, so the check is that the
+/// constraints and the roughening do not pull it off).
+#[test]
+fn the_msckf_pose_step_tracks_the_static_scene() {
+    static_scene(8, 0.02, true);
+}
+
+fn static_scene(particles: usize, pose_tol: f64, msckf: bool) {
     use evstream::estimate::camera::PinholeCamera;
     use evstream::estimate::imu::{NavState, gravity_world};
     use evstream::estimate::pf::ParticleFilter;
-    use evstream::estimate::pf::slam::CHUNK;
+    use evstream::estimate::pf::slam::{CHUNK, SlamParams};
     use evstream::estimate::vio::{LandmarkSlot, MatchedObservation, VioFilter};
     use nalgebra::{Matrix3, UnitQuaternion, Vector3};
     let cam = PinholeCamera::DVS240;
@@ -313,6 +323,10 @@ fn static_scene(particles: usize, pose_tol: f64) {
     let mut pf = ParticleFilter::new(
         PfParams {
             particles,
+            slam: SlamParams {
+                msckf,
+                ..SlamParams::default()
+            },
             ..PfParams::default()
         },
         cam,
@@ -356,6 +370,11 @@ fn static_scene(particles: usize, pose_tol: f64) {
     let err = (est.p - truth).norm();
     eprintln!("N={particles} pose error {err}");
     assert!(err < pose_tol, "N={particles}: {:?} vs {truth:?}", est.p);
+    if msckf {
+        let ms = pf.particle_maps().unwrap().msckf().unwrap();
+        assert!(ms.stats().features > 20, "{:?}", ms.stats());
+        return;
+    }
     let maps = pf.particle_maps().unwrap();
     let w = pf.weights();
     let best = (0..w.len()).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap();

@@ -65,8 +65,9 @@
 //! `(15 + 6W)`-dimensional covariance per particle) would cost `N` times the baseline for a
 //! difference the linearisation does not resolve.
 //!
-//! *The per-particle landmarks* are still built and updated by every particle from its own
-//! poses (FastSLAM), and could weigh the particles (`weigh_mature`). They do not by default:
+//! *The per-particle landmarks* can weigh the particles (`weigh_mature`: built and updated by
+//! every particle from its own poses, FastSLAM, and weighed as on the FastSLAM 2.0 path but
+//! without its pose correction). They do not by default, and are then not maintained:
 //! the weights then select among particles that differ only by their roughening random walk
 //! (no per-particle correction pulls an offset back), resampling concentrates the mean on a
 //! few of those walks, and the landmarks cannot tell the walks apart because each particle's
@@ -723,6 +724,25 @@ impl ParticleFilter {
             *maps.ekf.covariance_mut()
         };
         let weigh_landmarks = !with_msckf || sp.weigh_mature;
+        if !weigh_landmarks {
+            // Landmarks that weigh nothing and correct nothing are not maintained: the
+            // particles get the roughening only (the same draws as the loop below).
+            for x in &mut self.particles {
+                let z: [f64; 15] = super::normals(&mut self.rng);
+                x.p += Vector3::new(z[9], z[10], z[11]) * spos;
+                x.q = super::perturb(&x.q, &(Vector3::new(z[12], z[13], z[14]) * satt));
+                x.v += Vector3::new(z[0], z[1], z[2]) * sv;
+                x.bg += Vector3::new(z[3], z[4], z[5]) * sbg;
+                x.ba += Vector3::new(z[6], z[7], z[8]) * sba;
+            }
+            self.normalise();
+            self.resample_if_needed();
+            self.recompute_estimate();
+            if let Some(ms) = self.maps.as_mut().and_then(|m| m.msckf.as_mut()) {
+                ms.set_nominal(&self.mean);
+            }
+            return;
+        }
         // The shared vehicle covariance and its pose block `P_x = H P Hᵀ` (H picks δp, δθ).
         let mut ph = SMatrix::<f64, 15, 6>::zeros();
         ph.fixed_view_mut::<15, 3>(0, 0)
