@@ -29,6 +29,8 @@
 
 use std::time::Instant;
 
+mod common;
+
 use evstream::estimate::ekf::msckf::{MsckfParams, msckf_stage};
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
@@ -67,6 +69,7 @@ struct Run {
     ate_cm: f64,
     nees: f64,
     us_per_update: f64,
+    cpu_us_per_update: f64,
 }
 
 /// Runs a VIO stage over the whole flight (its map seeded with the true landmarks first when
@@ -105,6 +108,7 @@ fn run(
     let mut out: Vec<PoseEstimate> = Vec::with_capacity(4096);
     let started;
     let updates;
+    let cpu0 = common::thread_cpu_ns();
     match kind {
         Kind::Pf(n) => {
             let params = PfParams {
@@ -147,6 +151,7 @@ fn run(
         }
     }
     let wall = started.elapsed().as_secs_f64();
+    let cpu = (common::thread_cpu_ns() - cpu0) * 1e-9;
     let est: Vec<Pose> = out.iter().map(|e| e.pose()).collect();
     let pairs: Vec<(Pose, Pose)> = est.iter().map(|e| (*e, flight.pose_at(e.t))).collect();
     let mut nees_sum = 0.0;
@@ -169,6 +174,7 @@ fn run(
         ate_cm: m::ate_rmse(&pairs) * 100.0,
         nees: nees_sum / nees_n.max(1) as f64,
         us_per_update: wall * 1e6 / updates.max(1) as f64,
+        cpu_us_per_update: cpu * 1e6 / updates.max(1) as f64,
     }
 }
 
@@ -372,13 +378,14 @@ fn main() {
         for (k, kind) in kinds.iter().enumerate() {
             let r = run(*kind, &flight, &tracks, seed, known_map, slam);
             println!(
-                "seed {seed:>4} {:<20} rmse {:>8.2} cm  rot {:>6.3}°  ate {:>8.2} cm  nees {:>9.2}  {:>7.1} µs/update",
+                "seed {seed:>4} {:<20} rmse {:>8.2} cm  rot {:>6.3}°  ate {:>8.2} cm  nees {:>9.2}  {:>7.1} µs/update  cpu {:>7.1} µs/update",
                 kind.label(),
                 r.rmse_cm,
                 r.rot_deg,
                 r.ate_cm,
                 r.nees,
-                r.us_per_update
+                r.us_per_update,
+                r.cpu_us_per_update
             );
             table[k].push(r);
         }
@@ -399,10 +406,10 @@ fn main() {
     // The 95 % interval of one 3-dof NEES sample is χ²₃(0.025, 0.975) = 0.216–9.35; a
     // consistent filter's mean NEES is 3.
     println!(
-        "\n| estimator | position RMSE (cm), mean ± sd over {} flights | median | orientation RMSE (°) | ATE (cm) | mean position NEES (consistent: 3; one sample's 95 % interval 0.216–9.35) | wall µs / update (this build) |",
+        "\n| estimator | position RMSE (cm), mean ± sd over {} flights | median | orientation RMSE (°) | ATE (cm) | mean position NEES (consistent: 3; one sample's 95 % interval 0.216–9.35) | wall µs / update (this build) | thread CPU µs / update (stage set-up included) |",
         seeds.len()
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for (kind, runs) in kinds.iter().zip(&table) {
         let v: Vec<f64> = runs.iter().map(|r| r.rmse_cm).collect();
         let mean = v.iter().sum::<f64>() / v.len() as f64;
@@ -413,12 +420,13 @@ fn main() {
         let med = s[s.len() / 2];
         let avg = |f: fn(&Run) -> f64| runs.iter().map(f).sum::<f64>() / runs.len() as f64;
         println!(
-            "| {} | {mean:.2} ± {sd:.2} | {med:.2} | {:.3} | {:.2} | {:.2} | {:.1} |",
+            "| {} | {mean:.2} ± {sd:.2} | {med:.2} | {:.3} | {:.2} | {:.2} | {:.1} | {:.1} |",
             kind.label(),
             avg(|r| r.rot_deg),
             avg(|r| r.ate_cm),
             avg(|r| r.nees),
             avg(|r| r.us_per_update),
+            avg(|r| r.cpu_us_per_update),
         );
     }
 }

@@ -583,12 +583,16 @@ impl VioFilter for Msckf {
         pii = a * pii * a.transpose();
         add_imu_noise(&mut pii, &self.params.ekf, dt);
         self.p.fixed_view_mut::<15, 15>(0, 0).copy_from(&pii);
-        let c = self.p.ncols() - 15;
-        let pic = a * self.p.view((0, 15), (15, c));
-        self.p.view_mut((0, 15), (15, c)).copy_from(&pic);
-        self.p
-            .view_mut((15, 0), (c, 15))
-            .copy_from(&pic.transpose());
+        // The cross-covariance with the clones (zero without an active clone: localisation,
+        // or the particle filter's shared part before its first clone).
+        if self.clones.iter().any(|c| c.active) {
+            let c = self.p.ncols() - 15;
+            let pic = a * self.p.view((0, 15), (15, c));
+            self.p.view_mut((0, 15), (15, c)).copy_from(&pic);
+            self.p
+                .view_mut((15, 0), (c, 15))
+                .copy_from(&pic.transpose());
+        }
         self.x.propagate(accel, gyro, dt, &self.g_w);
     }
 
