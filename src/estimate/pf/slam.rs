@@ -74,10 +74,14 @@
 //! landmarks agree with its own drift — the same correlation of anchor and pose that the
 //! MSCKF avoids. Tuning flights 1001–1010, 30 s, N = 64, position RMSE mean ± sd: weighing
 //! 36.7 ± 15.5 cm (1.70°), weighing with a tenth of the velocity roughening 18.3 ± 7.2 cm,
-//! weighing at temperature 10 86.2 ± 31.5 cm, **not weighing 10.5 ± 2.4 cm (0.64°, NEES
-//! 1.7)**; the FastSLAM 2.0 step (`msckf = false`) 54.8 ± 36.8 cm. Without weights the
-//! particles add nothing to the Gaussian part's estimate (no roughening: 10.6 ± 2.1 cm): the
-//! evidence says that, on these flights, the filter's accuracy is the MSCKF's.
+//! weighing at temperature 10 86.2 ± 31.5 cm, **not weighing 10.5 ± 2.4 cm (0.64°)**, and
+//! 10.2 ± 2.3 cm once the reported covariance includes the Gaussian part's (the shared map's
+//! refinement uses it); the FastSLAM 2.0 step (`msckf = false`) 54.8 ± 36.8 cm; the
+//! MSCKF-EKF alone 10.1 ± 2.4 cm. Without weights the particles add nothing to the Gaussian
+//! part's estimate (no roughening either: 10.6 ± 2.1 cm): the evidence says that, on these
+//! flights, the filter's accuracy is the MSCKF's. Weighing by the MSCKF residuals per
+//! particle (offsets `eᵢ`, `r₀ − H₀ eᵢ`) on top of the shared correction would count the same
+//! constraint twice, and in place of it would sample what the linear update computes exactly.
 //!
 //! This path allocates in its updates (the MSCKF's dynamic matrices and feature lists);
 //! `msckf = false` is the allocation-free FastSLAM 2.0 path.
@@ -205,7 +209,9 @@ pub struct SlamParams {
     /// update **allocates** (the MSCKF's dynamic matrices). Default `true`.
     pub msckf: bool,
     /// Clone slots of the shared MSCKF part. Default 30 (as the MSCKF baseline; tuning
-    /// flights, N = 64, not weighing: 20 slots 11.8 ± 2.6 cm, 30 slots 10.5 ± 2.4 cm).
+    /// flights 1001–1010, N = 64, not weighing, slots × every: 20 × 3 11.8 ± 2.6 cm,
+    /// 30 × 3 10.5 ± 2.4 cm; 20 × 5 11.4 ± 3.4 cm and 10 × 5 13.1 ± 3.4 cm at about half and
+    /// a third of the cost — a legitimate trade for speed).
     pub msckf_window: usize,
     /// Clone every this many measurement frames. Default 3.
     pub msckf_every: usize,
