@@ -20,8 +20,10 @@
 //!
 //! In SLAM (no known map) the filter keeps **per-particle landmark maps** ([`slam`], FastSLAM,
 //! paper 001 §2.2.3) instead of using the shared map's estimates, in a copy-on-write pool
-//! ([`cow`]); steps 2–3 are then [`slam`]'s. Against a known map (localisation) it is the
-//! filter above.
+//! ([`cow`]); steps 2–3 are then [`slam`]'s: by default the pose step is that of a shared
+//! multi-state constraint filter (cloned poses in the shared vehicle covariance,
+//! Rao-Blackwellised; `SlamParams::msckf`), else FastSLAM 2.0 on the per-particle landmarks.
+//! Against a known map (localisation) it is the filter above.
 //!
 //! With `use_features = false` in the front end the same filter is the IMU-only particle filter
 //! of the paper's baselines (§4.1): prediction and noise, no weighting.
@@ -29,7 +31,8 @@
 //! The randomness is a [`SeededRng`]: the same seed and input give the same output, bit for
 //! bit. All buffers are sized at construction (`N` particles, up to `max_observations`
 //! matches); an update allocates nothing (checked by a counting allocator in
-//! `tests/alloc_free.rs`).
+//! `tests/alloc_free.rs`) — except on the default SLAM pose step, whose shared MSCKF part
+//! allocates (its feature lists and dynamic matrices; `SlamParams::msckf = false` does not).
 //!
 //! [`PfStage`] is the stage: the time-merged stream of IMU samples and track updates in,
 //! [`PoseEstimate`](super::vio::PoseEstimate)s out.
