@@ -31,101 +31,33 @@
 //! cache (the tuning times printed per zone: wall time and the calling thread's CPU time, which
 //! is all of the tuning's CPU time with `THREADS=1`).
 //!
+//! `CANDIDATES` is `AnnealParams::candidates` (candidates per epoch, default 1, the paper's),
+//! `RESTART` `AnnealParams::restart` (return to the best set so far every `RESTART` epochs if
+//! the walk drifted to a costlier one; default 0, never).
+//!
+//! `TEST_FIRST` is the first seed of the test episodes (default 5001, the held-out ones); a
+//! value within the training seeds' range, e.g. `TRAIN=4 TEST=4 TEST_FIRST=5`, validates on
+//! training episodes that the tuning did not use (for choosing settings without the held-out
+//! ones). It must not overlap `1..=TRAIN`.
+//!
 //! ```sh
-//! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA=auto] [TRAVEL=0] [CACHE=on|off]
+//! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA=auto] [TRAVEL=0] [CACHE=on|off] [CANDIDATES=1] [RESTART=0] [TEST_FIRST=5001]
 //! ```
 
 use std::time::Instant;
 
 mod common;
+mod zones;
 
-use evstream::event::{SensorSize, TimeDelta};
 use evstream::features::intrusion::IntrusionParams;
 use evstream::metrics::detection::Confusion;
-use evstream::sim::SceneParams;
 use evstream::tune::anneal::{AnnealParams, anneal_with};
 use evstream::tune::episodes::ImCost;
 use evstream::tune::im_params::{
     ImTunable, LabelledEpisode, average, confusion_over, table2_space,
 };
 use evstream::tune::parallel::par_map;
-
-/// A zone: a name and how its episodes differ from `SceneParams::new`.
-struct Zone {
-    name: &'static str,
-    vibration_px: f64,
-    vibration_hz: f64,
-    contrast: f64,
-    noise_hz: f64,
-    intruder_height: f64,
-}
-
-const ZONES: [Zone; 5] = [
-    Zone {
-        name: "calm, close",
-        vibration_px: 0.4,
-        vibration_hz: 7.0,
-        contrast: 0.25,
-        noise_hz: 0.1,
-        intruder_height: 36.0,
-    },
-    Zone {
-        name: "nominal",
-        vibration_px: 0.8,
-        vibration_hz: 9.0,
-        contrast: 0.2,
-        noise_hz: 0.3,
-        intruder_height: 30.0,
-    },
-    Zone {
-        name: "shaky, dense",
-        vibration_px: 1.1,
-        vibration_hz: 12.0,
-        contrast: 0.17,
-        noise_hz: 0.3,
-        intruder_height: 30.0,
-    },
-    Zone {
-        name: "far intruders",
-        vibration_px: 0.8,
-        vibration_hz: 9.0,
-        contrast: 0.2,
-        noise_hz: 0.3,
-        intruder_height: 16.0,
-    },
-    Zone {
-        name: "noisy",
-        vibration_px: 0.6,
-        vibration_hz: 9.0,
-        contrast: 0.2,
-        noise_hz: 3.0,
-        intruder_height: 30.0,
-    },
-];
-
-// A small sensor keeps 150 epochs affordable on a shared 2-core machine.
-const SENSOR: SensorSize = match SensorSize::new(160, 120) {
-    Some(s) => s,
-    None => panic!(),
-};
-/// Centroid distance of a true positive: the CLI's 30 px on 346×260, scaled to this sensor.
-const DISTANCE: f64 = 15.0;
-/// Episode length (12 report windows of 100 ms).
-const DURATION_MS: i64 = 1200;
-
-fn episode(zone: &Zone, seed: u64) -> LabelledEpisode {
-    let p = SceneParams {
-        sensor: SENSOR,
-        duration: TimeDelta::from_millis(DURATION_MS),
-        vibration_px: zone.vibration_px,
-        vibration_hz: zone.vibration_hz,
-        contrast: zone.contrast,
-        noise_hz: zone.noise_hz,
-        intruder_height: zone.intruder_height,
-        ..SceneParams::episode(seed)
-    };
-    LabelledEpisode::from_scene(&format!("seed{seed}"), p.generate())
-}
+use zones::{DISTANCE, ZONES, episode};
 
 fn pct(v: Option<f64>) -> String {
     v.map_or_else(|| "  n/a".into(), |v| format!("{:5.1}", 100.0 * v))
@@ -165,19 +97,29 @@ fn main() {
         Some("off") => false,
         Some(x) => panic!("CACHE must be on or off, not {x}"),
     };
+    let candidates: usize = args.get(10).map_or(1, |a| a.parse().expect("CANDIDATES"));
+    let restart: usize = args.get(11).map_or(0, |a| a.parse().expect("RESTART"));
+    let test_first: u64 = args
+        .get(12)
+        .map_or(5001, |a| a.parse().expect("TEST_FIRST"));
+    assert!(
+        test_first > train,
+        "TEST_FIRST must be above the training seeds 1..=TRAIN"
+    );
     let began = Instant::now();
 
     // Episodes: zone z uses seeds 10000·(z+1) + 1.. for training, + 5001.. for testing.
     let make = |z: usize, first: u64, n: u64| -> Vec<LabelledEpisode> {
         let seeds: Vec<u64> = (first..first + n).collect();
         par_map(threads, seeds.len(), |i| {
-            episode(&ZONES[z], 10_000 * (z as u64 + 1) + seeds[i])
+            episode(&ZONES[z], zones::seed(z, seeds[i]))
         })
     };
     let train_sets: Vec<Vec<LabelledEpisode>> =
         (0..ZONES.len()).map(|z| make(z, 1, train)).collect();
-    let test_sets: Vec<Vec<LabelledEpisode>> =
-        (0..ZONES.len()).map(|z| make(z, 5001, test)).collect();
+    let test_sets: Vec<Vec<LabelledEpisode>> = (0..ZONES.len())
+        .map(|z| make(z, test_first, test))
+        .collect();
     for (z, zone) in ZONES.iter().enumerate() {
         let ev = |s: &[LabelledEpisode]| s.iter().map(|e| e.events.len()).sum::<usize>();
         println!(
@@ -206,6 +148,8 @@ fn main() {
             epochs,
             seed,
             eta,
+            candidates,
+            restart,
             ..AnnealParams::default()
         };
         let mut cost = if cache {
@@ -299,7 +243,7 @@ fn main() {
         row(&totals[3])
     );
     println!(
-        "\nepochs {epochs}, eta {eta:.4}, start {}, seed {seed}, track_travel {travel}, corner cache {}; total {:.1} s",
+        "\nepochs {epochs}, eta {eta:.4}, candidates {candidates}, restart {restart}, start {}, seed {seed}, track_travel {travel}, corner cache {}; total {:.1} s",
         if start_defaults { "defaults" } else { "random" },
         if cache { "on" } else { "off" },
         began.elapsed().as_secs_f64()

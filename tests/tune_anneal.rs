@@ -235,3 +235,61 @@ proptest! {
         prop_assert_eq!(r.evaluations, 1 + 30 * candidates);
     }
 }
+
+#[test]
+fn restart_returns_the_walk_to_the_best_so_far() {
+    let plain = AnnealParams {
+        epochs: 80,
+        seed: 11,
+        ..AnnealParams::default()
+    };
+    let r0 = anneal(&space(), &plain, None, rastrigin).unwrap();
+    let period = 5;
+    let s = AnnealParams {
+        restart: period,
+        ..plain
+    };
+    let mut seen = Vec::new();
+    let r = anneal(&space(), &s, None, |v| {
+        seen.push(v.to_vec());
+        rastrigin(v)
+    })
+    .unwrap();
+    // Before the first restart epoch, the same walk as without restarts.
+    assert_eq!(r.history[..period], r0.history[..period]);
+    let mut restarts = 0;
+    for i in 1..r.history.len() {
+        let (prev, e) = (r.history[i - 1], r.history[i]);
+        let from = if i % period == 0 && prev.best < prev.current {
+            restarts += 1;
+            prev.best
+        } else {
+            prev.current
+        };
+        // The walk continues from `from`: kept unless the candidate was accepted.
+        if !e.accepted {
+            assert_eq!(e.current, from, "epoch {i}");
+        } else {
+            assert_eq!(e.current, e.candidate, "epoch {i}");
+        }
+    }
+    assert!(restarts > 0, "the hot walk never drifted above its best");
+    // The best-so-far is still the minimum of everything evaluated.
+    let min = seen
+        .iter()
+        .map(|v| rastrigin(v))
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(r.best_cost, min);
+    // Restarts draw no random number: a period longer than the run is the plain walk.
+    let never = anneal(
+        &space(),
+        &AnnealParams {
+            restart: 1000,
+            ..plain
+        },
+        None,
+        rastrigin,
+    )
+    .unwrap();
+    assert_eq!(never.history, r0.history);
+}

@@ -13,6 +13,9 @@
 //! 4. it is accepted if `J(v) ≤ J(v̂)`, otherwise with the Boltzmann probability
 //!    `p = exp(−(J(v) − J(v̂)) / Υ_i)`.
 //!
+//! Optionally (not the paper's; [`AnnealParams::restart`], default off) the walk returns to the
+//! best solution so far every `R` epochs when it has drifted to a costlier one.
+//!
 //! The paper writes `ΔJ = J(v̂) − J(v)` and `p = e^{−ΔJ/T_i}`, which would give `p > 1` for
 //! every worse candidate; its text ("for small values of `T_i`, `p` tends to 0 … accepting only
 //! the candidate solutions that improve `J(v̂)`") fixes the sign used here: `ΔJ` is the
@@ -122,6 +125,11 @@ pub struct AnnealParams {
     /// Candidates drawn per epoch around `v̂` (the cheapest goes to the acceptance test).
     /// Default 1 (the paper's scheme). Must be ≥ 1.
     pub candidates: usize,
+    /// Restart period `R`: at the start of every epoch `i > 0` that is a multiple of `R`, the
+    /// walk returns to the best solution evaluated so far (`v̂ ← v*`) if that is strictly
+    /// cheaper than `J(v̂)`. Default 0: never (the paper's scheme). Draws no random number, so
+    /// the determinism of the [module docs](self) holds for every `R`.
+    pub restart: usize,
     /// Seed of the random start, the perturbations and the acceptance draws.
     pub seed: u64,
 }
@@ -134,6 +142,7 @@ impl Default for AnnealParams {
             eta: 0.955,
             sigma: 0.35,
             candidates: 1,
+            restart: 0,
             seed: 1,
         }
     }
@@ -337,6 +346,10 @@ pub fn anneal_observed<C: BatchCost + ?Sized>(
     costs.resize(k, 0.0);
     let mut history = Vec::with_capacity(settings.epochs);
     for i in 0..settings.epochs {
+        if settings.restart > 0 && i > 0 && i % settings.restart == 0 && best_cost < current_cost {
+            current.clone_from(&best);
+            current_cost = best_cost;
+        }
         let temperature = settings.temperature(i);
         let scale = settings.sigma * temperature;
         for cand in batch.iter_mut() {

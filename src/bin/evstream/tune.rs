@@ -113,6 +113,7 @@ pub(crate) fn tune(a: TuneArgs) -> Result<(), CliError> {
         eta: a.eta,
         sigma: a.sigma,
         candidates: a.candidates,
+        restart: 0,
         seed: a.seed,
     };
     let space = table2_space();
