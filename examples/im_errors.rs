@@ -10,8 +10,9 @@
 //!
 //! FN (a labelled intruder, no report within `DISTANCE` of its centroid):
 //! - `edge`: the labelled box touches the sensor's left or right border (entering or leaving;
-//!   the label counts it from a fifth of its width on the sensor), with `<½ visible` when less
-//!   than half its width is;
+//!   the label counts it from a fifth of its width on the sensor), with `<1/2 visible` when less
+//!   than half its width is, and `< lambda events in box` when the window's events in the box
+//!   could not make a cluster of `λ` at all (a label the events do not support);
 //! - `far report`: a report exists but its centroid is ≥ `DISTANCE` from the label's (with
 //!   `merged` when the reported box is more than twice the label's area: merged with
 //!   background);
@@ -51,6 +52,9 @@ use evstream::stage::Stage;
 use evstream::tune::im_params::LabelledEpisode;
 use zones::{DISTANCE, SENSOR, ZONES, episode};
 
+/// A live cluster: centroid, events, bounding box `(x0, y0, x1, y1)`.
+type ClusterView = ((f64, f64), usize, (u16, u16, u16, u16));
+
 /// What a report at a window's end reads, and what the window did in the labelled box.
 #[derive(Default)]
 struct Window {
@@ -58,7 +62,7 @@ struct Window {
     truth: Vec<Intruder>,
     reported: Vec<Intruder>,
     /// (centroid, events, bbox) of the live clusters.
-    clusters: Vec<((f64, f64), usize, (u16, u16, u16, u16))>,
+    clusters: Vec<ClusterView>,
     tracks: Vec<Track>,
     /// Centroids of clusters with ≥ λ events bound to a centroid track already reported as an
     /// intruder in an earlier window of the episode.
@@ -226,7 +230,9 @@ fn main() {
                             })
                         });
                         let cat = if at_edge {
-                            if g.w < 0.5 * full_w {
+                            if w.events_in < lambda {
+                                "FN edge, < lambda events in box".to_string()
+                            } else if g.w < 0.5 * full_w {
                                 "FN edge <1/2 visible".to_string()
                             } else {
                                 "FN edge >=1/2 visible".to_string()
@@ -347,7 +353,7 @@ fn main() {
         }
         let total = tp + tn + fp + fn_;
         println!(
-            "zone {} ({}): {} windows, TP {tp} TN {tn} FP {fp} FN {fn_}, accuracy {:.1} %",
+            "zone {} ({}): {} outcomes, TP {tp} TN {tn} FP {fp} FN {fn_}, accuracy {:.1} %",
             z + 1,
             zone.name,
             total,

@@ -196,7 +196,14 @@ fn main() {
     let averaged = average(&per_zone);
     println!("averaged set:\n    {}\n", tunable.spec(&averaged));
 
-    println!("Held-out episodes (Accuracy Precision TPR FPR, %):");
+    if test_first == 5001 {
+        println!("Held-out episodes (Accuracy Precision TPR FPR, %):");
+    } else {
+        println!(
+            "Validation episodes {test_first}..{} of the training range, not used by the tuning (Accuracy Precision TPR FPR, %):",
+            test_first + test
+        );
+    }
     println!(
         "{:<22} {:^23} | {:^23} | {:^23} | {:^23}",
         "zone", "per-zone", "all-zones", "averaged", "defaults"
