@@ -456,9 +456,11 @@ fn a_stage_that_gets_dearer_as_it_warms_up_is_thinned_soon() {
 /// short packets while an overload is being established (`runtime::asap`'s docs), p99 was 2.95
 /// / 2.18 spans at 1.2× / 1.5× with the cost ramp (engaged at 41.5 / 23 ms) and 2.56 spans at
 /// 8× with a constant cost (the first rate estimate took 2 ms of birth time, 16 ms of service);
-/// now 1.86–1.92 everywhere (engaged at 26.5 / 17.5 ms and 0.5 ms). With
-/// `shed_after_packets: None` (the backlog of the onset drained over τ, not shed) p99 is above
-/// two spans from 2× up.
+/// then 1.86–1.92 everywhere (engaged at 26.5 / 17.5 ms and 0.5 ms) with whole packets, and
+/// 1.22 with packets handed on in four parts ([`ControllerParams::parts`]), which the test
+/// asserts (≤ 1.5), with whole packets still within two spans but above 1.4× that. With
+/// `shed_after_packets: None` (the backlog of the onset drained over τ, not shed) p99 is
+/// 1.6–1.9 spans from 2× up, above 1.2× the p99 with shedding.
 #[test]
 fn an_abrupt_overload_keeps_p99_latency_within_two_packet_spans() {
     let steady = 1.0 / RATE; // capacity = RATE
@@ -481,7 +483,7 @@ fn an_abrupt_overload_keeps_p99_latency_within_two_packet_spans() {
             let p99 = out.latency.quantile_us(0.99) as f64;
             let span = out.stats.span_p50_us() as f64;
             assert!(
-                p99 <= 2.0 * span,
+                p99 <= 1.5 * span,
                 "{load}× (ramp {ramp}): p99 {p99} µs, span p50 {span} µs, max {} µs",
                 out.latency.summary().max_us
             );
@@ -515,8 +517,24 @@ fn an_abrupt_overload_keeps_p99_latency_within_two_packet_spans() {
             assert_eq!(unshed.stats.shed, 0, "{load}×: shedding off");
             let p99_unshed = unshed.latency.quantile_us(0.99) as f64;
             assert!(
-                p99_unshed > 2.0 * span,
-                "{load}×: without shedding p99 {p99_unshed} µs"
+                p99_unshed > 1.2 * p99,
+                "{load}×: without shedding p99 {p99_unshed} µs, with {p99} µs"
+            );
+            // Whole packets (one part): the events of a packet's start wait for all of it.
+            let whole = sim::run(
+                BatchMode::Controller(ControllerParams {
+                    parts: 1,
+                    ..ControllerParams::default()
+                }),
+                Duration::from_millis(2000),
+                |_| load * RATE,
+                cost,
+                &[],
+            );
+            let p99_whole = whole.latency.quantile_us(0.99) as f64;
+            assert!(
+                p99_whole > 1.4 * p99 && p99_whole <= 2.0 * span,
+                "{load}×: whole packets p99 {p99_whole} µs, in parts {p99} µs, span {span} µs"
             );
         }
     }

@@ -49,6 +49,16 @@ pub struct ControllerParams {
     /// could have served: kept fell to 0.29 of the target at 8×.) `None`: never shed (the
     /// backlog is then drained over τ only).
     pub shed_after_packets: Option<f64>,
+    /// Parts a packet is handed to the stage in (4), each of at least
+    /// [`MIN_PART_INPUT`](super::MIN_PART_INPUT) input events: the host runs them one after
+    /// the other and hands each part's output on as soon as it is ready, so that the events of
+    /// a packet's first part do not wait for the rest of the packet to be processed. The packet
+    /// stays the unit of every decision (γ, shedding, size) and of the cost feedback (the
+    /// batcher sums its parts'); a stage's output does not depend on how its input is cut
+    /// (the stage contract), so only when it is handed on changes. Latency: an event waits up
+    /// to T for its packet to close and then for its own part, so the first part's events are
+    /// out after about `T + ρ·T/parts` instead of `(1 + ρ)·T`. `1`: whole packets.
+    pub parts: usize,
     /// Seed of the thinning generator.
     pub seed: u64,
 }
@@ -68,6 +78,7 @@ impl Default for ControllerParams {
             engage_backlog_after: Duration::from_millis(30),
             release_packets: 8,
             shed_after_packets: Some(1.2),
+            parts: 4,
             seed: 0,
         }
     }
@@ -95,23 +106,83 @@ const FAST_COST_WINDOW_SECS: f64 = 0.01;
 /// Birth time, seconds, the first arrival-rate window spans.
 const FIRST_RATE_WINDOW_SECS: f64 = 0.0005;
 
+/// Highest utilisation of the host's whole time (stage, batcher, hand-over) the controller
+/// allows: the stage is kept at ρ while the host's own work on the input fits beside it, and
+/// below ρ when it does not (at a rate where thinning alone would take most of the host).
+const HOST_CEILING: f64 = 0.95;
+
+/// The host's cost, in two parts, because thinning changes them differently: the stage's time
+/// per event it is given, and the rest of the service (the batcher's copying and drawing, the
+/// hand-over downstream, time runnable but descheduled) per *input* event, thinned or not.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Cost {
+    /// Seconds of stage time per delivered (kept) event.
+    stage: f64,
+    /// Seconds of the rest of the service per input event.
+    overhead: f64,
+}
+
+impl Cost {
+    /// Seconds of service per input event if every event were kept.
+    fn whole(self) -> f64 {
+        self.stage + self.overhead
+    }
+
+    fn combine(self, other: Cost, f: fn(f64, f64) -> f64) -> Cost {
+        Cost {
+            stage: f(self.stage, other.stage),
+            overhead: f(self.overhead, other.overhead),
+        }
+    }
+}
+
+/// Sums of stage time, delivered events, the rest of the service and input events over a
+/// window of service time (older packets decayed).
+#[derive(Clone, Copy, Debug, Default)]
+struct CostWindow {
+    busy: f64,
+    delivered: f64,
+    overhead: f64,
+    input: f64,
+}
+
+impl CostWindow {
+    /// Adds a packet, first decaying what is held by `1 − w`.
+    fn add(&mut self, w: f64, busy: f64, delivered: f64, overhead: f64, input: f64) {
+        let keep = 1.0 - w;
+        self.busy = self.busy * keep + busy;
+        self.delivered = self.delivered * keep + delivered;
+        self.overhead = self.overhead * keep + overhead;
+        self.input = self.input * keep + input;
+    }
+
+    /// The ratios of sums.
+    fn cost(&self) -> Cost {
+        Cost {
+            stage: self.busy / self.delivered,
+            overhead: if self.input > 0.0 {
+                self.overhead / self.input
+            } else {
+                0.0
+            },
+        }
+    }
+}
+
 /// Mutable state of the controller.
 #[derive(Clone, Debug)]
 pub(super) struct ControllerState {
-    /// Seconds of service per delivered event: the larger of `service / delivered` and
-    /// `fast_service / fast_delivered` (after the warm-up, whose smallest sample stands until
-    /// then).
-    cost: Option<f64>,
-    /// The slow window's ratio alone (`service / delivered`): what γ and the release read.
-    slow_cost: Option<f64>,
+    /// The cost estimate: each part the larger of the slow and the fast window's (after the
+    /// warm-up, whose smallest samples stand until then).
+    cost: Option<Cost>,
+    /// The slow window's estimate alone: what γ and the release read.
+    slow_cost: Option<Cost>,
     /// Cost samples taken; the first packets (cold caches, first page touches) are a warm-up.
     samples: u32,
-    /// Service time (s) and delivered events in the cost window, older packets decayed.
-    service: f64,
-    delivered: f64,
-    /// The same over the fast window (≈ 10 ms of service).
-    fast_service: f64,
-    fast_delivered: f64,
+    /// The sums over ≈ 100 ms of service, older packets decayed.
+    slow: CostWindow,
+    /// The same over ≈ 10 ms of service.
+    fast: CostWindow,
     /// Service time (s) measured since the warm-up, up to `COST_WINDOW_SECS`.
     served: f64,
     /// Wall-clock arrival rate, events per second.
@@ -156,10 +227,8 @@ impl ControllerState {
             cost: None,
             slow_cost: None,
             samples: 0,
-            service: 0.0,
-            delivered: 0.0,
-            fast_service: 0.0,
-            fast_delivered: 0.0,
+            slow: CostWindow::default(),
+            fast: CostWindow::default(),
             served: 0.0,
             rate: None,
             window_start: None,
@@ -252,47 +321,65 @@ impl ControllerState {
         }
     }
 
-    /// The host was busy `busy` in the stage and `service` in all on a packet of `delivered`
-    /// kept events: update the cost estimate.
-    pub(super) fn observe_service(&mut self, busy: Duration, service: Duration, delivered: usize) {
+    /// The host was busy `busy` in the stage and `service` in all on a packet of `input` events
+    /// of which `delivered` were kept: update the cost estimate.
+    pub(super) fn observe_service(
+        &mut self,
+        busy: Duration,
+        service: Duration,
+        delivered: usize,
+        input: usize,
+    ) {
         if delivered == 0 {
             return;
         }
-        let service = service.max(busy).as_secs_f64();
-        let cost = service / delivered as f64;
+        let busy = busy.as_secs_f64();
+        let service = service.as_secs_f64().max(busy);
+        let (delivered, input) = (delivered as f64, input.max(1) as f64);
+        let overhead = service - busy;
+        let sample = Cost {
+            stage: busy / delivered,
+            overhead: overhead / input,
+        };
         if self.samples < WARM_UP_PACKETS {
             // During the warm-up the smallest sample is the estimate (a preempted
-            // first packet must not look like a slow stage); the window holds what the
+            // first packet must not look like a slow stage); the windows hold what the
             // warm-up packets really took, so that once it is over the estimate follows
             // a cost that changes as the stages fill their state (a denoiser's map, for
             // one, passes more events once it has neighbours).
-            self.cost = Some(self.cost.map_or(cost, |old| old.min(cost)));
-            self.slow_cost = self.cost;
-            self.service += service;
-            self.delivered += delivered as f64;
-            self.fast_service += service;
-            self.fast_delivered += delivered as f64;
+            let cost = self.cost.map_or(sample, |old| old.combine(sample, f64::min));
+            self.cost = Some(cost);
+            self.slow_cost = Some(cost);
+            self.slow.add(0.0, busy, delivered, overhead, input);
+            self.fast.add(0.0, busy, delivered, overhead, input);
         } else {
-            // Service time over delivered events in a window of the last ≈ 100 ms of
-            // service (older packets weigh less as service accumulates): a ratio of
-            // sums, because utilisation is one — every preempted packet counts, but a
-            // 20 ms preemption raises the estimate by at most 20%.
-            let w = (service / COST_WINDOW_SECS).min(1.0);
-            self.service = self.service * (1.0 - w) + service;
-            self.delivered = self.delivered * (1.0 - w) + delivered as f64;
+            // Ratios of sums over a window of the last ≈ 100 ms of service (older packets
+            // weigh less as service accumulates), because utilisation is one — every
+            // preempted packet counts, but a 20 ms preemption raises the estimate by at most
+            // 20%.
+            self.slow.add(
+                (service / COST_WINDOW_SECS).min(1.0),
+                busy,
+                delivered,
+                overhead,
+                input,
+            );
             // The same over ≈ 10 ms of service: a stage whose cost rises as it fills its
             // state (a denoiser's map) leaves its cheap first packets in the slow window for
             // ≈ 100 ms of service, and near capacity an estimate biased low hides the
             // overload for as long (engagement took 40–90 ms at 1.05–1.2× on the injected
             // clock). The estimate that establishes an overload is the larger of the two
             // (a cost that rises is seen within a few packets); γ reads the slow one.
-            let f = (service / FAST_COST_WINDOW_SECS).min(1.0);
-            self.fast_service = self.fast_service * (1.0 - f) + service;
-            self.fast_delivered = self.fast_delivered * (1.0 - f) + delivered as f64;
+            self.fast.add(
+                (service / FAST_COST_WINDOW_SECS).min(1.0),
+                busy,
+                delivered,
+                overhead,
+                input,
+            );
             self.served = (self.served + service).min(COST_WINDOW_SECS);
-            let slow = self.service / self.delivered;
-            let fast = self.fast_service / self.fast_delivered;
-            self.cost = Some(slow.max(fast));
+            let slow = self.slow.cost();
+            self.cost = Some(slow.combine(self.fast.cost(), f64::max));
             self.slow_cost = Some(slow);
         }
         self.samples += 1;
@@ -313,7 +400,8 @@ impl ControllerState {
     ) -> (f64, bool) {
         let mut engaged = false;
         let gamma = match self.cost {
-            Some(cost) if cost > 0.0 && self.samples >= WARM_UP_PACKETS => {
+            Some(cost) if cost.whole() > 0.0 && self.samples >= WARM_UP_PACKETS => {
+                let slow = self.slow_cost.unwrap_or(cost);
                 let rate = self.rate.unwrap_or(0.0);
                 // Events waiting: in the batcher, and upstream (as the host reports).
                 let backlog = self.backlog + queued;
@@ -323,18 +411,18 @@ impl ControllerState {
                 // that is to be drained.
                 let steady_swing = (rate * p.packet_time.as_secs_f64()) as usize;
                 let excess = backlog.saturating_sub(steady_swing) as f64;
-                // Demand: the utilisation if everything were kept, with the excess backlog
-                // to be drained over τ.
+                // Demand: the host's utilisation if everything were kept, with the excess
+                // backlog to be drained over τ.
                 let wanted = rate + excess / p.drain_horizon.as_secs_f64();
-                let demand = cost * wanted;
+                let demand = cost.whole() * wanted;
                 // γ and the release read the slow window alone: the larger, fast estimate
                 // is what establishes an overload soon, but as the larger of two noisy
                 // ratios it is biased high, and each preemption would thin more.
-                let held = self.slow_cost.unwrap_or(cost) * wanted;
+                let held = slow.whole() * wanted;
                 engaged = self.decide(
                     p,
                     Evidence {
-                        offered: cost * rate,
+                        offered: cost.whole() * rate,
                         demand,
                         held,
                         backlog,
@@ -342,8 +430,14 @@ impl ControllerState {
                     },
                     now,
                 );
-                if self.thinning && held > 0.0 {
-                    (p.target_utilisation / held).clamp(p.gamma_floor, 1.0)
+                let stage_demand = slow.stage * wanted;
+                if self.thinning && stage_demand > 0.0 {
+                    // The stage at ρ, as long as the host's work on every input event fits
+                    // beside it under HOST_CEILING.
+                    let share = p
+                        .target_utilisation
+                        .min(HOST_CEILING - slow.overhead * wanted);
+                    (share / stage_demand).clamp(p.gamma_floor, 1.0)
                 } else {
                     1.0
                 }
@@ -365,7 +459,7 @@ impl ControllerState {
         match self.cost {
             _ if self.samples < WARM_UP_PACKETS => n = 0.0,
             _ if !self.thinning && self.rate_over > 0 && self.untrusted() => n = 0.0,
-            Some(cost) if !self.thinning && cost > 0.0 => n = n.min(t / cost),
+            Some(cost) if !self.thinning && cost.whole() > 0.0 => n = n.min(t / cost.whole()),
             _ => {}
         }
         (n as usize).clamp(p.s_min.max(1), p.s_max.max(1))

@@ -136,6 +136,7 @@ mod published;
 mod stats;
 
 use std::collections::VecDeque;
+use std::ops::Range;
 use std::time::{Duration, Instant};
 
 pub use controller::ControllerParams;
@@ -146,7 +147,7 @@ use published::AsapState;
 pub use stats::BatcherStats;
 
 use super::Gap;
-use crate::event::Timed;
+use crate::event::{Timed, Timestamp};
 use crate::rng::SeededRng;
 
 /// One packet formed by a [`Batcher`].
@@ -183,8 +184,28 @@ pub struct Batcher<T> {
     /// ASAP's look-ahead of the keep decisions for the packet being filled.
     probe: Option<Probe>,
     controller: Option<ControllerState>,
+    /// `(parts not yet fed back, input events)` of each formed packet, oldest first (the
+    /// controller learns once per packet, from the sum over its parts).
+    parts_in_flight: VecDeque<(usize, usize)>,
+    /// The feedback summed over the fed-back parts of the oldest packet in flight.
+    part_feedback: PartFeedback,
     stats: BatcherStats,
 }
+
+/// Feedback summed over the parts of one packet.
+#[derive(Clone, Copy, Debug, Default)]
+struct PartFeedback {
+    busy: Duration,
+    service: Duration,
+    delivered: usize,
+}
+
+/// Fewest input events in one part of a controller packet ([`ControllerParams::parts`]): a part
+/// costs the host a stage call and a hand-over downstream (a few µs).
+pub const MIN_PART_INPUT: usize = 64;
+
+/// Most packets whose parts' feedback the batcher waits for.
+const MAX_PACKETS_IN_FLIGHT: usize = 1024;
 
 #[derive(Clone, Debug)]
 struct Probe {
@@ -218,6 +239,8 @@ impl<T: Timed + Clone> Batcher<T> {
             asap,
             probe: None,
             controller,
+            parts_in_flight: VecDeque::new(),
+            part_feedback: PartFeedback::default(),
             stats: BatcherStats::default(),
         }
     }
@@ -277,9 +300,32 @@ impl<T: Timed + Clone> Batcher<T> {
     /// hand-over downstream and any time the thread was runnable but descheduled), which is
     /// what the controller's cost estimate reads: the capacity that matters is the host's.
     pub fn feedback_with_service(&mut self, busy: Duration, service: Duration, delivered: usize) {
+        // A controller packet handed on in parts is learnt from once, when its last part is fed
+        // back: the cost estimate, its warm-up and its windows count packets, as without parts.
+        let (busy, service, delivered, input) = match self.parts_in_flight.front_mut() {
+            Some((left, _)) if *left > 1 => {
+                *left -= 1;
+                let acc = &mut self.part_feedback;
+                acc.busy += busy;
+                acc.service += service;
+                acc.delivered += delivered;
+                return;
+            }
+            Some(&mut (_, input)) => {
+                self.parts_in_flight.pop_front();
+                let acc = std::mem::take(&mut self.part_feedback);
+                (
+                    acc.busy + busy,
+                    acc.service + service,
+                    acc.delivered + delivered,
+                    input,
+                )
+            }
+            None => (busy, service, delivered, delivered),
+        };
         match (self.mode, self.asap.as_mut(), self.controller.as_mut()) {
             (BatchMode::Asap(p), Some(a), _) => a.feedback(p, busy),
-            (_, _, Some(c)) => c.observe_service(busy, service, delivered),
+            (_, _, Some(c)) => c.observe_service(busy, service, delivered, input),
             _ => {}
         }
     }
@@ -296,7 +342,7 @@ impl<T: Timed + Clone> Batcher<T> {
     pub fn finish(&mut self, now: Instant) -> Option<Batch<T>> {
         if !self.buf.is_empty() {
             let n = self.buf.len();
-            self.form(n, now);
+            self.form(n, now, 1);
         }
         self.ready.pop_front()
     }
@@ -361,7 +407,10 @@ impl<T: Timed + Clone> Batcher<T> {
                 }
             };
             match n {
-                Some(n) if n > 0 => self.form(n, now),
+                Some(n) if n > 0 => {
+                    let parts = self.parts_for(n);
+                    self.form(n, now, parts)
+                }
                 _ => return,
             }
         }
@@ -428,11 +477,113 @@ impl<T: Timed + Clone> Batcher<T> {
         None
     }
 
-    /// Moves the first `n` held events into a packet, thinning at the current γ.
-    fn form(&mut self, n: usize, now: Instant) {
+    /// Parts the controller hands a packet of `n` input events to the stage in
+    /// ([`ControllerParams::parts`], each of at least [`MIN_PART_INPUT`] input events); one in
+    /// the other modes.
+    fn parts_for(&self, n: usize) -> usize {
+        match self.mode {
+            BatchMode::Controller(p) => (n / MIN_PART_INPUT).clamp(1, p.parts.max(1)),
+            _ => 1,
+        }
+    }
+
+    /// Moves the first `n` held events into a packet, thinning at the current γ, and hands it
+    /// on as `parts` consecutive batches (their input as equal as may be), each with the gap of
+    /// its own thinned events.
+    fn form(&mut self, n: usize, now: Instant, parts: usize) {
         let gamma = self.current_gamma(now);
-        let born = self.segments.front().map_or_else(Instant::now, |s| s.1);
         let stale = self.stale_prefix(n, now);
+        let span = (
+            self.buf.front().map(|e| e.time()),
+            self.buf.get(n - 1).map(|e| e.time()),
+        );
+        let floor = self.controller_params().map_or(0.0, |p| p.gamma_floor);
+        let parts = parts.clamp(1, n.max(1));
+        let (mut kept_total, mut lost_total, mut shed_total) = (0usize, 0u64, 0u64);
+        let mut start = 0;
+        for part in 0..parts {
+            let end = n * (part + 1) / parts;
+            let len = end - start;
+            let born = self.take_segments(len);
+            let mut items = Vec::with_capacity(len);
+            let (front, back) = self.buf.as_slices();
+            let split = front.len().min(len);
+            items.extend_from_slice(&front[..split]);
+            items.extend_from_slice(&back[..len - split]);
+            self.buf.drain(..len);
+            // The shed prefix of the packet, as far as it reaches into this part.
+            let stale_here = stale.saturating_sub(start).min(len);
+            let mut thinned = Thinned::default();
+            let mut kept = 0;
+            if stale_here > 0 {
+                kept = thin_into_place(
+                    &mut items,
+                    0..stale_here,
+                    kept,
+                    floor,
+                    &mut self.rng,
+                    &mut thinned,
+                );
+            }
+            shed_total += thinned.lost;
+            if gamma < 1.0 {
+                kept = thin_into_place(
+                    &mut items,
+                    stale_here..len,
+                    kept,
+                    gamma,
+                    &mut self.rng,
+                    &mut thinned,
+                );
+            } else {
+                // Everything after the shed prefix is kept: close the hole the prefix left.
+                items.drain(kept..stale_here);
+                kept = len - (stale_here - kept);
+            }
+            items.truncate(kept);
+            kept_total += kept;
+            lost_total += thinned.lost;
+            self.ready.push_back(Batch {
+                items,
+                born,
+                thinned: thinned.gap(),
+                input: len,
+                gamma,
+            });
+            start = end;
+        }
+        if self.controller.is_some() {
+            // Bounded: a caller that never feeds back (misuse: the controller learns nothing
+            // then) must not grow it without end.
+            if self.parts_in_flight.len() == MAX_PACKETS_IN_FLIGHT {
+                self.parts_in_flight.pop_front();
+            }
+            self.parts_in_flight.push_back((parts, n));
+        }
+        // The look-ahead is spent: the next packet's decisions start from the generator's state.
+        self.probe = None;
+        self.stats.packets += 1;
+        self.stats.thinned += lost_total;
+        self.stats.shed += shed_total;
+        *self.stats.sizes.entry(kept_total as u32).or_default() += 1;
+        if let Some(first) = span.0 {
+            self.stats.trace(first, gamma);
+        }
+        if let (Some(first), Some(last)) = span {
+            let us = (last - first).as_micros().max(0) as u64;
+            self.stats.spans.record(Duration::from_micros(us), 1);
+        }
+        if let (BatchMode::Asap(p), Some(a), (Some(first), Some(last))) =
+            (self.mode, self.asap.as_mut(), span)
+        {
+            a.after_packet(p, n, first, last);
+        }
+    }
+
+    /// Consumes the segment records of the next `n` held events; returns when the oldest of
+    /// them entered the pipeline.
+    fn take_segments(&mut self, n: usize) -> Instant {
+        let born = self.segments.front().map_or_else(Instant::now, |s| s.1);
         let mut remaining = n;
         while remaining > 0 {
             let Some(front) = self.segments.front_mut() else {
@@ -445,68 +596,7 @@ impl<T: Timed + Clone> Batcher<T> {
                 self.segments.pop_front();
             }
         }
-        let span = (
-            self.buf.front().map(|e| e.time()),
-            self.buf.get(n - 1).map(|e| e.time()),
-        );
-        let mut items = Vec::with_capacity(n);
-        let mut thinned: Option<Gap> = None;
-        let thin = gamma < 1.0;
-        let floor = self.controller_params().map_or(0.0, |p| p.gamma_floor);
-        let mut shed = 0;
-        for (i, item) in self.buf.drain(..n).enumerate() {
-            let keep = if i < stale {
-                self.rng.unit() < floor
-            } else {
-                !thin || self.rng.unit() < gamma
-            };
-            if keep {
-                items.push(item);
-            } else {
-                shed += u64::from(i < stale);
-                let t = item.time();
-                match thinned.as_mut() {
-                    Some(g) => {
-                        g.lost += 1;
-                        g.first = g.first.min(t);
-                        g.last = g.last.max(t);
-                    }
-                    None => {
-                        thinned = Some(Gap {
-                            lost: 1,
-                            first: t,
-                            last: t,
-                        })
-                    }
-                }
-            }
-        }
-        // The look-ahead is spent: the next packet's decisions start from the generator's state.
-        self.probe = None;
-        let lost = thinned.map_or(0, |g| g.lost);
-        self.stats.packets += 1;
-        self.stats.thinned += lost;
-        self.stats.shed += shed;
-        *self.stats.sizes.entry(items.len() as u32).or_default() += 1;
-        if let Some(first) = span.0 {
-            self.stats.trace(first, gamma);
-        }
-        if let (Some(first), Some(last)) = span {
-            let us = (last - first).as_micros().max(0) as u64;
-            self.stats.spans.record(Duration::from_micros(us), 1);
-        }
-        self.ready.push_back(Batch {
-            items,
-            born,
-            thinned,
-            input: n,
-            gamma,
-        });
-        if let (BatchMode::Asap(p), Some(a), (Some(first), Some(last))) =
-            (self.mode, self.asap.as_mut(), span)
-        {
-            a.after_packet(p, n, first, last);
-        }
+        born
     }
 
     /// The keep probability for the packet being formed (the controller computes it
@@ -526,6 +616,84 @@ impl<T: Timed + Clone> Batcher<T> {
                 gamma
             }
         }
+    }
+}
+
+/// The events thinned out of a packet being formed: how many, and the earliest and latest of
+/// their times (a packet's [`Gap`]).
+#[derive(Clone, Copy, Debug)]
+struct Thinned {
+    lost: u64,
+    first: i64,
+    last: i64,
+}
+
+impl Default for Thinned {
+    fn default() -> Self {
+        Thinned {
+            lost: 0,
+            first: i64::MAX,
+            last: i64::MIN,
+        }
+    }
+}
+
+impl Thinned {
+    fn gap(self) -> Option<Gap> {
+        (self.lost > 0).then(|| Gap {
+            lost: self.lost,
+            first: Timestamp(self.first),
+            last: Timestamp(self.last),
+        })
+    }
+}
+
+/// Keeps each of `items[range]` with probability `p` — one draw per event, the decision
+/// `rng.unit() < p` taken on the integer behind it ([`keep_threshold`]) — moving the kept ones,
+/// in order, to just after the first `kept` (the slots between hold the thinned ones, swapped
+/// behind), counts the others in `thinned` and returns the new kept count.
+///
+/// Branch-free: at γ ≈ 0.4 a branch on the draw is mispredicted about every other event, and the
+/// host pays this for every input event, thinned or not (in `examples/asap_overload.rs` at 8×
+/// that is ≈ 5 M events per second).
+fn thin_into_place<T: Timed>(
+    items: &mut [T],
+    range: Range<usize>,
+    mut kept: usize,
+    p: f64,
+    rng: &mut SeededRng,
+    thinned: &mut Thinned,
+) -> usize {
+    let threshold = keep_threshold(p);
+    let Thinned {
+        mut lost,
+        mut first,
+        mut last,
+    } = *thinned;
+    for i in range {
+        let keep = (rng.next_u64() >> 11) < threshold;
+        let t = items[i].time().0;
+        first = if keep { first } else { first.min(t) };
+        last = if keep { last } else { last.max(t) };
+        lost += u64::from(!keep);
+        items.swap(kept, i);
+        kept += usize::from(keep);
+    }
+    *thinned = Thinned { lost, first, last };
+    kept
+}
+
+/// The integer form of `rng.unit() < p`: `unit()` is `m·2⁻⁵³` for the top 53 bits `m` of a draw,
+/// so the event is kept iff `m < ⌈p·2⁵³⌉` (exact: scaling by a power of two loses nothing) —
+/// the same decisions, and the same stream, as the float comparison (NaN or `p ≤ 0`: never).
+fn keep_threshold(p: f64) -> u64 {
+    const ONE: u64 = 1 << 53;
+    if p >= 1.0 {
+        ONE
+    } else if p > 0.0 {
+        (p * ONE as f64).ceil() as u64
+    } else {
+        0
     }
 }
 
@@ -669,6 +837,111 @@ mod tests {
             } else {
                 assert_eq!(kept, input, "nothing is thinned below capacity");
             }
+        }
+    }
+
+    #[test]
+    fn the_integer_keep_decision_is_the_float_one() {
+        let mut rng = SeededRng::new(3);
+        let ps = [
+            0.0,
+            -0.5,
+            f64::NAN,
+            1.0,
+            1.5,
+            f64::MIN_POSITIVE,
+            1e-300,
+            0.25,
+            0.3,
+            0.5,
+            0.999_999_999,
+            1.0 - f64::EPSILON,
+        ];
+        for _ in 0..20_000 {
+            let x = rng.next_u64();
+            let unit = (x >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+            let random_p = rng.unit();
+            // A draw's own value as p: the boundary case `unit == p` must not keep.
+            for p in ps.iter().copied().chain([random_p, unit]) {
+                assert_eq!((x >> 11) < keep_threshold(p), unit < p, "x {x:#x}, p {p}");
+            }
+        }
+    }
+
+    /// Feeds a batcher 150 k events in 1 ms pushes of 300 (300 k ev/s) through a simulated host
+    /// whose stage costs `stage_us` per kept event and whose own work costs `overhead_us` per
+    /// input event; returns the kept events, the thinned count and the batches' input sizes.
+    fn simulated_host(
+        params: ControllerParams,
+        stage_us: f64,
+        overhead_us: f64,
+    ) -> (Vec<Event>, u64, Vec<usize>) {
+        let mut b = Batcher::new(BatchMode::Controller(params));
+        let start = Instant::now();
+        let mut host = start;
+        let (mut kept, mut thinned, mut inputs) = (Vec::new(), 0, Vec::new());
+        for k in 0..500u64 {
+            let arrival = start + Duration::from_millis(k);
+            host = host.max(arrival);
+            let behind = host.saturating_duration_since(arrival).as_millis() as usize;
+            let packet: Vec<Event> = (0..300).map(|i| ev((k * 1000) as i64 + i * 3)).collect();
+            b.push(&packet, arrival, host, 300 * behind);
+            while let Some(batch) = b.next_batch() {
+                let busy = Duration::from_secs_f64(stage_us * 1e-6 * batch.items.len() as f64);
+                let rest = Duration::from_secs_f64(overhead_us * 1e-6 * batch.input as f64);
+                host += busy + rest;
+                b.feedback_with_service(busy, busy + rest, batch.items.len());
+                thinned += batch.thinned.map_or(0, |g| g.lost);
+                inputs.push(batch.input);
+                kept.extend(batch.items);
+            }
+        }
+        (kept, thinned, inputs)
+    }
+
+    #[test]
+    fn parts_change_when_events_are_handed_on_not_which() {
+        // 2× overloaded (stage 6.67 µs per event at 300 k ev/s): thinning, shedding at the
+        // onset, and packets of ≈ 600 input events.
+        let whole = simulated_host(
+            ControllerParams {
+                parts: 1,
+                ..ControllerParams::default()
+            },
+            6.67,
+            0.0,
+        );
+        let parts = simulated_host(ControllerParams::default(), 6.67, 0.0);
+        assert!(whole.1 > 0, "overloaded: thins");
+        // The feedback of a packet's parts sums to the whole packet's, so every decision is
+        // the same: the same events kept, the same thinned.
+        assert_eq!(parts.0, whole.0);
+        assert_eq!(parts.1, whole.1);
+        assert!(parts.2.len() > 3 * whole.2.len(), "four parts per packet");
+        assert!(
+            parts.2.iter().all(|&n| n >= MIN_PART_INPUT),
+            "{:?}",
+            parts.2
+        );
+    }
+
+    #[test]
+    fn the_stage_is_kept_at_rho_while_the_hosts_own_work_fits_beside_it() {
+        // Stage 6.67 µs per kept event at 300 k ev/s (2× its capacity): at ρ = 0.8 it keeps
+        // 0.8 / 2 = 0.4, whatever the host's own work per input event as long as the total stays
+        // under 0.95 (0.3 µs per input event: 0.09 of the host; a controller keeping the host's
+        // whole time at ρ would keep 0.355); with 1 µs (0.3 of the host) the
+        // stage gets 0.95 − 0.3 = 0.65, a kept fraction of 0.325.
+        for (overhead_us, target) in [(0.3, 0.4), (1.0, 0.325)] {
+            let (kept, thinned, _) =
+                simulated_host(ControllerParams::default(), 6.67, overhead_us);
+            // After the onset: the last 400 ms of input (the first 100 ms settle).
+            let kept_late = kept.iter().filter(|e| e.t.0 >= 100_000).count() as f64;
+            let fraction = kept_late / 120_000.0;
+            assert!(
+                (fraction - target).abs() < 0.05 * target,
+                "overhead {overhead_us} µs: kept {fraction:.3}, target {target} ({thinned} thinned)"
+            );
         }
     }
 
