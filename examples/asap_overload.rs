@@ -20,12 +20,15 @@
 //!   kept fraction against that capacity, `kept/(ρ·capK/rate)` against the controller's own
 //!   target (it keeps utilisation at ρ by design). Both are 1.0 when on target.
 //! - latency per event, from the instant the event was due from the sensor (its replay time)
-//!   to when the output packet holding it reached the sink (p50 / p99 / max; p99 also over the
+//!   to when the output packet holding it reached the sink (exact nearest-rank quantiles of
+//!   every event's latency, not histogram buckets: p50 / p99 / max; p99 also over the
 //!   events due after the first 0.25 s, past the start transient of thinning), and the
 //!   pipeline's own per-packet figure (p99 from the packet's *oldest* input event, an upper
 //!   bound).
-//! - packet spans in wall time (event-time span ÷ replay speed; p50 / p99) and p99 latency in
-//!   units of the median span.
+//! - packet spans in wall time (event-time span ÷ replay speed; p50 / p99; the p50 is the lower
+//!   end of its histogram bucket, ≤ 1/16 below the true median) and p99 latency in units of
+//!   that median span (so an upper bound of the ratio). The spans are the controller's packets;
+//!   with [`ControllerParams::parts`] the stage is handed each packet in parts.
 //! - the input queue's high-water mark (memory).
 //!
 //! The input queue is `Block` with a capacity of one million events, so without thinning an
@@ -39,8 +42,8 @@ use evstream::event::{Event, SensorSize, TimeDelta, Timestamp};
 use evstream::filter::baf::{BackgroundActivity, BafParams};
 use evstream::io::ecd::EcdReader;
 use evstream::runtime::{
-    Backpressure, BatchMode, ControllerParams, Discard, Flow, LatencyHistogram, PacedReplay,
-    Packet, PacketSink, Pipeline, QueueConfig, feed, run_inline,
+    Backpressure, BatchMode, ControllerParams, Discard, Flow, PacedReplay, Packet, PacketSink,
+    Pipeline, QueueConfig, feed, run_inline,
 };
 use evstream::stage::Stage;
 use evstream::testing::PassThrough;
@@ -51,8 +54,21 @@ struct PerEventLatency {
     start: Instant,
     t0: Timestamp,
     speed: f64,
-    histogram: Arc<Mutex<[LatencyHistogram; 2]>>,
+    /// Every output event's latency in µs, exact (no histogram buckets): all of them, and
+    /// those due after [`SETTLED`].
+    latencies: Arc<Mutex<[Vec<u32>; 2]>>,
     timeline: Option<Timeline>,
+}
+
+/// p50, p99 and max of `us` (the nearest-rank quantiles, exact), in ms.
+fn exact_summary(us: &mut [u32]) -> (f64, f64, f64) {
+    if us.is_empty() {
+        return (0.0, 0.0, 0.0);
+    }
+    us.sort_unstable();
+    let rank = |q: f64| ((q * us.len() as f64).ceil() as usize).clamp(1, us.len()) - 1;
+    let ms = |v: u32| f64::from(v) / 1e3;
+    (ms(us[rank(0.5)]), ms(us[rank(0.99)]), ms(us[us.len() - 1]))
 }
 
 /// One row of a run's per-packet timeline (`--timeline PREFIX`): times in µs since the run's
@@ -133,14 +149,15 @@ impl PacketSink<Event> for PerEventLatency {
                 last: tl.due_us(last),
             });
         }
-        let mut h = self.histogram.lock().unwrap();
+        let mut l = self.latencies.lock().unwrap();
         for e in items {
             let offset = (e.t - self.t0).as_micros().max(0) as f64 / self.speed;
             let due = self.start + Duration::from_micros(offset as u64);
-            let latency = now.saturating_duration_since(due);
-            h[0].record(latency, 1);
+            let latency = now.saturating_duration_since(due).as_micros();
+            let latency = u32::try_from(latency).unwrap_or(u32::MAX);
+            l[0].push(latency);
             if due >= self.start + SETTLED {
-                h[1].record(latency, 1);
+                l[1].push(latency);
             }
         }
         Flow::Continue
@@ -243,9 +260,9 @@ fn main() {
                 continue;
             }
             let kept_events = Arc::new(Mutex::new(Vec::with_capacity(events.len())));
-            let histogram = Arc::new(Mutex::new([
-                LatencyHistogram::new(),
-                LatencyHistogram::new(),
+            let latencies = Arc::new(Mutex::new([
+                Vec::with_capacity(events.len()),
+                Vec::with_capacity(events.len()),
             ]));
             let start = Instant::now() + Duration::from_millis(5);
             let timeline = timeline_prefix.as_ref().map(|_| Timeline {
@@ -258,7 +275,7 @@ fn main() {
                 start,
                 t0: events[0].t,
                 speed,
-                histogram: Arc::clone(&histogram),
+                latencies: Arc::clone(&latencies),
                 timeline: timeline.clone(),
             };
             // Copies what the pipeline is fed (the events the batcher kept) for the offline
@@ -320,10 +337,13 @@ fn main() {
                 capacity
             };
             let (lat, settled) = {
-                let h = histogram.lock().unwrap();
-                (h[0].summary(), h[1].summary())
+                let mut l = latencies.lock().unwrap();
+                let [all, late] = &mut *l;
+                (exact_summary(all), exact_summary(late))
             };
-            let span_p50 = b.span_p50_us() as f64 / speed / 1e3;
+            // The lower bound of the median span's histogram bucket (≤ 1/16 below it): the
+            // latency per span is then an upper bound.
+            let span_p50 = b.spans.quantile_lower_us(0.5) as f64 / speed / 1e3;
             let span_p99 = b.span_p99_us() as f64 / speed / 1e3;
             println!(
                 "| {load}× | {name} | {kept:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {} | {} | {:.1} / {:.1} / {:.0} ms | {:.1} ms | {:.1} ms | {span_p50:.2} / {span_p99:.2} ms | {:.1} | {} | {} / {} | {:.2} | {wall:.2} s |",
@@ -333,12 +353,12 @@ fn main() {
                 kept / (rho * cap_kept / rate).min(1.0),
                 b.thinned,
                 b.thinning_episodes,
-                lat.p50_us / 1e3,
-                lat.p99_us / 1e3,
-                lat.max_us / 1e3,
-                settled.p99_us / 1e3,
+                lat.0,
+                lat.1,
+                lat.2,
+                settled.1,
                 report.latency.p99_us / 1e3,
-                lat.p99_us / 1e3 / span_p50,
+                lat.1 / span_p50,
                 report.queues[0].counts.high_water,
                 b.size_p50(),
                 b.size_max(),

@@ -102,6 +102,17 @@ impl LatencyHistogram {
         self.max_us
     }
 
+    /// The lower bound of the bucket holding quantile `q` (`quantile_us` is its upper bound):
+    /// the true quantile lies between the two — what a ratio *over* a quantile (latency per
+    /// packet span, say) must divide by to stay an upper bound.
+    pub fn quantile_lower_us(&self, q: f64) -> u64 {
+        let upper = self.quantile_us(q);
+        match bucket(upper) {
+            0 => 0,
+            b => bucket_upper(b - 1) + 1,
+        }
+    }
+
     /// p50, p99 and max.
     pub fn summary(&self) -> LatencySummary {
         LatencySummary {
@@ -137,6 +148,21 @@ mod tests {
                 upper >= v && (upper - v) as f64 <= v as f64 / 16.0 + 1.0,
                 "{v} -> {upper}"
             );
+        }
+    }
+
+    #[test]
+    fn a_quantile_lies_between_its_lower_and_upper_bound() {
+        for v in [
+            0u64, 1, 15, 16, 17, 100, 1_000, 1_829, 4_095, 4_096, 123_456,
+        ] {
+            let mut h = LatencyHistogram::new();
+            h.record(Duration::from_micros(v), 1);
+            // A second, larger record so that the upper bound is not cut to the max.
+            h.record(Duration::from_micros(10 * v + 1_000_000), 1);
+            let (lo, hi) = (h.quantile_lower_us(0.5), h.quantile_us(0.5));
+            assert!(lo <= v && v <= hi, "{lo} ≤ {v} ≤ {hi}");
+            assert_eq!(bucket(lo), bucket(hi), "one bucket: {lo}..{hi}");
         }
     }
 

@@ -347,7 +347,9 @@ impl ControllerState {
             // warm-up packets really took, so that once it is over the estimate follows
             // a cost that changes as the stages fill their state (a denoiser's map, for
             // one, passes more events once it has neighbours).
-            let cost = self.cost.map_or(sample, |old| old.combine(sample, f64::min));
+            let cost = self
+                .cost
+                .map_or(sample, |old| old.combine(sample, f64::min));
             self.cost = Some(cost);
             self.slow_cost = Some(cost);
             self.slow.add(0.0, busy, delivered, overhead, input);

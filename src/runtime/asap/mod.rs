@@ -30,10 +30,12 @@
 //!
 //! # The controller
 //!
-//! It keeps the host's utilisation `u = c·r` below a target ρ (default 0.8, configurable:
-//! [`ControllerParams::target_utilisation`]), where `c` is the measured cost per delivered
-//! event and `r` the wall-clock arrival rate (events per second, averaged over windows of at
-//! least 10 ms). The backlog `B` is the events waiting — held in the batcher, and upstream as
+//! It keeps the pipeline's utilisation — the stage's share of the host's time, `u = γ·c·r` —
+//! below a target ρ (default 0.8, configurable: [`ControllerParams::target_utilisation`]),
+//! where `c` is the stage's measured time per event it is given, `r` the wall-clock arrival
+//! rate (events per second, averaged over windows of at least 10 ms) and γ the fraction kept;
+//! the host's own work on every input event (`a` per event: the batcher's copying and drawing,
+//! the hand-over downstream) comes on top, and the two together stay under 0.95 of the host. The backlog `B` is the events waiting — held in the batcher, and upstream as
 //! the host reports. Only `B' = max(0, B − r·T)`, the backlog beyond the packet's worth a
 //! steady host always shows, is to be drained, over the horizon τ (default 50 ms). (Measuring
 //! the upstream backlog from birth times instead, `r ×` the time the pushed packet waited, was
@@ -41,7 +43,7 @@
 //! that are old already, which that measure takes for a backlog — it thinned at 0.5× load.)
 //! While thinning, the keep probability is
 //!
-//! `γ = min(1, ρ / (c · (r + B'/τ)))`
+//! `γ = min(1, min(ρ, 0.95 − a·(r + B'/τ)) / (c · (r + B'/τ)))`
 //!
 //! and when thinning engages, the backlog it finds is **shed** — until the first packet with
 //! nothing stale, and while the backlog (held and reported by the host) exceeds one packet's
@@ -77,28 +79,33 @@
 //! estimate for ≈ 10 ms of service, which the hysteresis's backlog evidence absorbs as it did
 //! the slow one's (the preemption tests are unchanged and pass).
 //!
-//! **Where the service goes.** The service time includes the host's work on the events it
-//! thins (the batcher copies, draws and accounts for every input event: `Batcher::form` alone
-//! is ≈ 46 instructions per input event under callgrind in `benches/runtime.rs`'s
-//! `batcher/auto`, the whole batcher 10–30 ns per event by its criterion figures), so the kept
-//! fraction is `(ρ − a·r)/(c_k·r)` for a cost `a` per input and `c_k` per kept event, not
-//! `ρ/(c_k·r)`: at 8× in the overload example (`r` ≈ 5 M ev/s) `a·r` is ≈ 0.1–0.15 of the
-//! host's time, and the controller keeps ≈ 0.85 of what the kept events alone would allow at
-//! ρ — the 10–16 % shortfall the quiet runs showed at 4–8×. That is the controller keeping the
-//! host, not the stage alone, at ρ; keeping the stage at ρ would run the host above it and
-//! lengthen every packet's service (latency ≈ (1 + u)·span). (Tried: drawing geometric skips,
-//! one draw per kept event — more instructions at γ ≈ 0.4, 54.5 M against 48.1 M; dropped.)
+//! **Where the service goes.** The service time of a packet is split: the stage's own time
+//! (`busy`, per delivered event: `c`) and the rest (per *input* event: `a`), because thinning
+//! changes them differently — the host copies, draws and accounts for every input event,
+//! thinned or not. γ keeps the stage at ρ and lets `a·r` come on top (an earlier form kept the
+//! host's whole time at ρ, so that the kept fraction was `(ρ − a·r)/(c·r)`: at 8× in
+//! `examples/asap_overload.rs`, `r` ≈ 5 M ev/s, `a·r` was 0.1–0.15 of the host and the
+//! controller kept only 0.80–0.89 of `ρ·capacity/r`). The ceiling of 0.95 on the host's whole
+//! time matters only where thinning itself would take most of the host (at `a` = 10 ns per
+//! event, beyond ≈ 15 M ev/s). `a` is small: the thinning is branch-free, the keep decision an
+//! integer comparison on the generator's draw (the same decisions as `unit() < γ`), and the
+//! events are moved with `memcpy`; `Batcher::form` went from ≈ 90 to ≈ 60 instructions per input
+//! event under callgrind (a 1 M-event overload at γ ≈ 0.39, identical packets), and the whole
+//! batcher from 47 to 28–33 ns per event on the same loaded machine, the two builds alternated.
+//! Every decision counts the host's *whole* cost (`c + a` per event, as if everything were kept)
+//! to establish an overload, to release it and to size packets: those are about whether the
+//! host keeps up.
 //!
 //! **Hysteresis.** Nothing is thinned (γ = 1) until an overload is established: either the
-//! arrival rate alone exceeds the capacity (`c·r > 1`) over 3 consecutive packets with a
-//! backlog beyond one packet's input that has grown by half of one since the first of them,
-//! or a backlog keeps the demand `c·(r + B'/τ)` above 1 for 30 ms *without shrinking* over
-//! that window. A
+//! arrival rate alone exceeds the host's capacity (`(c + a)·r > 1`) over 3 consecutive packets
+//! with a backlog beyond one packet's input that has grown by half of one since the first of
+//! them, or a backlog keeps the demand `(c + a)·(r + B'/τ)` above 1 for 30 ms *without
+//! shrinking* over that window. A
 //! backlog left by a preemption drains on its own (however long the preemption), so it thins
 //! nothing; one that grows means the host cannot keep up. Thinning stops after 8 consecutive
 //! packets with the demand at or below ρ. So below capacity nothing is thinned, between ρ and 1
 //! nothing either (the host keeps up, with less headroom), and above capacity the kept
-//! fraction approaches `ρ·capacity/r` — where "capacity" is the host's at the events it is
+//! fraction approaches `ρ·capacity/r` — where "capacity" is the stage's at the events it is
 //! actually fed (a stage such as BAF passes fewer of a thinned stream, so each kept event costs
 //! less downstream).
 //!
@@ -121,10 +128,22 @@
 //! 10 ms. (The first window was 2 ms: at 8× in the overload example the host reached 2 ms of
 //! birth time only after 13 ms of service in `s_min` packets, with the rate unknown, and the
 //! events of those packets were up to 11 ms late; on the injected clock at 8× with a constant
-//! cost p99 was 2.56 spans, now 1.86.) An event then waits at most about T for its packet to close and, at
-//! utilisation ρ, about ρ·T for it to be processed: latency ≈ (1 + ρ)·T, under two spans, when
-//! the host is not preempted — and, with the shedding, within two spans for all but the
-//! events of the few packets that establish an overload.
+//! cost p99 was 2.56 spans, then 1.86.)
+//!
+//! **Parts.** A packet is handed to the stage in four parts ([`ControllerParams::parts`], each
+//! of at least [`MIN_PART_INPUT`] input events), which the host runs one after the other,
+//! handing each part's output on as soon as it is ready. The packet stays the unit of every
+//! decision (γ, shedding, size) and of the cost feedback (the batcher sums the feedback of a
+//! packet's parts and the controller learns once per packet), and the stage's output does not
+//! depend on how its input is cut (the stage contract); only *when* output is handed on
+//! changes. With whole packets an event waited up to T for its packet to close and then ρ·T for
+//! all of it to be processed: latency ≈ (1 + ρ)·T plus one source slice — at ρ = 0.8 1.86–1.92
+//! spans on the injected clock, and on a real host 2.0–2.5 at 1× (every jitter of the host
+//! landed on a margin of 0.1 span). In parts, the events of a packet's first part — the oldest,
+//! which set the p99 — are out ρ·T/4 after it closes, the last part's after ρ·T but they waited
+//! only T/4 for the close: ≈ (1 + ρ/4)·T, 1.22 spans on the injected clock at 1.1–8× (the test
+//! `an_abrupt_overload_keeps_p99_latency_within_two_packet_spans`). A part costs a stage call and
+//! a hand-over, a few µs — at 8× about 2 700 parts a second.
 //!
 //! Thinning draws from a seeded generator, so a run is reproducible for given feedback. Every
 //! thinned event is counted, per packet, in the packet's [`Gap`], which the pipeline reports
@@ -640,7 +659,7 @@ impl Default for Thinned {
 
 impl Thinned {
     fn gap(self) -> Option<Gap> {
-        (self.lost > 0).then(|| Gap {
+        (self.lost > 0).then_some(Gap {
             lost: self.lost,
             first: Timestamp(self.first),
             last: Timestamp(self.last),
@@ -933,8 +952,7 @@ mod tests {
         // whole time at ρ would keep 0.355); with 1 µs (0.3 of the host) the
         // stage gets 0.95 − 0.3 = 0.65, a kept fraction of 0.325.
         for (overhead_us, target) in [(0.3, 0.4), (1.0, 0.325)] {
-            let (kept, thinned, _) =
-                simulated_host(ControllerParams::default(), 6.67, overhead_us);
+            let (kept, thinned, _) = simulated_host(ControllerParams::default(), 6.67, overhead_us);
             // After the onset: the last 400 ms of input (the first 100 ms settle).
             let kept_late = kept.iter().filter(|e| e.t.0 >= 100_000).count() as f64;
             let fraction = kept_late / 120_000.0;
