@@ -181,8 +181,11 @@ fn three_stages(c: &mut Criterion) {
     group.finish();
 }
 
-/// The batcher's own cost per event: pushing 1 M events in packets of 1024 and taking the
-/// packets out, with a fixed feedback of 1 µs per delivered event.
+/// The batcher's own cost per event: pushing 1 M events in packets of 1024, one every 500 µs of
+/// a simulated clock (2 M ev/s), and taking the packets out, through a simulated host whose
+/// stage takes 1 µs per delivered event (twice its capacity) and which reports as backlog the
+/// packets that arrived while it was busy — so that `auto` and `asap` thin (γ ≈ 0.4 for `auto`),
+/// as they do at an overload, instead of measuring only the path that keeps everything.
 fn batcher(c: &mut Criterion) {
     let events = common::repeated(&common::bundled("shapes_rotation"), EVENTS);
     let mut group = c.benchmark_group("batcher");
@@ -193,17 +196,19 @@ fn batcher(c: &mut Criterion) {
         group.bench_function(mode, |b| {
             b.iter(|| {
                 let mut batcher = Batcher::new(parsed);
-                let now = std::time::Instant::now();
+                let start = std::time::Instant::now();
+                let mut host = start;
                 let mut kept = 0;
                 for (i, p) in events.chunks(1024).enumerate() {
-                    let t = now + std::time::Duration::from_micros(i as u64 * 500);
-                    batcher.push(p, t, t, 0);
+                    let arrival = start + std::time::Duration::from_micros(i as u64 * 500);
+                    host = host.max(arrival);
+                    let behind = host.saturating_duration_since(arrival).as_micros() as usize;
+                    batcher.push(p, arrival, host, behind / 500 * 1024);
                     while let Some(batch) = batcher.next_batch() {
                         kept += batch.items.len();
-                        batcher.feedback(
-                            std::time::Duration::from_micros(batch.items.len() as u64),
-                            batch.items.len(),
-                        );
+                        let busy = std::time::Duration::from_micros(batch.items.len() as u64);
+                        host += busy;
+                        batcher.feedback(busy, batch.items.len());
                     }
                 }
                 kept

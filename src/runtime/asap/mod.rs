@@ -35,8 +35,9 @@
 //! where `c` is the stage's measured time per event it is given, `r` the wall-clock arrival
 //! rate (events per second, averaged over windows of at least 10 ms) and γ the fraction kept;
 //! the host's own work on every input event (`a` per event: the batcher's copying and drawing,
-//! the hand-over downstream) comes on top, and the two together stay under 0.95 of the host. The backlog `B` is the events waiting — held in the batcher, and upstream as
-//! the host reports. Only `B' = max(0, B − r·T)`, the backlog beyond the packet's worth a
+//! the hand-over downstream) comes on top, and the two together stay under 0.95 of the host.
+//! The backlog `B` is the events waiting — held in the batcher, and upstream as the host
+//! reports. Only `B' = max(0, B − r·T)`, the backlog beyond the packet's worth a
 //! steady host always shows, is to be drained, over the horizon τ (default 50 ms). (Measuring
 //! the upstream backlog from birth times instead, `r ×` the time the pushed packet waited, was
 //! tried and dropped: on a busy machine the source thread is woken late and releases events
@@ -87,12 +88,11 @@
 //! `examples/asap_overload.rs`, `r` ≈ 5 M ev/s, `a·r` was 0.1–0.15 of the host and the
 //! controller kept only 0.80–0.89 of `ρ·capacity/r`). The ceiling of 0.95 on the host's whole
 //! time matters only where thinning itself would take most of the host (at `a` = 10 ns per
-//! event, beyond ≈ 15 M ev/s). `a` is small: the thinning is branch-free, the keep decision an
-//! integer comparison on the generator's draw (the same decisions as `unit() < γ`), and the
-//! events are moved with `memcpy`; `Batcher::form` went from ≈ 90 to ≈ 60 instructions per input
-//! event under callgrind (a 1 M-event overload at γ ≈ 0.39, identical packets), and the whole
-//! batcher from 47 to 28–33 ns per event on the same loaded machine, the two builds alternated.
-//! Every decision counts the host's *whole* cost (`c + a` per event, as if everything were kept)
+//! event, beyond ≈ 15 M ev/s). `a` is kept small: the thinning is branch-free (at γ ≈ 0.4 a
+//! branch on each draw is mispredicted about every other event), the keep decision an integer
+//! comparison on the generator's draw (the same decisions as `unit() < γ`), and the events are
+//! moved in bulk (README, "Runtime and adaptive batching", for the measured cost). Every
+//! decision counts the host's *whole* cost (`c + a` per event, as if everything were kept)
 //! to establish an overload, to release it and to size packets: those are about whether the
 //! host keeps up.
 //!
@@ -169,16 +169,17 @@ use super::Gap;
 use crate::event::{Timed, Timestamp};
 use crate::rng::SeededRng;
 
-/// One packet formed by a [`Batcher`].
+/// One packet formed by a [`Batcher`] — under the controller, one part of a packet
+/// ([`ControllerParams::parts`]): what the host hands the stage in one call.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Batch<T> {
     /// The kept events, in order.
     pub items: Vec<T>,
     /// When its oldest input event entered the pipeline.
     pub born: Instant,
-    /// The events thinned out of this packet, if any.
+    /// The events thinned out of this batch's input, if any.
     pub thinned: Option<Gap>,
-    /// Events that went into the packet before thinning.
+    /// Events that went into the batch before thinning.
     pub input: usize,
     /// The keep probability applied.
     pub gamma: f64,
@@ -308,7 +309,8 @@ impl<T: Timed + Clone> Batcher<T> {
         self.ready.pop_front()
     }
 
-    /// Reports how long the stage took on the last packet (`delivered` events after thinning).
+    /// Reports how long the stage took on the last batch (`delivered` events after thinning).
+    /// Every batch taken is to be fed back, in order: the controller sums a packet's parts.
     pub fn feedback(&mut self, busy: Duration, delivered: usize) {
         self.feedback_with_service(busy, busy, delivered);
     }
