@@ -24,7 +24,9 @@ mod source;
 #[cfg(feature = "tokio")]
 mod tokio_host;
 
-pub use asap::{AsapParams, Batch, BatchMode, Batcher, BatcherStats, ControllerParams};
+pub use asap::{
+    AsapParams, Batch, BatchMode, Batcher, BatcherStats, ControllerParams, MIN_PART_INPUT,
+};
 pub use backpressure::{Backpressure, ParseQueueError, QueueConfig, Thinning};
 pub use inline::{InlineError, InlineReport, run_inline};
 pub use latency::{LatencyHistogram, LatencySummary};

@@ -128,10 +128,22 @@ impl Cost {
         self.stage + self.overhead
     }
 
-    fn combine(self, other: Cost, f: fn(f64, f64) -> f64) -> Cost {
-        Cost {
-            stage: f(self.stage, other.stage),
-            overhead: f(self.overhead, other.overhead),
+    /// The dearer of the two, whole (not part by part: the larger of each part would be
+    /// dearer than either estimate, and establish an overload on noise).
+    fn dearer(self, other: Cost) -> Cost {
+        if other.whole() > self.whole() {
+            other
+        } else {
+            self
+        }
+    }
+
+    /// The cheaper of the two, whole.
+    fn cheaper(self, other: Cost) -> Cost {
+        if other.whole() < self.whole() {
+            other
+        } else {
+            self
         }
     }
 }
@@ -172,8 +184,8 @@ impl CostWindow {
 /// Mutable state of the controller.
 #[derive(Clone, Debug)]
 pub(super) struct ControllerState {
-    /// The cost estimate: each part the larger of the slow and the fast window's (after the
-    /// warm-up, whose smallest samples stand until then).
+    /// The cost estimate: the dearer of the slow and the fast window's (after the warm-up,
+    /// whose cheapest sample stands until then).
     cost: Option<Cost>,
     /// The slow window's estimate alone: what γ and the release read.
     slow_cost: Option<Cost>,
@@ -347,9 +359,7 @@ impl ControllerState {
             // warm-up packets really took, so that once it is over the estimate follows
             // a cost that changes as the stages fill their state (a denoiser's map, for
             // one, passes more events once it has neighbours).
-            let cost = self
-                .cost
-                .map_or(sample, |old| old.combine(sample, f64::min));
+            let cost = self.cost.map_or(sample, |old| old.cheaper(sample));
             self.cost = Some(cost);
             self.slow_cost = Some(cost);
             self.slow.add(0.0, busy, delivered, overhead, input);
@@ -381,7 +391,7 @@ impl ControllerState {
             );
             self.served = (self.served + service).min(COST_WINDOW_SECS);
             let slow = self.slow.cost();
-            self.cost = Some(slow.combine(self.fast.cost(), f64::max));
+            self.cost = Some(slow.dearer(self.fast.cost()));
             self.slow_cost = Some(slow);
         }
         self.samples += 1;
