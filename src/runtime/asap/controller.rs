@@ -461,16 +461,16 @@ impl ControllerState {
     }
 
     /// Input events per packet, `r·T` — but during the warm-up `s_min`; while the cost
-    /// estimate is young and the rate alone overloads the stage before thinning has engaged,
-    /// `s_min` too (the events that wait for the decision are late by a shorter span); and
-    /// while not thinning at most what the host processes in T (`T/c`), so that the packets
-    /// that establish an overload are short and the backlog they leave small.
+    /// estimate is young and thinning has not engaged, `s_min` too (an overload may not be
+    /// established yet, and the events that wait for the decision are late by a shorter
+    /// span); and while not thinning at most what the host processes in T (`T/c`), so that
+    /// the packets that establish an overload are short and the backlog they leave small.
     pub(super) fn target(&self, p: ControllerParams) -> usize {
         let t = p.packet_time.as_secs_f64();
         let mut n = self.rate.unwrap_or(0.0) * t;
         match self.cost {
             _ if self.samples < WARM_UP_PACKETS => n = 0.0,
-            _ if !self.thinning && self.rate_over > 0 && self.untrusted() => n = 0.0,
+            _ if !self.thinning && self.untrusted() => n = 0.0,
             Some(cost) if !self.thinning && cost.whole() > 0.0 => n = n.min(t / cost.whole()),
             _ => {}
         }

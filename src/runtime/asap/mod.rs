@@ -115,14 +115,17 @@
 //! when their events' birth times span T, or when the oldest has waited T and nothing more is
 //! queued ([`Batcher::deadline`]; the thread host waits for input only until then and calls
 //! [`Batcher::poll`]). While the cost estimate is young (less than ≈ 100 ms of service measured
-//! since the warm-up) and the arrival rate alone overloads the stage but thinning has not
-//! engaged yet, packets are `s_min`: the latency of an event grows with the span of its packet
-//! (≈ (1 + u)·span at utilisation u), and near capacity, where establishing the overload takes
-//! tens of milliseconds, the events that wait for that decision are then late by less — on the
-//! injected clock p99 went from 2.05 to 1.86–1.92 spans at 1.05–1.1× with the cost ramp above.
-//! (Only while the estimate is young: behind a long preemption, at utilisation 0.9, it made most
-//! packets `s_min` for the hundreds of milliseconds the backlog takes to drain — the same latency
-//! in milliseconds, packets half as long.) The rate is measured on the packets' birth
+//! since the warm-up) and thinning has not engaged, packets are `s_min`: the latency of an
+//! event grows with the span of its packet, and at the start of an overload, before it is
+//! established (tens of milliseconds near capacity), the events that wait for that decision
+//! are then late by less. (First only while the arrival rate alone overloaded the stage as
+//! well — on the injected clock p99 went from 2.05 to 1.86–1.92 spans at 1.05–1.1× with the
+//! cost ramp above —, but the warm-up's cheap samples, BAF's empty map, hid that overload too:
+//! at 2× on the real pipeline the first packets after the warm-up held 2 300 events, took
+//! 3 ms each and left the onset late by 4.8 ms. Only while the estimate is young: behind a
+//! long preemption, at utilisation 0.9, `s_min` packets for as long as a rate overload showed
+//! made most packets `s_min` for the hundreds of milliseconds the backlog takes to drain — the
+//! same latency in milliseconds, packets half as long.) The rate is measured on the packets' birth
 //! times at the source (behind a backlog the batcher receives at the host's pace, which would
 //! hide the overload); its first estimate comes after 0.5 ms of birth time, later windows span
 //! 10 ms. (The first window was 2 ms: at 8× in the overload example the host reached 2 ms of
