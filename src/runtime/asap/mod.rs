@@ -30,18 +30,21 @@
 //!
 //! # The controller
 //!
-//! It keeps the host's utilisation `u = c·r` below a target ρ (default 0.8, configurable:
-//! [`ControllerParams::target_utilisation`]), where `c` is the measured cost per delivered
-//! event and `r` the wall-clock arrival rate (events per second, averaged over windows of at
-//! least 10 ms). The backlog `B` is the events waiting — held in the batcher, and upstream as
-//! the host reports. Only `B' = max(0, B − r·T)`, the backlog beyond the packet's worth a
+//! It keeps the pipeline's utilisation — the stage's share of the host's time, `u = γ·c·r` —
+//! below a target ρ (default 0.8, configurable: [`ControllerParams::target_utilisation`]),
+//! where `c` is the stage's measured time per event it is given, `r` the wall-clock arrival
+//! rate (events per second, averaged over windows of at least 10 ms) and γ the fraction kept;
+//! the host's own work on every input event (`a` per event: the batcher's copying and drawing,
+//! the hand-over downstream) comes on top, and the two together stay under 0.95 of the host.
+//! The backlog `B` is the events waiting — held in the batcher, and upstream as the host
+//! reports. Only `B' = max(0, B − r·T)`, the backlog beyond the packet's worth a
 //! steady host always shows, is to be drained, over the horizon τ (default 50 ms). (Measuring
 //! the upstream backlog from birth times instead, `r ×` the time the pushed packet waited, was
 //! tried and dropped: on a busy machine the source thread is woken late and releases events
 //! that are old already, which that measure takes for a backlog — it thinned at 0.5× load.)
 //! While thinning, the keep probability is
 //!
-//! `γ = min(1, ρ / (c · (r + B'/τ)))`
+//! `γ = min(1, min(ρ, 0.95 − a·(r + B'/τ)) / (c · (r + B'/τ)))`
 //!
 //! and when thinning engages, the backlog it finds is **shed** — until the first packet with
 //! nothing stale, and while the backlog (held and reported by the host) exceeds one packet's
@@ -77,28 +80,32 @@
 //! estimate for ≈ 10 ms of service, which the hysteresis's backlog evidence absorbs as it did
 //! the slow one's (the preemption tests are unchanged and pass).
 //!
-//! **Where the service goes.** The service time includes the host's work on the events it
-//! thins (the batcher copies, draws and accounts for every input event: `Batcher::form` alone
-//! is ≈ 46 instructions per input event under callgrind in `benches/runtime.rs`'s
-//! `batcher/auto`, the whole batcher 10–30 ns per event by its criterion figures), so the kept
-//! fraction is `(ρ − a·r)/(c_k·r)` for a cost `a` per input and `c_k` per kept event, not
-//! `ρ/(c_k·r)`: at 8× in the overload example (`r` ≈ 5 M ev/s) `a·r` is ≈ 0.1–0.15 of the
-//! host's time, and the controller keeps ≈ 0.85 of what the kept events alone would allow at
-//! ρ — the 10–16 % shortfall the quiet runs showed at 4–8×. That is the controller keeping the
-//! host, not the stage alone, at ρ; keeping the stage at ρ would run the host above it and
-//! lengthen every packet's service (latency ≈ (1 + u)·span). (Tried: drawing geometric skips,
-//! one draw per kept event — more instructions at γ ≈ 0.4, 54.5 M against 48.1 M; dropped.)
+//! **Where the service goes.** The service time of a packet is split: the stage's own time
+//! (`busy`, per delivered event: `c`) and the rest (per *input* event: `a`), because thinning
+//! changes them differently — the host copies, draws and accounts for every input event,
+//! thinned or not. γ keeps the stage at ρ and lets `a·r` come on top (an earlier form kept the
+//! host's whole time at ρ, so that the kept fraction was `(ρ − a·r)/(c·r)`: at 8× in
+//! `examples/asap_overload.rs`, `r` ≈ 5 M ev/s, `a·r` was 0.1–0.15 of the host and the
+//! controller kept only 0.80–0.89 of `ρ·capacity/r`). The ceiling of 0.95 on the host's whole
+//! time matters only where thinning itself would take most of the host (at `a` = 10 ns per
+//! event, beyond ≈ 15 M ev/s). `a` is kept small: the thinning is branch-free (at γ ≈ 0.4 a
+//! branch on each draw is mispredicted about every other event), the keep decision an integer
+//! comparison on the generator's draw (the same decisions as `unit() < γ`), and the events are
+//! moved in bulk (README, "Runtime and adaptive batching", for the measured cost). Every
+//! decision counts the host's *whole* cost (`c + a` per event, as if everything were kept)
+//! to establish an overload, to release it and to size packets: those are about whether the
+//! host keeps up.
 //!
 //! **Hysteresis.** Nothing is thinned (γ = 1) until an overload is established: either the
-//! arrival rate alone exceeds the capacity (`c·r > 1`) over 3 consecutive packets with a
-//! backlog beyond one packet's input that has grown by half of one since the first of them,
-//! or a backlog keeps the demand `c·(r + B'/τ)` above 1 for 30 ms *without shrinking* over
-//! that window. A
+//! arrival rate alone exceeds the host's capacity (`(c + a)·r > 1`) over 3 consecutive packets
+//! with a backlog beyond one packet's input that has grown by half of one since the first of
+//! them, or a backlog keeps the demand `(c + a)·(r + B'/τ)` above 1 for 30 ms *without
+//! shrinking* over that window. A
 //! backlog left by a preemption drains on its own (however long the preemption), so it thins
 //! nothing; one that grows means the host cannot keep up. Thinning stops after 8 consecutive
 //! packets with the demand at or below ρ. So below capacity nothing is thinned, between ρ and 1
 //! nothing either (the host keeps up, with less headroom), and above capacity the kept
-//! fraction approaches `ρ·capacity/r` — where "capacity" is the host's at the events it is
+//! fraction approaches `ρ·capacity/r` — where "capacity" is the stage's at the events it is
 //! actually fed (a stage such as BAF passes fewer of a thinned stream, so each kept event costs
 //! less downstream).
 //!
@@ -108,23 +115,38 @@
 //! when their events' birth times span T, or when the oldest has waited T and nothing more is
 //! queued ([`Batcher::deadline`]; the thread host waits for input only until then and calls
 //! [`Batcher::poll`]). While the cost estimate is young (less than ≈ 100 ms of service measured
-//! since the warm-up) and the arrival rate alone overloads the stage but thinning has not
-//! engaged yet, packets are `s_min`: the latency of an event grows with the span of its packet
-//! (≈ (1 + u)·span at utilisation u), and near capacity, where establishing the overload takes
-//! tens of milliseconds, the events that wait for that decision are then late by less — on the
-//! injected clock p99 went from 2.05 to 1.86–1.92 spans at 1.05–1.1× with the cost ramp above.
-//! (Only while the estimate is young: behind a long preemption, at utilisation 0.9, it made most
-//! packets `s_min` for the hundreds of milliseconds the backlog takes to drain — the same latency
-//! in milliseconds, packets half as long.) The rate is measured on the packets' birth
+//! since the warm-up) and thinning has not engaged, packets are `s_min`: the latency of an
+//! event grows with the span of its packet, and at the start of an overload, before it is
+//! established (tens of milliseconds near capacity), the events that wait for that decision
+//! are then late by less. (First only while the arrival rate alone overloaded the stage as
+//! well — on the injected clock p99 went from 2.05 to 1.86–1.92 spans at 1.05–1.1× with the
+//! cost ramp above —, but the warm-up's cheap samples, BAF's empty map, hid that overload too:
+//! at 2× on the real pipeline the first packets after the warm-up held 2 300 events, took
+//! 3 ms each and left the onset late by 4.8 ms. Only while the estimate is young: behind a
+//! long preemption, at utilisation 0.9, `s_min` packets for as long as a rate overload showed
+//! made most packets `s_min` for the hundreds of milliseconds the backlog takes to drain — the
+//! same latency in milliseconds, packets half as long.) The rate is measured on the packets' birth
 //! times at the source (behind a backlog the batcher receives at the host's pace, which would
 //! hide the overload); its first estimate comes after 0.5 ms of birth time, later windows span
 //! 10 ms. (The first window was 2 ms: at 8× in the overload example the host reached 2 ms of
 //! birth time only after 13 ms of service in `s_min` packets, with the rate unknown, and the
 //! events of those packets were up to 11 ms late; on the injected clock at 8× with a constant
-//! cost p99 was 2.56 spans, now 1.86.) An event then waits at most about T for its packet to close and, at
-//! utilisation ρ, about ρ·T for it to be processed: latency ≈ (1 + ρ)·T, under two spans, when
-//! the host is not preempted — and, with the shedding, within two spans for all but the
-//! events of the few packets that establish an overload.
+//! cost p99 was 2.56 spans, then 1.86.)
+//!
+//! **Parts.** A packet is handed to the stage in four parts ([`ControllerParams::parts`], each
+//! of at least [`MIN_PART_INPUT`] input events), which the host runs one after the other,
+//! handing each part's output on as soon as it is ready. The packet stays the unit of every
+//! decision (γ, shedding, size) and of the cost feedback (the batcher sums the feedback of a
+//! packet's parts and the controller learns once per packet), and the stage's output does not
+//! depend on how its input is cut (the stage contract); only *when* output is handed on
+//! changes. With whole packets an event waited up to T for its packet to close and then ρ·T for
+//! all of it to be processed: latency ≈ (1 + ρ)·T plus one source slice — at ρ = 0.8 1.86–1.92
+//! spans on the injected clock, and on a real host 2.0–2.5 at 1× (every jitter of the host
+//! landed on a margin of 0.1 span). In parts, the events of a packet's first part — the oldest,
+//! which set the p99 — are out ρ·T/4 after it closes, the last part's after ρ·T but they waited
+//! only T/4 for the close: ≈ (1 + ρ/4)·T, 1.22 spans on the injected clock at 1.1–8× (the test
+//! `an_abrupt_overload_keeps_p99_latency_within_two_packet_spans`). A part costs a stage call and
+//! a hand-over, a few µs — at 8× about 2 700 parts a second.
 //!
 //! Thinning draws from a seeded generator, so a run is reproducible for given feedback. Every
 //! thinned event is counted, per packet, in the packet's [`Gap`], which the pipeline reports
@@ -136,6 +158,7 @@ mod published;
 mod stats;
 
 use std::collections::VecDeque;
+use std::ops::Range;
 use std::time::{Duration, Instant};
 
 pub use controller::ControllerParams;
@@ -146,19 +169,20 @@ use published::AsapState;
 pub use stats::BatcherStats;
 
 use super::Gap;
-use crate::event::Timed;
+use crate::event::{Timed, Timestamp};
 use crate::rng::SeededRng;
 
-/// One packet formed by a [`Batcher`].
+/// One packet formed by a [`Batcher`] — under the controller, one part of a packet
+/// ([`ControllerParams::parts`]): what the host hands the stage in one call.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Batch<T> {
     /// The kept events, in order.
     pub items: Vec<T>,
     /// When its oldest input event entered the pipeline.
     pub born: Instant,
-    /// The events thinned out of this packet, if any.
+    /// The events thinned out of this batch's input, if any.
     pub thinned: Option<Gap>,
-    /// Events that went into the packet before thinning.
+    /// Events that went into the batch before thinning.
     pub input: usize,
     /// The keep probability applied.
     pub gamma: f64,
@@ -183,8 +207,28 @@ pub struct Batcher<T> {
     /// ASAP's look-ahead of the keep decisions for the packet being filled.
     probe: Option<Probe>,
     controller: Option<ControllerState>,
+    /// `(parts not yet fed back, input events)` of each formed packet, oldest first (the
+    /// controller learns once per packet, from the sum over its parts).
+    parts_in_flight: VecDeque<(usize, usize)>,
+    /// The feedback summed over the fed-back parts of the oldest packet in flight.
+    part_feedback: PartFeedback,
     stats: BatcherStats,
 }
+
+/// Feedback summed over the parts of one packet.
+#[derive(Clone, Copy, Debug, Default)]
+struct PartFeedback {
+    busy: Duration,
+    service: Duration,
+    delivered: usize,
+}
+
+/// Fewest input events in one part of a controller packet ([`ControllerParams::parts`]): a part
+/// costs the host a stage call and a hand-over downstream (a few µs).
+pub const MIN_PART_INPUT: usize = 64;
+
+/// Most packets whose parts' feedback the batcher waits for.
+const MAX_PACKETS_IN_FLIGHT: usize = 1024;
 
 #[derive(Clone, Debug)]
 struct Probe {
@@ -218,6 +262,8 @@ impl<T: Timed + Clone> Batcher<T> {
             asap,
             probe: None,
             controller,
+            parts_in_flight: VecDeque::new(),
+            part_feedback: PartFeedback::default(),
             stats: BatcherStats::default(),
         }
     }
@@ -266,7 +312,8 @@ impl<T: Timed + Clone> Batcher<T> {
         self.ready.pop_front()
     }
 
-    /// Reports how long the stage took on the last packet (`delivered` events after thinning).
+    /// Reports how long the stage took on the last batch (`delivered` events after thinning).
+    /// Every batch taken is to be fed back, in order: the controller sums a packet's parts.
     pub fn feedback(&mut self, busy: Duration, delivered: usize) {
         self.feedback_with_service(busy, busy, delivered);
     }
@@ -277,9 +324,32 @@ impl<T: Timed + Clone> Batcher<T> {
     /// hand-over downstream and any time the thread was runnable but descheduled), which is
     /// what the controller's cost estimate reads: the capacity that matters is the host's.
     pub fn feedback_with_service(&mut self, busy: Duration, service: Duration, delivered: usize) {
+        // A controller packet handed on in parts is learnt from once, when its last part is fed
+        // back: the cost estimate, its warm-up and its windows count packets, as without parts.
+        let (busy, service, delivered, input) = match self.parts_in_flight.front_mut() {
+            Some((left, _)) if *left > 1 => {
+                *left -= 1;
+                let acc = &mut self.part_feedback;
+                acc.busy += busy;
+                acc.service += service;
+                acc.delivered += delivered;
+                return;
+            }
+            Some(&mut (_, input)) => {
+                self.parts_in_flight.pop_front();
+                let acc = std::mem::take(&mut self.part_feedback);
+                (
+                    acc.busy + busy,
+                    acc.service + service,
+                    acc.delivered + delivered,
+                    input,
+                )
+            }
+            None => (busy, service, delivered, delivered),
+        };
         match (self.mode, self.asap.as_mut(), self.controller.as_mut()) {
             (BatchMode::Asap(p), Some(a), _) => a.feedback(p, busy),
-            (_, _, Some(c)) => c.observe_service(busy, service, delivered),
+            (_, _, Some(c)) => c.observe_service(busy, service, delivered, input),
             _ => {}
         }
     }
@@ -296,7 +366,7 @@ impl<T: Timed + Clone> Batcher<T> {
     pub fn finish(&mut self, now: Instant) -> Option<Batch<T>> {
         if !self.buf.is_empty() {
             let n = self.buf.len();
-            self.form(n, now);
+            self.form(n, now, 1);
         }
         self.ready.pop_front()
     }
@@ -361,7 +431,10 @@ impl<T: Timed + Clone> Batcher<T> {
                 }
             };
             match n {
-                Some(n) if n > 0 => self.form(n, now),
+                Some(n) if n > 0 => {
+                    let parts = self.parts_for(n);
+                    self.form(n, now, parts)
+                }
                 _ => return,
             }
         }
@@ -428,11 +501,113 @@ impl<T: Timed + Clone> Batcher<T> {
         None
     }
 
-    /// Moves the first `n` held events into a packet, thinning at the current γ.
-    fn form(&mut self, n: usize, now: Instant) {
+    /// Parts the controller hands a packet of `n` input events to the stage in
+    /// ([`ControllerParams::parts`], each of at least [`MIN_PART_INPUT`] input events); one in
+    /// the other modes.
+    fn parts_for(&self, n: usize) -> usize {
+        match self.mode {
+            BatchMode::Controller(p) => (n / MIN_PART_INPUT).clamp(1, p.parts.max(1)),
+            _ => 1,
+        }
+    }
+
+    /// Moves the first `n` held events into a packet, thinning at the current γ, and hands it
+    /// on as `parts` consecutive batches (their input as equal as may be), each with the gap of
+    /// its own thinned events.
+    fn form(&mut self, n: usize, now: Instant, parts: usize) {
         let gamma = self.current_gamma(now);
-        let born = self.segments.front().map_or_else(Instant::now, |s| s.1);
         let stale = self.stale_prefix(n, now);
+        let span = (
+            self.buf.front().map(|e| e.time()),
+            self.buf.get(n - 1).map(|e| e.time()),
+        );
+        let floor = self.controller_params().map_or(0.0, |p| p.gamma_floor);
+        let parts = parts.clamp(1, n.max(1));
+        let (mut kept_total, mut lost_total, mut shed_total) = (0usize, 0u64, 0u64);
+        let mut start = 0;
+        for part in 0..parts {
+            let end = n * (part + 1) / parts;
+            let len = end - start;
+            let born = self.take_segments(len);
+            let mut items = Vec::with_capacity(len);
+            let (front, back) = self.buf.as_slices();
+            let split = front.len().min(len);
+            items.extend_from_slice(&front[..split]);
+            items.extend_from_slice(&back[..len - split]);
+            self.buf.drain(..len);
+            // The shed prefix of the packet, as far as it reaches into this part.
+            let stale_here = stale.saturating_sub(start).min(len);
+            let mut thinned = Thinned::default();
+            let mut kept = 0;
+            if stale_here > 0 {
+                kept = thin_into_place(
+                    &mut items,
+                    0..stale_here,
+                    kept,
+                    floor,
+                    &mut self.rng,
+                    &mut thinned,
+                );
+            }
+            shed_total += thinned.lost;
+            if gamma < 1.0 {
+                kept = thin_into_place(
+                    &mut items,
+                    stale_here..len,
+                    kept,
+                    gamma,
+                    &mut self.rng,
+                    &mut thinned,
+                );
+            } else {
+                // Everything after the shed prefix is kept: close the hole the prefix left.
+                items.drain(kept..stale_here);
+                kept = len - (stale_here - kept);
+            }
+            items.truncate(kept);
+            kept_total += kept;
+            lost_total += thinned.lost;
+            self.ready.push_back(Batch {
+                items,
+                born,
+                thinned: thinned.gap(),
+                input: len,
+                gamma,
+            });
+            start = end;
+        }
+        if self.controller.is_some() {
+            // Bounded: a caller that never feeds back (misuse: the controller learns nothing
+            // then) must not grow it without end.
+            if self.parts_in_flight.len() == MAX_PACKETS_IN_FLIGHT {
+                self.parts_in_flight.pop_front();
+            }
+            self.parts_in_flight.push_back((parts, n));
+        }
+        // The look-ahead is spent: the next packet's decisions start from the generator's state.
+        self.probe = None;
+        self.stats.packets += 1;
+        self.stats.thinned += lost_total;
+        self.stats.shed += shed_total;
+        *self.stats.sizes.entry(kept_total as u32).or_default() += 1;
+        if let Some(first) = span.0 {
+            self.stats.trace(first, gamma);
+        }
+        if let (Some(first), Some(last)) = span {
+            let us = (last - first).as_micros().max(0) as u64;
+            self.stats.spans.record(Duration::from_micros(us), 1);
+        }
+        if let (BatchMode::Asap(p), Some(a), (Some(first), Some(last))) =
+            (self.mode, self.asap.as_mut(), span)
+        {
+            a.after_packet(p, n, first, last);
+        }
+    }
+
+    /// Consumes the segment records of the next `n` held events; returns when the oldest of
+    /// them entered the pipeline.
+    fn take_segments(&mut self, n: usize) -> Instant {
+        let born = self.segments.front().map_or_else(Instant::now, |s| s.1);
         let mut remaining = n;
         while remaining > 0 {
             let Some(front) = self.segments.front_mut() else {
@@ -445,68 +620,7 @@ impl<T: Timed + Clone> Batcher<T> {
                 self.segments.pop_front();
             }
         }
-        let span = (
-            self.buf.front().map(|e| e.time()),
-            self.buf.get(n - 1).map(|e| e.time()),
-        );
-        let mut items = Vec::with_capacity(n);
-        let mut thinned: Option<Gap> = None;
-        let thin = gamma < 1.0;
-        let floor = self.controller_params().map_or(0.0, |p| p.gamma_floor);
-        let mut shed = 0;
-        for (i, item) in self.buf.drain(..n).enumerate() {
-            let keep = if i < stale {
-                self.rng.unit() < floor
-            } else {
-                !thin || self.rng.unit() < gamma
-            };
-            if keep {
-                items.push(item);
-            } else {
-                shed += u64::from(i < stale);
-                let t = item.time();
-                match thinned.as_mut() {
-                    Some(g) => {
-                        g.lost += 1;
-                        g.first = g.first.min(t);
-                        g.last = g.last.max(t);
-                    }
-                    None => {
-                        thinned = Some(Gap {
-                            lost: 1,
-                            first: t,
-                            last: t,
-                        })
-                    }
-                }
-            }
-        }
-        // The look-ahead is spent: the next packet's decisions start from the generator's state.
-        self.probe = None;
-        let lost = thinned.map_or(0, |g| g.lost);
-        self.stats.packets += 1;
-        self.stats.thinned += lost;
-        self.stats.shed += shed;
-        *self.stats.sizes.entry(items.len() as u32).or_default() += 1;
-        if let Some(first) = span.0 {
-            self.stats.trace(first, gamma);
-        }
-        if let (Some(first), Some(last)) = span {
-            let us = (last - first).as_micros().max(0) as u64;
-            self.stats.spans.record(Duration::from_micros(us), 1);
-        }
-        self.ready.push_back(Batch {
-            items,
-            born,
-            thinned,
-            input: n,
-            gamma,
-        });
-        if let (BatchMode::Asap(p), Some(a), (Some(first), Some(last))) =
-            (self.mode, self.asap.as_mut(), span)
-        {
-            a.after_packet(p, n, first, last);
-        }
+        born
     }
 
     /// The keep probability for the packet being formed (the controller computes it
@@ -526,6 +640,84 @@ impl<T: Timed + Clone> Batcher<T> {
                 gamma
             }
         }
+    }
+}
+
+/// The events thinned out of a packet being formed: how many, and the earliest and latest of
+/// their times (a packet's [`Gap`]).
+#[derive(Clone, Copy, Debug)]
+struct Thinned {
+    lost: u64,
+    first: i64,
+    last: i64,
+}
+
+impl Default for Thinned {
+    fn default() -> Self {
+        Thinned {
+            lost: 0,
+            first: i64::MAX,
+            last: i64::MIN,
+        }
+    }
+}
+
+impl Thinned {
+    fn gap(self) -> Option<Gap> {
+        (self.lost > 0).then_some(Gap {
+            lost: self.lost,
+            first: Timestamp(self.first),
+            last: Timestamp(self.last),
+        })
+    }
+}
+
+/// Keeps each of `items[range]` with probability `p` — one draw per event, the decision
+/// `rng.unit() < p` taken on the integer behind it ([`keep_threshold`]) — moving the kept ones,
+/// in order, to just after the first `kept` (the slots between hold the thinned ones, swapped
+/// behind), counts the others in `thinned` and returns the new kept count.
+///
+/// Branch-free: at γ ≈ 0.4 a branch on the draw is mispredicted about every other event, and the
+/// host pays this for every input event, thinned or not (in `examples/asap_overload.rs` at 8×
+/// that is ≈ 5 M events per second).
+fn thin_into_place<T: Timed>(
+    items: &mut [T],
+    range: Range<usize>,
+    mut kept: usize,
+    p: f64,
+    rng: &mut SeededRng,
+    thinned: &mut Thinned,
+) -> usize {
+    let threshold = keep_threshold(p);
+    let Thinned {
+        mut lost,
+        mut first,
+        mut last,
+    } = *thinned;
+    for i in range {
+        let keep = (rng.next_u64() >> 11) < threshold;
+        let t = items[i].time().0;
+        first = if keep { first } else { first.min(t) };
+        last = if keep { last } else { last.max(t) };
+        lost += u64::from(!keep);
+        items.swap(kept, i);
+        kept += usize::from(keep);
+    }
+    *thinned = Thinned { lost, first, last };
+    kept
+}
+
+/// The integer form of `rng.unit() < p`: `unit()` is `m·2⁻⁵³` for the top 53 bits `m` of a draw,
+/// so the event is kept iff `m < ⌈p·2⁵³⌉` (exact: scaling by a power of two loses nothing) —
+/// the same decisions, and the same stream, as the float comparison (NaN or `p ≤ 0`: never).
+fn keep_threshold(p: f64) -> u64 {
+    const ONE: u64 = 1 << 53;
+    if p >= 1.0 {
+        ONE
+    } else if p > 0.0 {
+        (p * ONE as f64).ceil() as u64
+    } else {
+        0
     }
 }
 
@@ -669,6 +861,110 @@ mod tests {
             } else {
                 assert_eq!(kept, input, "nothing is thinned below capacity");
             }
+        }
+    }
+
+    #[test]
+    fn the_integer_keep_decision_is_the_float_one() {
+        let mut rng = SeededRng::new(3);
+        let ps = [
+            0.0,
+            -0.5,
+            f64::NAN,
+            1.0,
+            1.5,
+            f64::MIN_POSITIVE,
+            1e-300,
+            0.25,
+            0.3,
+            0.5,
+            0.999_999_999,
+            1.0 - f64::EPSILON,
+        ];
+        for _ in 0..20_000 {
+            let x = rng.next_u64();
+            let unit = (x >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+            let random_p = rng.unit();
+            // A draw's own value as p: the boundary case `unit == p` must not keep.
+            for p in ps.iter().copied().chain([random_p, unit]) {
+                assert_eq!((x >> 11) < keep_threshold(p), unit < p, "x {x:#x}, p {p}");
+            }
+        }
+    }
+
+    /// Feeds a batcher 150 k events in 1 ms pushes of 300 (300 k ev/s) through a simulated host
+    /// whose stage costs `stage_us` per kept event and whose own work costs `overhead_us` per
+    /// input event; returns the kept events, the thinned count and the batches' input sizes.
+    fn simulated_host(
+        params: ControllerParams,
+        stage_us: f64,
+        overhead_us: f64,
+    ) -> (Vec<Event>, u64, Vec<usize>) {
+        let mut b = Batcher::new(BatchMode::Controller(params));
+        let start = Instant::now();
+        let mut host = start;
+        let (mut kept, mut thinned, mut inputs) = (Vec::new(), 0, Vec::new());
+        for k in 0..500u64 {
+            let arrival = start + Duration::from_millis(k);
+            host = host.max(arrival);
+            let behind = host.saturating_duration_since(arrival).as_millis() as usize;
+            let packet: Vec<Event> = (0..300).map(|i| ev((k * 1000) as i64 + i * 3)).collect();
+            b.push(&packet, arrival, host, 300 * behind);
+            while let Some(batch) = b.next_batch() {
+                let busy = Duration::from_secs_f64(stage_us * 1e-6 * batch.items.len() as f64);
+                let rest = Duration::from_secs_f64(overhead_us * 1e-6 * batch.input as f64);
+                host += busy + rest;
+                b.feedback_with_service(busy, busy + rest, batch.items.len());
+                thinned += batch.thinned.map_or(0, |g| g.lost);
+                inputs.push(batch.input);
+                kept.extend(batch.items);
+            }
+        }
+        (kept, thinned, inputs)
+    }
+
+    #[test]
+    fn parts_change_when_events_are_handed_on_not_which() {
+        // 2× overloaded (stage 6.67 µs per event at 300 k ev/s): thinning, shedding at the
+        // onset, and packets of ≈ 600 input events.
+        let whole = simulated_host(
+            ControllerParams {
+                parts: 1,
+                ..ControllerParams::default()
+            },
+            6.67,
+            0.0,
+        );
+        let parts = simulated_host(ControllerParams::default(), 6.67, 0.0);
+        assert!(whole.1 > 0, "overloaded: thins");
+        // The feedback of a packet's parts sums to the whole packet's, so every decision is
+        // the same: the same events kept, the same thinned.
+        assert_eq!(parts.0, whole.0);
+        assert_eq!(parts.1, whole.1);
+        assert!(parts.2.len() > 3 * whole.2.len(), "four parts per packet");
+        assert!(
+            parts.2.iter().all(|&n| n >= MIN_PART_INPUT),
+            "{:?}",
+            parts.2
+        );
+    }
+
+    #[test]
+    fn the_stage_is_kept_at_rho_while_the_hosts_own_work_fits_beside_it() {
+        // Stage 6.67 µs per kept event at 300 k ev/s (2× its capacity): at ρ = 0.8 it keeps
+        // 0.8 / 2 = 0.4, whatever the host's own work per input event as long as the total stays
+        // under 0.95 (0.3 µs per input event: 0.09 of the host; a controller keeping the host's
+        // whole time at ρ would keep 0.355); with 1 µs (0.3 of the host) the
+        // stage gets 0.95 − 0.3 = 0.65, a kept fraction of 0.325.
+        for (overhead_us, target) in [(0.3, 0.4), (1.0, 0.325)] {
+            let (kept, thinned, _) = simulated_host(ControllerParams::default(), 6.67, overhead_us);
+            // After the onset: the last 400 ms of input (the first 100 ms settle).
+            let kept_late = kept.iter().filter(|e| e.t.0 >= 100_000).count() as f64;
+            let fraction = kept_late / 120_000.0;
+            assert!(
+                (fraction - target).abs() < 0.05 * target,
+                "overhead {overhead_us} µs: kept {fraction:.3}, target {target} ({thinned} thinned)"
+            );
         }
     }
 
