@@ -729,8 +729,7 @@ impl ParticleFilter {
         } else {
             *maps.ekf.covariance_mut()
         };
-        let weigh_landmarks = !with_msckf || sp.weigh_mature;
-        if !weigh_landmarks {
+        if with_msckf && !sp.weigh_mature {
             // Landmarks that weigh nothing and correct nothing are not maintained: the
             // particles get the roughening only (the same draws as the loop below).
             for x in &mut self.particles {
@@ -820,11 +819,7 @@ impl ParticleFilter {
                 } else {
                     2
                 };
-                if !weigh_landmarks && lin.kind == 2 {
-                    lin.kind = 3;
-                }
                 match lin.kind {
-                    1 if !weigh_landmarks => {}
                     1 => {
                         let hs = hp.transpose() * s_inv;
                         lam += hs * hp;
