@@ -184,11 +184,8 @@ impl CostWindow {
 /// Mutable state of the controller.
 #[derive(Clone, Debug)]
 pub(super) struct ControllerState {
-    /// The cost estimate: the dearer of the slow and the fast window's (after the warm-up,
-    /// whose cheapest sample stands until then).
-    cost: Option<Cost>,
-    /// The slow window's estimate alone: what γ and the release read.
-    slow_cost: Option<Cost>,
+    /// The cheapest sample of the warm-up: the estimate until the warm-up is over.
+    warm_up: Option<Cost>,
     /// Cost samples taken; the first packets (cold caches, first page touches) are a warm-up.
     samples: u32,
     /// The sums over ≈ 100 ms of service, older packets decayed.
@@ -236,8 +233,7 @@ impl ControllerState {
     /// Nothing measured yet.
     pub(super) fn new() -> Self {
         ControllerState {
-            cost: None,
-            slow_cost: None,
+            warm_up: None,
             samples: 0,
             slow: CostWindow::default(),
             fast: CostWindow::default(),
@@ -260,6 +256,26 @@ impl ControllerState {
     /// measured since the warm-up (a stage may still be getting dearer as it fills its state).
     fn untrusted(&self) -> bool {
         self.served < COST_WINDOW_SECS
+    }
+
+    /// The slow window's estimate alone — what γ and the release read — or, until the first
+    /// packet after the warm-up, the warm-up's cheapest sample.
+    fn slow_cost(&self) -> Option<Cost> {
+        if self.samples <= WARM_UP_PACKETS {
+            self.warm_up
+        } else {
+            Some(self.slow.cost())
+        }
+    }
+
+    /// The estimate that establishes an overload and sizes packets: the dearer of the slow and
+    /// the fast window's (the warm-up's cheapest sample until the warm-up is over).
+    fn cost(&self) -> Option<Cost> {
+        if self.samples <= WARM_UP_PACKETS {
+            self.warm_up
+        } else {
+            Some(self.slow.cost().dearer(self.fast.cost()))
+        }
     }
 
     /// The keep probability now.
@@ -359,9 +375,7 @@ impl ControllerState {
             // warm-up packets really took, so that once it is over the estimate follows
             // a cost that changes as the stages fill their state (a denoiser's map, for
             // one, passes more events once it has neighbours).
-            let cost = self.cost.map_or(sample, |old| old.cheaper(sample));
-            self.cost = Some(cost);
-            self.slow_cost = Some(cost);
+            self.warm_up = Some(self.warm_up.map_or(sample, |old| old.cheaper(sample)));
             self.slow.add(0.0, busy, delivered, overhead, input);
             self.fast.add(0.0, busy, delivered, overhead, input);
         } else {
@@ -390,9 +404,6 @@ impl ControllerState {
                 input,
             );
             self.served = (self.served + service).min(COST_WINDOW_SECS);
-            let slow = self.slow.cost();
-            self.cost = Some(slow.dearer(self.fast.cost()));
-            self.slow_cost = Some(slow);
         }
         self.samples += 1;
     }
@@ -411,9 +422,8 @@ impl ControllerState {
         now: Instant,
     ) -> (f64, bool) {
         let mut engaged = false;
-        let gamma = match self.cost {
-            Some(cost) if cost.whole() > 0.0 && self.samples >= WARM_UP_PACKETS => {
-                let slow = self.slow_cost.unwrap_or(cost);
+        let gamma = match (self.cost(), self.slow_cost()) {
+            (Some(cost), Some(slow)) if cost.whole() > 0.0 && self.samples >= WARM_UP_PACKETS => {
                 let rate = self.rate.unwrap_or(0.0);
                 // Events waiting: in the batcher, and upstream (as the host reports).
                 let backlog = self.backlog + queued;
@@ -468,7 +478,7 @@ impl ControllerState {
     pub(super) fn target(&self, p: ControllerParams) -> usize {
         let t = p.packet_time.as_secs_f64();
         let mut n = self.rate.unwrap_or(0.0) * t;
-        match self.cost {
+        match self.cost() {
             _ if self.samples < WARM_UP_PACKETS => n = 0.0,
             _ if !self.thinning && self.untrusted() => n = 0.0,
             Some(cost) if !self.thinning && cost.whole() > 0.0 => n = n.min(t / cost.whole()),
