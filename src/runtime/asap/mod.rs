@@ -489,9 +489,10 @@ impl<T: Timed + Clone> Batcher<T> {
             scanned: 0,
             kept: 0,
         });
+        let threshold = keep_threshold(gamma);
         while probe.scanned < self.buf.len() {
             probe.scanned += 1;
-            if probe.rng.unit() < gamma {
+            if keeps(&mut probe.rng, threshold) {
                 probe.kept += 1;
                 if probe.kept == size {
                     return Some(probe.scanned);
@@ -695,7 +696,7 @@ fn thin_into_place<T: Timed>(
         mut last,
     } = *thinned;
     for i in range {
-        let keep = (rng.next_u64() >> 11) < threshold;
+        let keep = keeps(rng, threshold);
         let t = items[i].time().0;
         first = if keep { first } else { first.min(t) };
         last = if keep { last } else { last.max(t) };
@@ -705,6 +706,13 @@ fn thin_into_place<T: Timed>(
     }
     *thinned = Thinned { lost, first, last };
     kept
+}
+
+/// One keep decision: the next draw against a [`keep_threshold`] (the look-ahead of ASAP's cut
+/// and the thinning itself must draw the same decisions).
+#[inline(always)]
+fn keeps(rng: &mut SeededRng, threshold: u64) -> bool {
+    (rng.next_u64() >> 11) < threshold
 }
 
 /// The integer form of `rng.unit() < p`: `unit()` is `m·2⁻⁵³` for the top 53 bits `m` of a draw,
