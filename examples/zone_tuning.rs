@@ -40,8 +40,12 @@
 //! training episodes that the tuning did not use (for choosing settings without the held-out
 //! ones). It must not overlap `1..=TRAIN`.
 //!
+//! `BASE` is an `intrusion(…)` spec of the fixed, untuned parameters of every set (as
+//! `evstream tune --base`; default `intrusion`, the defaults), e.g. `intrusion(hold_us=300000)`
+//! for the identity persistence of `features::centroid`; `TRAVEL` overrides its `track_travel`.
+//!
 //! ```sh
-//! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA=auto] [TRAVEL=0] [CACHE=on|off] [CANDIDATES=1] [RESTART=0] [TEST_FIRST=5001]
+//! cargo run --release --example zone_tuning -- [EPOCHS=150] [TRAIN=4] [TEST=6] [START=random|defaults] [SEED=1] [THREADS=0] [ETA=auto] [TRAVEL=0] [CACHE=on|off] [CANDIDATES=1] [RESTART=0] [TEST_FIRST=5001] [BASE=intrusion]
 //! ```
 
 use std::time::Instant;
@@ -138,7 +142,18 @@ fn main() {
     );
 
     let space = table2_space();
-    let mut base = IntrusionParams::default();
+    let mut base = match args.get(13) {
+        Some(text) => {
+            let parsed = evstream::spec::parse(text).expect("BASE parses");
+            let [stage] = parsed.stages.as_slice() else {
+                panic!("BASE is one intrusion(...) stage");
+            };
+            evstream::spec::Registry::standard()
+                .read_params(stage, evstream::features::intrusion_params)
+                .expect("valid BASE")
+        }
+        None => IntrusionParams::default(),
+    };
     base.centroid.track_travel = travel;
     let tunable = ImTunable { base };
     let defaults = ImTunable::vector(&base);
@@ -250,8 +265,9 @@ fn main() {
         row(&totals[3])
     );
     println!(
-        "\nepochs {epochs}, eta {eta:.4}, candidates {candidates}, restart {restart}, start {}, seed {seed}, track_travel {travel}, corner cache {}; total {:.1} s",
+        "\nepochs {epochs}, eta {eta:.4}, candidates {candidates}, restart {restart}, start {}, seed {seed}, track_travel {travel}, hold {} us, corner cache {}; total {:.1} s",
         if start_defaults { "defaults" } else { "random" },
+        base.centroid.hold.as_micros(),
         if cache { "on" } else { "off" },
         began.elapsed().as_secs_f64()
     );

@@ -429,3 +429,94 @@ fn track_travel_is_a_spec_parameter_and_a_negative_one_is_an_error() {
     .unwrap_err();
     assert!(err.to_string().contains("track_travel"), "{err}");
 }
+
+/// The intruders of each report time, by centroid-track id.
+fn ids_by_time(
+    reports: &[evstream::metrics::detection::Detection],
+) -> std::collections::BTreeMap<i64, Vec<u32>> {
+    let mut m: std::collections::BTreeMap<i64, Vec<u32>> = Default::default();
+    for d in reports {
+        let e = m.entry(d.t.0).or_default();
+        if let Some(i) = d.intruder {
+            e.push(i.track_id);
+        }
+    }
+    m
+}
+
+/// Identity persistence (`hold_us`) only adds intruders to a report (it widens the decision,
+/// not the clustering or the centroid tracks): at every report time the intruders reported
+/// without it are among those reported with it, and every added one is a track that an
+/// earlier report of the episode named.
+#[test]
+fn a_hold_reports_a_superset_of_the_decision_without_it() {
+    let mut added = 0;
+    // Episodes 3 (an intruder: with the motion test its corner support comes and goes, which
+    // is what the hold bridges) and 2 (none).
+    for (e, travel) in [(2, 3.0), (2, 10.0), (1, 3.0)] {
+        let e = &shared()[e];
+        let mut p = IntrusionParams::default();
+        p.centroid.track_travel = travel;
+        let without = ids_by_time(&e.reports(p).unwrap());
+        p.centroid.hold = TimeDelta::from_millis(300);
+        let with = ids_by_time(&e.reports(p).unwrap());
+        assert_eq!(
+            with.keys().collect::<Vec<_>>(),
+            without.keys().collect::<Vec<_>>()
+        );
+        let mut seen: std::collections::BTreeSet<u32> = Default::default();
+        for (t, ids) in &with {
+            assert!(
+                without[t].iter().all(|id| ids.contains(id)),
+                "{} at {t}",
+                e.name
+            );
+            for id in ids.iter().filter(|id| !without[t].contains(id)) {
+                assert!(seen.contains(id), "{} at {t}: {id} never confirmed", e.name);
+                added += 1;
+            }
+            seen.extend(without[t].iter().copied());
+        }
+    }
+    // Not vacuous: some report kept a confirmed intruder the corner condition lost.
+    assert!(added > 0);
+}
+
+/// The corner cache replays the hold exactly too, and the tuned spec carries `hold_us`.
+#[test]
+fn the_corner_cache_and_the_spec_carry_the_hold() {
+    let e = &shared()[0];
+    let mut base = IntrusionParams::default();
+    base.centroid.track_travel = 3.0;
+    base.centroid.hold = TimeDelta::from_millis(200);
+    let flags = e.corner_flags(base.corners).unwrap();
+    let tunable = ImTunable { base };
+    for v in probe_vectors() {
+        let p = tunable.params(&v);
+        assert_eq!(
+            e.reports_with(p, Some(&flags)),
+            Some(e.reports(p).unwrap()),
+            "{v:?}"
+        );
+        let spec = tunable.spec(&v);
+        assert!(spec.contains(", hold_us=200000"), "{spec}");
+        let mut q = p;
+        q.period = TimeDelta::from_millis(100);
+        assert_eq!(spec_params(&spec), q);
+    }
+}
+
+#[test]
+fn hold_is_a_spec_parameter_and_a_negative_one_is_an_error() {
+    assert_eq!(
+        spec_params("intrusion(hold_us=250000)").centroid.hold,
+        TimeDelta::from_millis(250)
+    );
+    assert_eq!(spec_params("intrusion").centroid.hold, TimeDelta::ZERO);
+    let err = IntrusionMonitor::new(
+        SensorSize::new(80, 60).unwrap(),
+        spec_params("intrusion(hold_us=-1)"),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("hold_us"), "{err}");
+}

@@ -30,6 +30,37 @@
 //! amplitude. This test is this implementation's addition, not the paper's; its default 0
 //! (every live track counts) keeps the paper's decision and the default `intrusion` detections
 //! unchanged.
+//!
+//! # Identity persistence (`hold`)
+//!
+//! Algorithm 1 tracks the centroids of the clusters it takes for intruders (line 8, "the
+//! bounding boxes and centroids of the resulting clusters μ_c are extracted and tracked", §IV),
+//! but the decision as published is taken afresh at every report: a tracked intruder whose
+//! corners stop firing for one window is dropped, although its cluster — the same events, the
+//! same centroid track — is still there. Corners stop firing for reasons that say nothing about
+//! the object: FA-Harris ignores a band of [`WINDOW`](super::fa_harris::WINDOW) = 4 px along
+//! the sensor's borders by specification, a silhouette cut by the border has few corners, and a
+//! feature track must be confirmed by Algorithm 2 (and, with `track_travel`, move) before it
+//! counts. With [`CentroidParams::hold`] `> 0`, a centroid track that passed the full decision
+//! (`λ` events **and** corner support) at a report is *confirmed* at that report time
+//! ([`CentroidTracker::confirm`]); at later reports it stays an intruder without corner
+//! support while
+//!
+//! - it is bound to a live cluster with at least `λ` events (the event evidence is required as
+//!   before: a held intruder whose cluster shrinks below `λ` or dies is not reported), and
+//! - its last confirmation is at most `hold` old (the bound: how long an identity is believed
+//!   without corners; each report with corner support renews it).
+//!
+//! The confirmation belongs to the centroid track, so it follows the track when the track
+//! takes over a new cluster within `gate` (the identity that "outlives a cluster", above).
+//! Hold never removes an intruder: a report with it is a superset of the report without it
+//! (tested). It does not help an intruder that has not yet been confirmed — one entering the
+//! image at the border, where no corner can fire, is still missed until its corners are
+//! tracked. This is this implementation's addition; its default 0 keeps the paper's
+//! decision. On the zone experiment's training episodes (`examples/im_errors`, seeds 1–8 of
+//! five zones, `track_travel = 3`), a hold of 100–300 ms turns 2 of 21 misses into detections
+//! and adds 1 false alarm just after an intruder left (1 s holds add static false alarms: a
+//! held track that takes over a background cluster).
 
 use alloc::vec::Vec;
 
@@ -60,6 +91,10 @@ pub struct CentroidParams {
     /// `track_travel`; default 0: every live track counts (the paper's decision as published).
     /// Must be ≥ 0.
     pub track_travel: f64,
+    /// How long a centroid track confirmed as an intruder stays one without corner support
+    /// (see the [module docs](self), "Identity persistence"). Spec name `hold_us`; default 0:
+    /// off, every report asks for corners (the paper's decision as published). Must be ≥ 0.
+    pub hold: TimeDelta,
 }
 
 impl Default for CentroidParams {
@@ -71,6 +106,7 @@ impl Default for CentroidParams {
             gate: 25.0,
             max_age: TimeDelta::from_millis(300),
             track_travel: 0.0,
+            hold: TimeDelta::ZERO,
         }
     }
 }
@@ -89,6 +125,14 @@ impl CentroidParams {
                 "intrusion",
                 "track_travel",
                 self.track_travel,
+                ">= 0",
+            ));
+        }
+        if self.hold.as_micros() < 0 {
+            return Err(ParamError::new(
+                "intrusion",
+                "hold_us",
+                self.hold.as_micros(),
                 ">= 0",
             ));
         }
@@ -117,6 +161,9 @@ pub struct CentroidTrack {
     pub cy: f64,
     /// Last time it was seen.
     pub t: Timestamp,
+    /// The last report time at which it passed the full decision (`λ` events and corner
+    /// support, [`CentroidTracker::confirm`]); `None` if it never did.
+    pub confirmed: Option<Timestamp>,
 }
 
 /// Centroid tracking and the intruder decision. See the [module docs](self).
@@ -237,6 +284,7 @@ impl CentroidTracker {
                     cx,
                     cy,
                     t,
+                    confirmed: None,
                 });
                 self.tracks.len() - 1
             }
@@ -260,36 +308,64 @@ impl CentroidTracker {
         }
     }
 
-    /// The intruders now: every bound track whose cluster has at least `λ` events and at least
-    /// `min_tracks` of `features` inside its grown box, in track-id order.
-    pub fn intruders(&self, clusters: &Clusterer, features: &[Track], out: &mut Vec<Intruder>) {
+    /// The live cluster `tr` is bound to, if it has at least `λ` events.
+    fn big_cluster<'c>(
+        &self,
+        tr: &CentroidTrack,
+        clusters: &'c Clusterer,
+    ) -> Option<&'c super::cluster::Cluster> {
+        let (slot, id) = tr.cluster?;
+        clusters
+            .get(slot)
+            .filter(|c| c.id() == id && c.len() >= self.params.min_events)
+    }
+
+    /// Corner support of a cluster: at least `min_tracks` of `features` (with `track_travel`)
+    /// inside its box grown by `margin`.
+    fn supported(&self, c: &super::cluster::Cluster, features: &[Track]) -> bool {
+        let (x0, y0, x1, y1) = c.bbox();
+        let m = self.params.margin;
+        let (x0, y0, x1, y1) = (
+            f64::from(x0) - m,
+            f64::from(y0) - m,
+            f64::from(x1) + m,
+            f64::from(y1) + m,
+        );
+        let travel = self.params.track_travel;
+        let inside = features
+            .iter()
+            .filter(|f| f.x >= x0 && f.x <= x1 && f.y >= y0 && f.y <= y1)
+            .filter(|f| f.travel() >= travel)
+            .take(self.params.min_tracks)
+            .count();
+        inside >= self.params.min_tracks
+    }
+
+    /// `true` if `tr`, confirmed at some report, is still within `hold` of it at `now`.
+    fn held(&self, tr: &CentroidTrack, now: Timestamp) -> bool {
+        self.params.hold.as_micros() > 0
+            && tr
+                .confirmed
+                .is_some_and(|c| now.saturating_since(c) <= self.params.hold)
+    }
+
+    /// The intruders at `now`: every bound track whose cluster has at least `λ` events and
+    /// either at least `min_tracks` of `features` inside its grown box, or (with `hold` > 0) was
+    /// confirmed at a report at most `hold` before `now` ("Identity persistence" in the
+    /// [module docs](self)); in track-id order.
+    pub fn intruders(
+        &self,
+        clusters: &Clusterer,
+        features: &[Track],
+        now: Timestamp,
+        out: &mut Vec<Intruder>,
+    ) {
         let before = out.len();
         for tr in &self.tracks {
-            let Some((slot, id)) = tr.cluster else {
+            let Some(c) = self.big_cluster(tr, clusters) else {
                 continue;
             };
-            let Some(c) = clusters.get(slot).filter(|c| c.id() == id) else {
-                continue;
-            };
-            if c.len() < self.params.min_events {
-                continue;
-            }
-            let (x0, y0, x1, y1) = c.bbox();
-            let m = self.params.margin;
-            let (x0, y0, x1, y1) = (
-                f64::from(x0) - m,
-                f64::from(y0) - m,
-                f64::from(x1) + m,
-                f64::from(y1) + m,
-            );
-            let travel = self.params.track_travel;
-            let inside = features
-                .iter()
-                .filter(|f| f.x >= x0 && f.x <= x1 && f.y >= y0 && f.y <= y1)
-                .filter(|f| f.travel() >= travel)
-                .take(self.params.min_tracks)
-                .count();
-            if inside < self.params.min_tracks {
+            if !(self.held(tr, now) || self.supported(c, features)) {
                 continue;
             }
             let (bx0, by0, bx1, by1) = c.bbox();
@@ -303,6 +379,24 @@ impl CentroidTracker {
             });
         }
         out[before..].sort_by_key(|i| i.track_id);
+    }
+
+    /// Marks, at the report time `now`, every track that passes the full decision (`λ` events
+    /// and corner support, not the hold) as confirmed at `now`. The monitor calls it after
+    /// each report's [`intruders`](Self::intruders); it changes nothing unless `hold` > 0.
+    pub fn confirm(&mut self, clusters: &Clusterer, features: &[Track], now: Timestamp) {
+        if self.params.hold.as_micros() <= 0 {
+            return;
+        }
+        for k in 0..self.tracks.len() {
+            let tr = &self.tracks[k];
+            let ok = self
+                .big_cluster(tr, clusters)
+                .is_some_and(|c| self.supported(c, features));
+            if ok {
+                self.tracks[k].confirmed = Some(now);
+            }
+        }
     }
 }
 
@@ -331,7 +425,7 @@ mod tests {
             ct.update(&clusters, slot, e.t);
         }
         // No feature track inside: not an intruder.
-        ct.intruders(&clusters, &[], &mut out);
+        ct.intruders(&clusters, &[], Timestamp(19), &mut out);
         assert!(out.is_empty());
         let feature = Track {
             id: 0,
@@ -342,7 +436,7 @@ mod tests {
             x0: 51.0,
             y0: 42.0,
         };
-        ct.intruders(&clusters, &[feature], &mut out);
+        ct.intruders(&clusters, &[feature], Timestamp(19), &mut out);
         assert_eq!(out.len(), 1);
         assert_eq!(out[0].track_id, 0);
         assert_eq!((out[0].w, out[0].h), (4.0, 5.0));
@@ -383,16 +477,130 @@ mod tests {
         let (clusters, ct) = run(3.0);
         let mut out = Vec::new();
         // Started 2 px away (a static corner seen through the vibration): not enough.
-        ct.intruders(&clusters, &[feature(49.0)], &mut out);
+        ct.intruders(&clusters, &[feature(49.0)], Timestamp(19), &mut out);
         assert!(out.is_empty());
         // Started 3 px away: it moved far enough.
-        ct.intruders(&clusters, &[feature(48.0)], &mut out);
+        ct.intruders(&clusters, &[feature(48.0)], Timestamp(19), &mut out);
         assert_eq!(out.len(), 1);
         // The default (0) counts the static one too, as the paper's decision does.
         let (clusters, ct) = run(CentroidParams::default().track_travel);
         out.clear();
-        ct.intruders(&clusters, &[feature(51.0)], &mut out);
+        ct.intruders(&clusters, &[feature(51.0)], Timestamp(19), &mut out);
         assert_eq!(out.len(), 1);
+    }
+
+    #[test]
+    fn a_confirmed_track_is_held_without_corners_for_hold_and_no_longer() {
+        // One 20-event cluster (λ = 10) with a moving feature track in it at the first report,
+        // none afterwards (the corners stopped, as at the sensor border).
+        let run = |hold: i64| {
+            let mut clusters = Clusterer::new(ClusterParams {
+                buffer: 200,
+                ..ClusterParams::default()
+            })
+            .unwrap();
+            let mut ct = CentroidTracker::new(CentroidParams {
+                min_events: 10,
+                hold: TimeDelta(hold),
+                ..CentroidParams::default()
+            })
+            .unwrap();
+            for k in 0..20i64 {
+                let e = Event::new(Timestamp(k), 50 + (k % 4) as u16, 40 + (k % 5) as u16, true);
+                let slot = clusters.add(&e);
+                ct.update(&clusters, slot, e.t);
+            }
+            (clusters, ct)
+        };
+        let feature = Track {
+            id: 0,
+            born: Timestamp(0),
+            t: Timestamp(19),
+            x: 51.0,
+            y: 42.0,
+            x0: 45.0,
+            y0: 42.0,
+        };
+        let mut out = Vec::new();
+        let (clusters, mut ct) = run(300);
+        // Not yet confirmed: no corners, no intruder.
+        ct.intruders(&clusters, &[], Timestamp(100), &mut out);
+        assert!(out.is_empty());
+        // Reported with corner support at 100, then confirmed.
+        ct.intruders(&clusters, &[feature], Timestamp(100), &mut out);
+        assert_eq!(out.len(), 1);
+        ct.confirm(&clusters, &[feature], Timestamp(100));
+        assert_eq!(ct.tracks()[0].confirmed, Some(Timestamp(100)));
+        // Without corners: held up to 100 + hold, dropped after.
+        for (now, held) in [(200, true), (400, true), (401, false)] {
+            out.clear();
+            ct.intruders(&clusters, &[], Timestamp(now), &mut out);
+            assert_eq!(out.len(), usize::from(held), "at {now}");
+            if held {
+                assert_eq!(out[0].track_id, ct.tracks()[0].id);
+            }
+        }
+        // A report without support does not renew the confirmation; one with support does.
+        ct.confirm(&clusters, &[], Timestamp(400));
+        assert_eq!(ct.tracks()[0].confirmed, Some(Timestamp(100)));
+        ct.confirm(&clusters, &[feature], Timestamp(500));
+        out.clear();
+        ct.intruders(&clusters, &[], Timestamp(800), &mut out);
+        assert_eq!(out.len(), 1);
+        // hold = 0 (the default, the paper's decision): never held, and confirm records nothing.
+        let (clusters, mut ct) = run(0);
+        ct.confirm(&clusters, &[feature], Timestamp(100));
+        assert_eq!(ct.tracks()[0].confirmed, None);
+        out.clear();
+        ct.intruders(&clusters, &[], Timestamp(100), &mut out);
+        assert!(out.is_empty());
+    }
+
+    #[test]
+    fn a_held_track_still_needs_lambda_events() {
+        // λ = 30: the 20-event cluster is too small, so neither corners nor a hold report it.
+        let mut clusters = Clusterer::new(ClusterParams {
+            buffer: 200,
+            ..ClusterParams::default()
+        })
+        .unwrap();
+        let mut ct = CentroidTracker::new(CentroidParams {
+            min_events: 10,
+            hold: TimeDelta(1_000),
+            ..CentroidParams::default()
+        })
+        .unwrap();
+        for k in 0..20i64 {
+            let e = Event::new(Timestamp(k), 50 + (k % 4) as u16, 40 + (k % 5) as u16, true);
+            let slot = clusters.add(&e);
+            ct.update(&clusters, slot, e.t);
+        }
+        let feature = Track {
+            id: 0,
+            born: Timestamp(0),
+            t: Timestamp(19),
+            x: 51.0,
+            y: 42.0,
+            x0: 51.0,
+            y0: 42.0,
+        };
+        ct.confirm(&clusters, &[feature], Timestamp(100));
+        ct.params.min_events = 30;
+        let mut out = Vec::new();
+        ct.intruders(&clusters, &[], Timestamp(200), &mut out);
+        assert!(out.is_empty());
+        ct.params.min_events = 10;
+        ct.intruders(&clusters, &[], Timestamp(200), &mut out);
+        assert_eq!(out.len(), 1);
+    }
+
+    #[test]
+    fn a_negative_hold_is_an_error() {
+        let p = CentroidParams {
+            hold: TimeDelta(-1),
+            ..CentroidParams::default()
+        };
+        assert!(CentroidTracker::new(p).is_err());
     }
 
     #[test]

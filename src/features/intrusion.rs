@@ -180,16 +180,25 @@ impl IntrusionMonitor {
         &self.centroids
     }
 
-    /// The intruders now (what a report at this moment would say).
+    /// The intruders now: what a report at the end of the window in progress would say if no
+    /// further event came before it (the hold of [`CentroidParams::hold`] is measured to that
+    /// end; before the first event, to time 0).
     pub fn intruders_now(&self, out: &mut Vec<Intruder>) {
+        let now = Timestamp(self.window_end.unwrap_or(0));
         self.centroids
-            .intruders(&self.clusters, self.tracker.tracks(), out);
+            .intruders(&self.clusters, self.tracker.tracks(), now, out);
     }
 
     fn report(&mut self, t: i64, out: &mut Vec<Detection>) {
         self.intruders.clear();
+        self.centroids.intruders(
+            &self.clusters,
+            self.tracker.tracks(),
+            Timestamp(t),
+            &mut self.intruders,
+        );
         self.centroids
-            .intruders(&self.clusters, self.tracker.tracks(), &mut self.intruders);
+            .confirm(&self.clusters, self.tracker.tracks(), Timestamp(t));
         self.reported_clusters.clear();
         for tr in self.centroids.tracks() {
             if let Some(key) = tr.cluster

@@ -166,6 +166,11 @@ pub fn intrusion_docs() -> Vec<ParamDoc> {
             c.track_travel,
             "pixels a feature track must have moved from its start to count (0: any)",
         ),
+        ParamDoc::new(
+            "hold_us",
+            c.hold.as_micros(),
+            "a confirmed intruder's track stays one without corners this long, µs (0: off)",
+        ),
         ParamDoc::new("period_us", 100_000, "report period, microseconds"),
     ]);
     v
@@ -190,6 +195,7 @@ pub fn intrusion_params(p: &mut ParamReader<'_>) -> Result<IntrusionParams, Spec
             gate: p.get("gate", c.gate)?,
             max_age: p.micros("max_age_us", c.max_age)?,
             track_travel: p.get("track_travel", c.track_travel)?,
+            hold: p.micros("hold_us", c.hold)?,
         },
         period: p.micros("period_us", crate::event::TimeDelta::from_millis(100))?,
     })
@@ -226,6 +232,7 @@ pub fn intrusion_values(p: &IntrusionParams) -> Vec<(&'static str, String)> {
         ("gate", p.centroid.gate.to_string()),
         ("max_age_us", p.centroid.max_age.as_micros().to_string()),
         ("track_travel", p.centroid.track_travel.to_string()),
+        ("hold_us", p.centroid.hold.as_micros().to_string()),
         ("period_us", period.to_string()),
     ]
 }
