@@ -676,17 +676,6 @@ where
         }
     }
 
-    fn drain_batches(
-        &mut self,
-        batcher: &mut Batcher<S::In>,
-        emits: &mut Vec<Emit<S::Out>>,
-    ) -> Result<(), ()> {
-        while let Some(batch) = batcher.next_batch() {
-            self.run_batch(batcher, batch, emits)?;
-        }
-        Ok(())
-    }
-
     fn run_batch(
         &mut self,
         batcher: &mut Batcher<S::In>,
@@ -715,7 +704,13 @@ where
     fn on_end(&mut self) -> Result<Vec<Emit<S::Out>>, ()> {
         let mut emits = Vec::new();
         if let Some(mut batcher) = self.batcher.take() {
-            let mut result = self.drain_batches(&mut batcher, &mut emits);
+            // Every batch still ready, then the batcher's last partial one.
+            let mut result = loop {
+                match self.run_next_batch(&mut batcher, &mut emits) {
+                    Ok(true) => {}
+                    done => break done.map(|_| ()),
+                }
+            };
             if result.is_ok()
                 && let Some(last) = batcher.finish(Instant::now())
             {
