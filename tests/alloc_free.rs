@@ -169,12 +169,13 @@ fn the_counter_sees_allocations() {
     drop(v);
 }
 
-/// The particle filter's allocation-free SLAM path: the FastSLAM 2.0 pose step
-/// (`SlamParams::msckf = false`). The default pose step runs the shared MSCKF part, which
-/// allocates in its updates (its feature lists and the dynamic matrices of each multi-state
-/// constraint, `ekf::msckf`), as its docs state.
+/// The particle filter's SLAM update allocates nothing after warm-up, on its default pose
+/// step (the shared MSCKF part: feature lists from a preallocated pool, the batched update in
+/// a workspace sized at construction) and on the FastSLAM 2.0 pose step
+/// (`SlamParams::msckf = false`); and the MSCKF-EKF baseline (the same implementation) alike.
 #[test]
 fn a_particle_filter_update_allocates_nothing() {
+    use evstream::estimate::ekf::msckf::{MsckfParams, msckf_stage};
     use evstream::estimate::pf::slam::SlamParams;
     use evstream::estimate::pf::{PfParams, pf_stage};
     use evstream::estimate::track::{VioInput, merge_inputs};
@@ -185,14 +186,46 @@ fn a_particle_filter_update_allocates_nothing() {
         ..FlightConfig::new(31)
     });
     let inputs: Vec<VioInput> = merge_inputs(&flight.imu, &flight.tracks);
-    let mut stage = pf_stage(
-        PfParams {
-            slam: SlamParams {
-                msckf: false,
-                ..SlamParams::default()
+    // Warm up on the first second (buffers grow to their bounds), then count.
+    let split = inputs.partition_point(|i| evstream::event::Timed::time(i).0 < 1_000_000);
+    for msckf in [true, false] {
+        let mut stage = pf_stage(
+            PfParams {
+                slam: SlamParams {
+                    msckf,
+                    ..SlamParams::default()
+                },
+                ..PfParams::default()
             },
-            ..PfParams::default()
-        },
+            VioParams::default(),
+            flight.config.camera,
+            flight.initial_state(),
+            flight.imu[0].t,
+        )
+        .unwrap();
+        let mut out = Vec::with_capacity(inputs.len());
+        stage.process(&inputs[..split], &mut out);
+        let before = allocations();
+        for packet in inputs[split..].chunks(256) {
+            stage.process(packet, &mut out);
+        }
+        let allocated = allocations() - before;
+        let updates = stage.vio_stats().updates;
+        assert!(updates > 100, "{updates}");
+        if msckf {
+            // The default path did use features (multi-state constraints) while counted.
+            let st = stage
+                .filter()
+                .particle_maps()
+                .and_then(|m| m.msckf())
+                .unwrap()
+                .stats();
+            assert!(st.features > 50 && st.batches > 20, "{st:?}");
+        }
+        assert_eq!(allocated, 0, "msckf: {msckf}");
+    }
+    let mut stage = msckf_stage(
+        MsckfParams::default(),
         VioParams::default(),
         flight.config.camera,
         flight.initial_state(),
@@ -200,14 +233,11 @@ fn a_particle_filter_update_allocates_nothing() {
     )
     .unwrap();
     let mut out = Vec::with_capacity(inputs.len());
-    // Warm up on the first second (buffers grow to their bounds), then count.
-    let split = inputs.partition_point(|i| evstream::event::Timed::time(i).0 < 1_000_000);
     stage.process(&inputs[..split], &mut out);
     let before = allocations();
     for packet in inputs[split..].chunks(256) {
         stage.process(packet, &mut out);
     }
-    let updates = stage.vio_stats().updates;
-    assert!(updates > 100, "{updates}");
-    assert_eq!(allocations() - before, 0);
+    assert!(stage.filter().stats().features > 50);
+    assert_eq!(allocations() - before, 0, "msckf-ekf");
 }

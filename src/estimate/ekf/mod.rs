@@ -26,6 +26,7 @@
 //! [`msckf`] is this filter with cloned poses in its state, for the bearings of landmarks that
 //! are not mature yet.
 
+mod dense;
 pub mod msckf;
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix6, SMatrix, SVector, Vector2, Vector3};

@@ -38,8 +38,13 @@
 //! `[min_depth, max_depth]` or with an RMS reprojection error above `triangulation_px`;
 //! otherwise its stacked residual `r = H_x δx + H_f δX + n` is projected on the left null space
 //! of `H_f` (three Householder reflections), which removes the point: `r₀ = H₀ δx + n₀`,
-//! `n₀ ~ 𝒩(0, σ² I)`, `2m − 3` rows for `m` observations. The update is gated by
-//! `χ²_{2m−3}(gate_probability)` (Wilson–Hilferty) and applied as a standard EKF update.
+//! `n₀ ~ 𝒩(0, σ² I)`, `2m − 3` rows for `m` observations. The feature is gated by
+//! `χ²_{2m−3}(gate_probability)` (Wilson–Hilferty) on the statistic of its projected rows,
+//! computed from the feature's own 6 × 6 clone blocks of `P` (see `Msckf::feature_rows`).
+//! The rows of all the features used in a frame are stacked and applied as **one** standard
+//! EKF update (`P ← P − K S Kᵀ`, a symmetric rank-`rows` downdate), on the columns of the
+//! clones they touch only (`H₀` is zero elsewhere) — the same update as one feature after the
+//! other for a linear model, with the features' gates against the frame's prior covariance.
 //! Landmarks of a known map (localisation) are used as by the ESKF (sequential 2 × 2 updates
 //! against the given point and covariance). The shared map's own mature landmarks are not used
 //! by default ([`MsckfParams::use_mature`]): their errors are correlated with the poses that
@@ -48,13 +53,22 @@
 //!
 //! Corrections are accumulated over the frame (each later residual against the accumulated
 //! correction, as in the ESKF) and injected into the nominal state and the clones once.
-//! Unlike the ESKF this filter allocates in its updates (dynamic matrices): it is a baseline,
-//! not on the particle filter's allocation-free path.
+//!
+//! # Cost, and no allocation
+//!
+//! Every buffer is sized at construction (`W` clones: the feature lists come from a pool of
+//! `max_features` lists of `W` observations; the batch's matrices in a workspace of at most
+//! `6W` rows; the products by [`dense`](super::dense), since nalgebra's product of dynamic
+//! matrices allocates): an update allocates nothing (`tests/alloc_free.rs`). The IMU's
+//! transition is applied to the cross-covariance of the 15-state with the clones once per
+//! update (`P_IC ← (Φ_k ⋯ Φ_1) P_IC`), not per IMU sample. The cost of a batch is
+//! `O(d · c · rows + d² · rows)` (`d = 15 + 6W`, `c` the touched clone columns).
 
 use alloc::vec::Vec;
 
 use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuaternion, Vector3};
 
+use super::dense::{Block, backward_solve, cholesky_in_place, forward_solve, gemm_acc};
 use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
 use crate::estimate::imu::{NavState, gravity_world};
@@ -164,6 +178,13 @@ pub struct MsckfStats {
     pub features_gated: u64,
     /// Features dropped: too few observations or a failed triangulation.
     pub features_dropped: u64,
+    /// Batched feature updates (at most one per frame, plus one before a clone slot with
+    /// pending features is reused).
+    pub batches: u64,
+    /// Projected measurement rows of the used features (`Σ 2m − 3`).
+    pub rows: u64,
+    /// Clone-block columns of the batched updates (`Σ 6 · involved clones`).
+    pub columns: u64,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -205,7 +226,103 @@ pub struct Msckf {
     next_clone: u64,
     frames: u64,
     features: Vec<Feature>,
+    /// Observation lists of used features, kept for new ones (no allocation after warm-up).
+    spare: Vec<Vec<FeatureObs>>,
+    /// Features to use at the end of the frame (one batched update).
+    pending: Vec<Feature>,
+    /// The IMU transition accumulated since the last update, not yet applied to the
+    /// cross-covariance of the 15-state with the clones (`P_IC ← Φ P_IC` once per frame).
+    phi: M15,
+    phi_pending: bool,
+    /// `P` was written by an update that is symmetric only up to rounding (symmetrised at
+    /// the end of the frame).
+    asymmetric: bool,
+    work: Work,
     stats: MsckfStats,
+}
+
+/// Preallocated workspace of the batched feature update (sized at construction: `W` clone
+/// slots, `d = 15 + 6W`, at most `R = 6W` stacked rows per batch).
+#[derive(Clone, Debug, Default)]
+struct Work {
+    /// The batch: stacked projected rows `H₀` (R × 6W, clone-block columns by slot), `r₀`,
+    /// their count, and which clones they touch.
+    hb: DMatrix<f64>,
+    rb: DVector<f64>,
+    rows: usize,
+    involved: Vec<bool>,
+    /// State indices (into `P`) and clone-block indices of the involved clones.
+    idx: Vec<usize>,
+    lidx: Vec<usize>,
+    /// `H₀` on the involved columns (R × c) and its transpose (c × R); the columns of `P`
+    /// at `c` (d × c); `Y = P_{:,c} H₀ᵀ` (d × R), its rows at `c` (c × R); `S` then its
+    /// Cholesky factor `L` (R × R), `L⁻ᵀ` (R × R); `Z = Y L⁻ᵀ` (d × R), `Zᵀ` (R × d); a
+    /// vector (R).
+    hc: DMatrix<f64>,
+    ht: DMatrix<f64>,
+    pc: DMatrix<f64>,
+    y: DMatrix<f64>,
+    yc: DMatrix<f64>,
+    s: DMatrix<f64>,
+    lit: DMatrix<f64>,
+    z: DMatrix<f64>,
+    zt: DMatrix<f64>,
+    v: DVector<f64>,
+    /// Per feature (up to W observations): cameras, slots, Jacobians, residuals, `T` (2W × 2W)
+    /// and its right-hand sides `[r | H_f]` (2W × 4), `[H_f | H_x | r]` (2W × (6W + 4)) and a
+    /// Householder vector.
+    cams: Vec<(Matrix3<f64>, Vector3<f64>)>,
+    slots: Vec<usize>,
+    jx: Vec<SMatrix<f64, 2, 6>>,
+    hf: Vec<Matrix2x3<f64>>,
+    res: Vec<nalgebra::Vector2<f64>>,
+    t: DMatrix<f64>,
+    rhs: DMatrix<f64>,
+    hl: DMatrix<f64>,
+    hv: Vec<f64>,
+    /// 15 × 6W: `Φ P_IC`; 6 × d: the rows of a new clone.
+    pic: DMatrix<f64>,
+    aug: DMatrix<f64>,
+    /// Panel scratch of the products (8 × 6W).
+    pack: Vec<f64>,
+}
+
+impl Work {
+    fn new(window: usize) -> Self {
+        let c = 6 * window;
+        let d = 15 + c;
+        let r = c;
+        Work {
+            hb: DMatrix::zeros(r, c),
+            rb: DVector::zeros(r),
+            rows: 0,
+            involved: alloc::vec![false; window],
+            idx: Vec::with_capacity(c),
+            lidx: Vec::with_capacity(c),
+            hc: DMatrix::zeros(r, c),
+            ht: DMatrix::zeros(c, r),
+            pc: DMatrix::zeros(d, c),
+            y: DMatrix::zeros(d, r),
+            yc: DMatrix::zeros(c, r),
+            s: DMatrix::zeros(r, r),
+            lit: DMatrix::zeros(r, r),
+            z: DMatrix::zeros(d, r),
+            zt: DMatrix::zeros(r, d),
+            v: DVector::zeros(r),
+            cams: Vec::with_capacity(window),
+            slots: Vec::with_capacity(window),
+            jx: alloc::vec![SMatrix::zeros(); window],
+            hf: alloc::vec![Matrix2x3::zeros(); window],
+            res: alloc::vec![nalgebra::Vector2::zeros(); window],
+            t: DMatrix::zeros(2 * window, 2 * window),
+            rhs: DMatrix::zeros(2 * window, 4),
+            hl: DMatrix::zeros(2 * window, 6 * window + 4),
+            hv: alloc::vec![0.0; 2 * window],
+            pic: DMatrix::zeros(15, c),
+            aug: DMatrix::zeros(6, d),
+            pack: alloc::vec![0.0; 8 * c.max(15)],
+        }
+    }
 }
 
 /// `χ²_k` quantile at probability `p` (Wilson–Hilferty; within 1 % for `k ≥ 3`).
@@ -245,6 +362,14 @@ impl Msckf {
             next_clone: 0,
             frames: 0,
             features: Vec::with_capacity(params.max_features),
+            spare: (0..params.max_features)
+                .map(|_| Vec::with_capacity(params.window))
+                .collect(),
+            pending: Vec::with_capacity(params.max_features),
+            phi: M15::identity(),
+            phi_pending: false,
+            asymmetric: false,
+            work: Work::new(params.window),
             stats: MsckfStats::default(),
         };
         f.reset(&NavState::default());
@@ -256,7 +381,10 @@ impl Msckf {
         self.stats
     }
 
-    /// The full error covariance (15 + 6 · `window`).
+    /// The full error covariance (15 + 6 · `window`). Between measurement updates the
+    /// cross-covariance of the 15-state with the clones lags the IMU propagation (it is
+    /// brought up to date, `P_IC ← Φ P_IC` with the accumulated transition, at each update);
+    /// the 15 × 15 block and the clone block are always current.
     pub fn covariance(&self) -> &DMatrix<f64> {
         &self.p
     }
@@ -290,15 +418,16 @@ impl Msckf {
                 i -= 1;
                 if self.features[i].obs.iter().any(|o| o.clone == old) {
                     let f = self.features.swap_remove(i);
-                    self.use_feature(&f);
+                    self.pending.push(f);
                 }
             }
+            self.flush();
         }
         let d = self.p.nrows();
         let o = 15 + 6 * slot;
         self.p.view_mut((o, 0), (6, d)).fill(0.0);
         self.p.view_mut((0, o), (d, 6)).fill(0.0);
-        let mut rows = DMatrix::zeros(6, d);
+        let rows = &mut self.work.aug;
         rows.view_mut((0, 0), (3, d))
             .copy_from(&self.p.view((0, 0), (3, d)));
         rows.view_mut((3, 0), (3, d))
@@ -309,8 +438,8 @@ impl Msckf {
                     .copy_from(&self.p.view((ra, rb), (3, 3)));
             }
         }
-        self.p.view_mut((o, 0), (6, d)).copy_from(&rows);
-        self.p.view_mut((0, o), (d, 6)).copy_from(&rows.transpose());
+        self.p.view_mut((o, 0), (6, d)).copy_from(rows);
+        self.p.view_mut((0, o), (d, 6)).tr_copy_from(rows);
         self.clones[slot] = CloneSlot {
             r: self.x.q.to_rotation_matrix().into_inner(),
             p: self.x.p,
@@ -318,6 +447,38 @@ impl Msckf {
             active: true,
         };
         serial
+    }
+
+    /// Brings the cross-covariance of the 15-state with the clones up to date with the IMU
+    /// transition accumulated since the last update.
+    fn apply_phi(&mut self) {
+        if !self.phi_pending {
+            return;
+        }
+        self.phi_pending = false;
+        let d = self.p.ncols();
+        let c = d - 15;
+        let Work { pic, pack, .. } = &mut self.work;
+        pic.fill(0.0);
+        gemm_acc(
+            15,
+            c,
+            15,
+            1.0,
+            self.phi.as_slice(),
+            Block { offset: 0, ld: 15 },
+            self.p.as_slice(),
+            Block {
+                offset: 15 * d,
+                ld: d,
+            },
+            pic.as_mut_slice(),
+            Block { offset: 0, ld: 15 },
+            pack,
+        );
+        self.p.view_mut((0, 15), (15, c)).copy_from(pic);
+        self.p.view_mut((15, 0), (c, 15)).tr_copy_from(pic);
+        self.phi = M15::identity();
     }
 
     fn clone_of(&self, serial: u64) -> Option<(usize, &CloneSlot)> {
@@ -385,97 +546,396 @@ impl Msckf {
         Some(pa + ra * Vector3::new(x.x, x.y, 1.0) * depth)
     }
 
-    /// The multi-state constraint of one feature; see the [module docs](self).
-    fn use_feature(&mut self, f: &Feature) {
-        let mut cams: Vec<(Matrix3<f64>, Vector3<f64>)> = Vec::with_capacity(f.obs.len());
-        let mut slots: Vec<usize> = Vec::with_capacity(f.obs.len());
+    /// Uses the pending features (one batched update) and recycles their observation lists.
+    fn flush(&mut self) {
+        if self.pending.is_empty() {
+            return;
+        }
+        self.apply_phi();
+        let mut ws = core::mem::take(&mut self.work);
+        let mut pending = core::mem::take(&mut self.pending);
+        for mut f in pending.drain(..) {
+            self.feature_rows(&f, &mut ws);
+            f.obs.clear();
+            self.spare.push(core::mem::take(&mut f.obs));
+        }
+        self.pending = pending;
+        self.apply_rows(&mut ws);
+        self.work = ws;
+    }
+
+    /// The multi-state constraint of one feature (see the [module docs](self)), gated and
+    /// appended to the batch (`ws.hb, ws.rb`); `false` if it was not used.
+    ///
+    /// With the stacked residual `r = H_x δx + H_f δX + n` (`H_x` block-sparse: observation
+    /// `k` touches only its clone's six columns, `J_k`) and `Q⊥` an orthonormal basis of the
+    /// left null space of `H_f`, the projected constraint is `r₀ = Q⊥ᵀ r = H₀ δx + n₀`. Its
+    /// gate statistic
+    /// `r₀ᵀ (H₀ P H₀ᵀ + σ² I)⁻¹ r₀` equals `rᵀ T⁻¹ r − bᵀ (H_fᵀ T⁻¹ H_f)⁻¹ b`,
+    /// `T = H_x P H_xᵀ + σ² I` (2m × 2m, from the 6 × 6 clone blocks of `P`),
+    /// `b = H_fᵀ T⁻¹ r` — the same test as on the projected rows, at the cost of the
+    /// feature's own blocks.
+    fn feature_rows(&mut self, f: &Feature, ws: &mut Work) -> bool {
+        let m = f.obs.len();
+        ws.cams.clear();
+        ws.slots.clear();
         for o in &f.obs {
             let Some((slot, c)) = self.clone_of(o.clone) else {
                 self.stats.features_dropped += 1;
-                return;
+                return false;
             };
-            cams.push((c.r * o.rel_r, c.p + c.r * o.rel_p));
-            slots.push(slot);
+            ws.cams.push((c.r * o.rel_r, c.p + c.r * o.rel_p));
+            ws.slots.push(slot);
         }
-        if f.obs.len() < self.params.min_observations {
+        if m < self.params.min_observations || m > ws.jx.len() {
             self.stats.features_dropped += 1;
-            return;
+            return false;
         }
-        let Some(world) = self.triangulate(&cams, f) else {
+        let Some(world) = self.triangulate(&ws.cams, f) else {
             self.stats.features_dropped += 1;
-            return;
+            return false;
         };
-        let d = self.p.nrows();
-        let n = 2 * f.obs.len();
         let focal = self.camera.focal();
-        // [H_f | H_x | r], pixels.
-        let mut m = DMatrix::zeros(n, 3 + d + 1);
-        for (k, (o, &slot)) in f.obs.iter().zip(&slots).enumerate() {
+        // Jacobians and residuals (pixels), the residual against this frame's correction.
+        for (k, o) in f.obs.iter().enumerate() {
+            let slot = ws.slots[k];
             let c = &self.clones[slot];
             let r_t = c.r.transpose();
             let y = r_t * (world - c.p);
             let xc = o.rel_r.tr_mul(&(y - o.rel_p));
             if xc.z < 0.05 {
                 self.stats.features_dropped += 1;
-                return;
+                return false;
             }
             let iz = 1.0 / xc.z;
             let (u, v) = (xc.x * iz, xc.y * iz);
             let jp = Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal;
             let drt = o.rel_r.transpose();
             let hf = jp * drt * r_t;
-            let col = 3 + 15 + 6 * slot;
-            m.view_mut((2 * k, 0), (2, 3)).copy_from(&hf);
-            m.view_mut((2 * k, col), (2, 3)).copy_from(&(-hf));
-            m.view_mut((2 * k, col + 3), (2, 3))
+            let mut j = SMatrix::<f64, 2, 6>::zeros();
+            j.fixed_view_mut::<2, 3>(0, 0).copy_from(&(-hf));
+            j.fixed_view_mut::<2, 3>(0, 3)
                 .copy_from(&(jp * drt * y.cross_matrix()));
-            m[(2 * k, 3 + d)] = (o.uv.0 - u) * focal;
-            m[(2 * k + 1, 3 + d)] = (o.uv.1 - v) * focal;
+            let o6 = 15 + 6 * slot;
+            let dxs = nalgebra::Vector6::from_iterator((0..6).map(|i| self.dx[o6 + i]));
+            ws.res[k] =
+                nalgebra::Vector2::new((o.uv.0 - u) * focal, (o.uv.1 - v) * focal) - j * dxs;
+            ws.jx[k] = j;
+            ws.hf[k] = hf;
         }
-        // Residual against the correction accumulated in this frame.
-        let hdx = m.view((0, 3), (n, d)) * &self.dx;
-        for k in 0..n {
-            m[(k, 3 + d)] -= hdx[k];
+        let sig2 = self.params.ekf.pixel_sigma * self.params.ekf.pixel_sigma;
+        // T = H_x P H_xᵀ + σ² I from the clone blocks.
+        let n = 2 * m;
+        for l in 0..m {
+            let ol = 15 + 6 * ws.slots[l];
+            for k in 0..=l {
+                let ok = 15 + 6 * ws.slots[k];
+                let pkl: Matrix6<f64> = self.p.fixed_view::<6, 6>(ok, ol).into_owned();
+                let tkl = ws.jx[k] * pkl * ws.jx[l].transpose();
+                for a in 0..2 {
+                    for b in 0..2 {
+                        ws.t[(2 * k + a, 2 * l + b)] = tkl[(a, b)];
+                        ws.t[(2 * l + b, 2 * k + a)] = tkl[(a, b)];
+                    }
+                }
+            }
         }
-        // Left null space of H_f: three Householder reflections.
+        for i in 0..n {
+            ws.t[(i, i)] += sig2;
+        }
+        if !cholesky_in_place(&mut ws.t, n, 1e-14, false) {
+            self.stats.features_dropped += 1;
+            return false;
+        }
+        // Right-hand sides [r | H_f] → T⁻¹ [r | H_f].
+        for k in 0..m {
+            for a in 0..2 {
+                ws.rhs[(2 * k + a, 0)] = ws.res[k][a];
+                for b in 0..3 {
+                    ws.rhs[(2 * k + a, 1 + b)] = ws.hf[k][(a, b)];
+                }
+            }
+        }
+        let rows = ws.rhs.nrows();
+        for col in 0..4 {
+            let b = &mut ws.rhs.as_mut_slice()[col * rows..col * rows + n];
+            forward_solve(&ws.t, n, b);
+            backward_solve(&ws.t, n, b);
+        }
+        // d² = rᵀ T⁻¹ r − bᵀ E⁻¹ b, b = H_fᵀ T⁻¹ r, E = H_fᵀ T⁻¹ H_f.
+        let mut rtr = 0.0;
+        let mut b = Vector3::zeros();
+        let mut e = Matrix3::zeros();
+        for k in 0..m {
+            for a in 0..2 {
+                let i = 2 * k + a;
+                rtr += ws.res[k][a] * ws.rhs[(i, 0)];
+                for p in 0..3 {
+                    let h = ws.hf[k][(a, p)];
+                    b[p] += h * ws.rhs[(i, 0)];
+                    for q in 0..3 {
+                        e[(p, q)] += h * ws.rhs[(i, 1 + q)];
+                    }
+                }
+            }
+        }
+        let Some(e_inv) = ((e + e.transpose()) * 0.5).try_inverse() else {
+            self.stats.features_dropped += 1;
+            return false;
+        };
+        let d2 = rtr - b.dot(&(e_inv * b));
+        if d2.is_nan() || d2 > chi2_quantile(n - 3, self.params.gate_probability) {
+            self.stats.features_gated += 1;
+            return false;
+        }
+        // The left null space of H_f: three Householder reflections on [H_f | H_x | r]
+        // (local columns: observation k's clone at 3 + 6k); rows 3.. are [0 | H₀ | r₀].
+        let cols = 3 + 6 * m + 1;
+        let hl = &mut ws.hl;
+        hl.view_mut((0, 0), (n, cols)).fill(0.0);
+        for k in 0..m {
+            for a in 0..2 {
+                let i = 2 * k + a;
+                for b in 0..3 {
+                    hl[(i, b)] = ws.hf[k][(a, b)];
+                }
+                for b in 0..6 {
+                    hl[(i, 3 + 6 * k + b)] = ws.jx[k][(a, b)];
+                }
+                hl[(i, cols - 1)] = ws.res[k][a];
+            }
+        }
+        let hrows = hl.nrows();
         for k in 0..3 {
-            let norm = m.view((k, k), (n - k, 1)).norm();
+            let data = hl.as_mut_slice();
+            let colk = &data[k * hrows + k..k * hrows + n];
+            let norm = libm::sqrt(colk.iter().map(|x| x * x).sum::<f64>());
             if norm < 1e-12 {
                 continue;
             }
-            let alpha = if m[(k, k)] > 0.0 { -norm } else { norm };
-            let mut v = m.view((k, k), (n - k, 1)).into_owned();
+            let alpha = if colk[0] > 0.0 { -norm } else { norm };
+            // v = x − α e₁ (in the workspace column), H ← (I − 2 v vᵀ / vᵀv) H.
+            let v = &mut ws.hv[..n - k];
+            v.copy_from_slice(colk);
             v[0] -= alpha;
-            let vn = v.norm();
-            if vn < 1e-12 {
+            let vv: f64 = v.iter().map(|x| x * x).sum();
+            if vv < 1e-24 {
                 continue;
             }
-            v /= vn;
-            let mut rows = m.view_mut((k, 0), (n - k, 3 + d + 1));
-            let w = v.transpose() * &rows;
-            rows -= &v * w * 2.0;
+            let scale = 2.0 / vv;
+            for j in k..cols {
+                let cj = &mut data[j * hrows + k..j * hrows + n];
+                let dot: f64 = cj.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
+                if dot == 0.0 {
+                    continue;
+                }
+                let f = dot * scale;
+                for (a, b) in cj.iter_mut().zip(v.iter()) {
+                    *a -= f * b;
+                }
+            }
         }
+        // Append the 2m − 3 rows (clone-block columns 6 · slot) to the batch.
         let n0 = n - 3;
-        let h0 = m.view((3, 3), (n0, d)).into_owned();
-        let r0 = m.view((3, 3 + d), (n0, 1)).into_owned();
-        let ph = &self.p * h0.transpose();
+        if ws.rows + n0 > ws.rb.len() {
+            self.apply_rows(ws);
+        }
+        let r0 = ws.rows;
+        for k in 0..m {
+            let s6 = 6 * ws.slots[k];
+            for b in 0..6 {
+                for i in 0..n0 {
+                    ws.hb[(r0 + i, s6 + b)] = ws.hl[(3 + i, 3 + 6 * k + b)];
+                }
+            }
+            ws.involved[ws.slots[k]] = true;
+        }
+        for i in 0..n0 {
+            ws.rb[r0 + i] = ws.hl[(3 + i, cols - 1)];
+        }
+        ws.rows += n0;
+        self.stats.features += 1;
+        self.stats.rows += n0 as u64;
+        true
+    }
+
+    /// The EKF update with the batch's stacked projected rows `r₀ = H₀ δx + n₀`
+    /// (`n₀ ~ 𝒩(0, σ² I)`), on the involved clone columns `c` only (`H₀` is zero elsewhere):
+    /// `Y = P_{:,c} H₀ᵀ`, `S = H₀ Y_c + σ² I = L Lᵀ`, `Z = Y L⁻ᵀ`: `δx += Z L⁻¹ r₀`,
+    /// `P ← P − Z Zᵀ` (= `P − K S Kᵀ`, one rank-`rows` update). Clears the batch.
+    fn apply_rows(&mut self, ws: &mut Work) {
+        let r = ws.rows;
+        if r == 0 {
+            return;
+        }
+        ws.idx.clear();
+        ws.lidx.clear();
+        for (s, inv) in ws.involved.iter_mut().enumerate() {
+            if *inv {
+                for k in 0..6 {
+                    ws.idx.push(15 + 6 * s + k);
+                    ws.lidx.push(6 * s + k);
+                }
+            }
+            *inv = false;
+        }
+        let c = ws.idx.len();
+        let d = self.p.nrows();
+        self.stats.batches += 1;
+        self.stats.columns += c as u64;
+        // H₀ on the involved columns, and its transpose; the columns of P at c.
+        for (a, &la) in ws.lidx.iter().enumerate() {
+            ws.hc
+                .view_mut((0, a), (r, 1))
+                .copy_from(&ws.hb.view((0, la), (r, 1)));
+            ws.pc.column_mut(a).copy_from(&self.p.column(ws.idx[a]));
+        }
+        ws.ht
+            .view_mut((0, 0), (c, r))
+            .tr_copy_from(&ws.hc.view((0, 0), (r, c)));
+        let at = |m: &DMatrix<f64>, i: usize, j: usize| Block {
+            offset: i + j * m.nrows(),
+            ld: m.nrows(),
+        };
+        let (yb, pcb, htb) = (at(&ws.y, 0, 0), at(&ws.pc, 0, 0), at(&ws.ht, 0, 0));
+        ws.y.view_mut((0, 0), (d, r)).fill(0.0);
+        gemm_acc(
+            d,
+            r,
+            c,
+            1.0,
+            ws.pc.as_slice(),
+            pcb,
+            ws.ht.as_slice(),
+            htb,
+            ws.y.as_mut_slice(),
+            yb,
+            &mut ws.pack,
+        );
+        let (yrows, ycrows) = (ws.y.nrows(), ws.yc.nrows());
+        for i in 0..r {
+            let src = &ws.y.as_slice()[i * yrows..i * yrows + d];
+            let dst = &mut ws.yc.as_mut_slice()[i * ycrows..i * ycrows + c];
+            for (x, &ia) in dst.iter_mut().zip(&ws.idx) {
+                *x = src[ia];
+            }
+        }
+        let (sb, hcb, ycb) = (at(&ws.s, 0, 0), at(&ws.hc, 0, 0), at(&ws.yc, 0, 0));
+        ws.s.view_mut((0, 0), (r, r)).fill(0.0);
+        gemm_acc(
+            r,
+            r,
+            c,
+            1.0,
+            ws.hc.as_slice(),
+            hcb,
+            ws.yc.as_slice(),
+            ycb,
+            ws.s.as_mut_slice(),
+            sb,
+            &mut ws.pack,
+        );
         let sig2 = self.params.ekf.pixel_sigma * self.params.ekf.pixel_sigma;
-        let s = &h0 * &ph + DMatrix::identity(n0, n0) * sig2;
-        let Some(chol) = s.clone().cholesky() else {
+        for a in 0..r {
+            ws.s[(a, a)] += sig2;
+            for b in 0..a {
+                let m = 0.5 * (ws.s[(a, b)] + ws.s[(b, a)]);
+                ws.s[(a, b)] = m;
+                ws.s[(b, a)] = m;
+            }
+        }
+        // Clear the batch's rows for the next one.
+        ws.hb.view_mut((0, 0), (r, ws.hb.ncols())).fill(0.0);
+        ws.rows = 0;
+        if !cholesky_in_place(&mut ws.s, r, 1e-14, false) {
             self.stats.features_dropped += 1;
             return;
-        };
-        let s_inv_r = chol.solve(&r0);
-        let d2 = (r0.transpose() * &s_inv_r)[0];
-        if d2.is_nan() || d2 > chi2_quantile(n0, self.params.gate_probability) {
-            self.stats.features_gated += 1;
-            return;
         }
-        // K = P Hᵀ S⁻¹; dx += K r; P −= K S Kᵀ = P Hᵀ S⁻¹ H P.
-        let kt = chol.solve(&ph.transpose());
-        self.dx += kt.transpose() * r0;
-        self.p -= &ph * kt;
-        self.stats.features += 1;
+        // L⁻¹ (lower) column by column, by forward substitution from row j (column j of
+        // L⁻¹ is zero above row j), in the scratch `yc` (no longer needed); then L⁻ᵀ.
+        let (yr, sr) = (ws.yc.nrows(), ws.s.nrows());
+        ws.yc.view_mut((0, 0), (r, r)).fill(0.0);
+        for j in 0..r {
+            let x = &mut ws.yc.as_mut_slice()[j * yr..j * yr + r];
+            x[j] = 1.0;
+            let l = ws.s.as_slice();
+            for q in j..r {
+                let v = x[q] / l[q * sr + q];
+                x[q] = v;
+                for (xi, li) in x[q + 1..r].iter_mut().zip(&l[q * sr + q + 1..q * sr + r]) {
+                    *xi -= li * v;
+                }
+            }
+        }
+        ws.lit
+            .view_mut((0, 0), (r, r))
+            .tr_copy_from(&ws.yc.view((0, 0), (r, r)));
+        // Now `lit` holds (Lᵀ)⁻¹ = L⁻ᵀ column by column: Z = Y L⁻ᵀ.
+        // Four columns at a time: those of L⁻ᵀ are zero below row j + 3.
+        ws.z.view_mut((0, 0), (d, r)).fill(0.0);
+        for j in (0..r).step_by(4) {
+            let w = (r - j).min(4);
+            let (zb, litb) = (at(&ws.z, 0, j), at(&ws.lit, 0, j));
+            gemm_acc(
+                d,
+                w,
+                j + w,
+                1.0,
+                ws.y.as_slice(),
+                yb,
+                ws.lit.as_slice(),
+                litb,
+                ws.z.as_mut_slice(),
+                zb,
+                &mut ws.pack,
+            );
+        }
+        ws.v.rows_mut(0, r).copy_from(&ws.rb.rows(0, r));
+        forward_solve(&ws.s, r, &mut ws.v.as_mut_slice()[..r]);
+        self.dx
+            .gemv(1.0, &ws.z.view((0, 0), (d, r)), &ws.v.rows(0, r), 1.0);
+        ws.zt
+            .view_mut((0, 0), (r, d))
+            .tr_copy_from(&ws.z.view((0, 0), (d, r)));
+        // P −= Z Zᵀ on the upper rows and the lower-right block, then mirrored (symmetric:
+        // three quarters of the product).
+        let h = d / 2;
+        let pd = self.p.nrows();
+        gemm_acc(
+            h,
+            d,
+            r,
+            -1.0,
+            ws.z.as_slice(),
+            at(&ws.z, 0, 0),
+            ws.zt.as_slice(),
+            at(&ws.zt, 0, 0),
+            self.p.as_mut_slice(),
+            Block { offset: 0, ld: pd },
+            &mut ws.pack,
+        );
+        gemm_acc(
+            d - h,
+            d - h,
+            r,
+            -1.0,
+            ws.z.as_slice(),
+            at(&ws.z, h, 0),
+            ws.zt.as_slice(),
+            at(&ws.zt, 0, h),
+            self.p.as_mut_slice(),
+            Block {
+                offset: h + h * pd,
+                ld: pd,
+            },
+            &mut ws.pack,
+        );
+        for j in 0..h {
+            for i in h..d {
+                self.p[(i, j)] = self.p[(j, i)];
+            }
+        }
+        self.asymmetric = true;
     }
 
     fn update_mature(&mut self, o: &MatchedObservation) {
@@ -529,6 +989,7 @@ impl Msckf {
         dx += &k * DVector::from_column_slice(nu.as_slice());
         let mut p = self.p.view_mut((0, 0), (d, d));
         p -= &k * ph.transpose();
+        self.asymmetric = true;
         self.stats.applied += 1;
     }
 
@@ -550,9 +1011,17 @@ impl Msckf {
             }
         }
         self.dx.fill(0.0);
-        let pt = self.p.transpose();
-        self.p += pt;
-        self.p *= 0.5;
+        // Symmetrise what the frame's updates wrote (the 15-block always: the propagation's
+        // `Φ P Φᵀ`; all of `P` after a batched or mature-landmark update).
+        let d = if self.asymmetric { self.p.nrows() } else { 15 };
+        self.asymmetric = false;
+        for j in 0..d {
+            for i in 0..j {
+                let m = 0.5 * (self.p[(i, j)] + self.p[(j, i)]);
+                self.p[(i, j)] = m;
+                self.p[(j, i)] = m;
+            }
+        }
     }
 }
 
@@ -569,7 +1038,12 @@ impl VioFilter for Msckf {
         for c in &mut self.clones {
             c.active = false;
         }
-        self.features.clear();
+        self.phi = M15::identity();
+        self.phi_pending = false;
+        for mut f in self.features.drain(..).chain(self.pending.drain(..)) {
+            f.obs.clear();
+            self.spare.push(f.obs);
+        }
         self.frames = 0;
         self.stats = MsckfStats::default();
     }
@@ -584,14 +1058,11 @@ impl VioFilter for Msckf {
         add_imu_noise(&mut pii, &self.params.ekf, dt);
         self.p.fixed_view_mut::<15, 15>(0, 0).copy_from(&pii);
         // The cross-covariance with the clones (zero without an active clone: localisation,
-        // or the particle filter's shared part before its first clone).
+        // or the particle filter's shared part before its first clone): `P_IC ← Φ P_IC`,
+        // applied once per update with the product of the steps' transitions.
         if self.clones.iter().any(|c| c.active) {
-            let c = self.p.ncols() - 15;
-            let pic = a * self.p.view((0, 15), (15, c));
-            self.p.view_mut((0, 15), (15, c)).copy_from(&pic);
-            self.p
-                .view_mut((15, 0), (c, 15))
-                .copy_from(&pic.transpose());
+            self.phi = a * self.phi;
+            self.phi_pending = true;
         }
         self.x.propagate(accel, gyro, dt, &self.g_w);
     }
@@ -606,6 +1077,7 @@ impl VioFilter for Msckf {
         let clone_now = (self.frames - 1) % self.params.clone_every as u64 == 0
             && observations.iter().any(|o| !o.mature && o.slot.is_some());
         self.dx.fill(0.0);
+        self.apply_phi();
         let serial = clone_now.then(|| self.augment());
         // Known landmarks (no slot: localisation against a known map) are fixed points indeed.
         let use_mature = self.params.use_mature;
@@ -631,8 +1103,9 @@ impl VioFilter for Msckf {
                         f.seen = serial;
                         f.world = o.world;
                     }
-                } else if self.features.len() < self.params.max_features {
-                    let mut v = Vec::with_capacity(self.params.window);
+                } else if self.features.len() < self.params.max_features
+                    && let Some(mut v) = self.spare.pop()
+                {
                     v.push(obs);
                     self.features.push(Feature {
                         key,
@@ -650,9 +1123,10 @@ impl VioFilter for Msckf {
                 let f = &self.features[i];
                 if f.seen != serial || f.obs.len() >= window {
                     let f = self.features.swap_remove(i);
-                    self.use_feature(&f);
+                    self.pending.push(f);
                 }
             }
+            self.flush();
         }
         self.inject();
     }
@@ -800,6 +1274,60 @@ mod tests {
         assert!(msckf.stats().features > 100, "{:?}", msckf.stats());
         assert!(bias < 0.15, "bias error {bias}°/s, {:?}", msckf.stats());
         assert!(rot < 0.5 * rot_ekf, "{rot}° vs dead reckoning {rot_ekf}°");
+    }
+
+    /// The batched update on the touched clone columns, with the products of `dense`, is the
+    /// textbook Kalman update `K = P Hᵀ (H P Hᵀ + σ² I)⁻¹`, `δx = K r`, `P − K H P`.
+    #[test]
+    fn the_batched_update_is_the_kalman_update() {
+        let params = MsckfParams {
+            window: 4,
+            min_observations: 2,
+            ..MsckfParams::default()
+        };
+        let mut f = Msckf::new(params, PinholeCamera::DVS240).unwrap();
+        let (w, d, r) = (24, 39, 7);
+        let mut rng = crate::rng::SeededRng::new(11);
+        let a = DMatrix::from_fn(d, d, |_, _| rng.unit() - 0.5);
+        let p0 = &a * a.transpose() + DMatrix::identity(d, d) * 0.1;
+        f.p.copy_from(&p0);
+        let mut ws = core::mem::take(&mut f.work);
+        // Rows touching clones 1 and 3 only.
+        let h = DMatrix::from_fn(r, w, |_, j| {
+            if (6..12).contains(&j) || (18..24).contains(&j) {
+                rng.unit() - 0.5
+            } else {
+                0.0
+            }
+        });
+        let res = DVector::from_fn(r, |_, _| rng.unit() - 0.5);
+        for i in 0..r {
+            for j in 0..w {
+                ws.hb[(i, j)] = h[(i, j)];
+            }
+            ws.rb[i] = res[i];
+        }
+        ws.rows = r;
+        ws.involved[1] = true;
+        ws.involved[3] = true;
+        f.apply_rows(&mut ws);
+        let mut hf = DMatrix::zeros(r, d);
+        hf.view_mut((0, 15), (r, w)).copy_from(&h);
+        let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
+        let s = &hf * &p0 * hf.transpose() + DMatrix::identity(r, r) * sig2;
+        let k = &p0 * hf.transpose() * s.try_inverse().unwrap();
+        let dx = &k * &res;
+        let p1 = &p0 - &k * &hf * &p0;
+        assert!(
+            (&f.dx - &dx).amax() < 1e-10 * (1.0 + dx.amax()),
+            "{}",
+            (&f.dx - &dx).amax()
+        );
+        let err = (&f.p - &p1).amax();
+        assert!(err < 1e-10 * p1.amax(), "{err}");
+        assert_eq!(f.stats().batches, 1);
+        assert_eq!(ws.rows, 0);
+        assert!(ws.hb.iter().all(|&x| x == 0.0) && !ws.involved.iter().any(|&i| i));
     }
 
     #[test]

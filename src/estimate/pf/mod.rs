@@ -31,8 +31,8 @@
 //! The randomness is a [`SeededRng`]: the same seed and input give the same output, bit for
 //! bit. All buffers are sized at construction (`N` particles, up to `max_observations`
 //! matches); an update allocates nothing (checked by a counting allocator in
-//! `tests/alloc_free.rs`) — except on the default SLAM pose step, whose shared MSCKF part
-//! allocates (its feature lists and dynamic matrices; `SlamParams::msckf = false` does not).
+//! `tests/alloc_free.rs`), on the default SLAM pose step (the shared MSCKF part, its
+//! workspace preallocated) as on the FastSLAM 2.0 step (`SlamParams::msckf = false`).
 //!
 //! [`PfStage`] is the stage: the time-merged stream of IMU samples and track updates in,
 //! [`PoseEstimate`](super::vio::PoseEstimate)s out.

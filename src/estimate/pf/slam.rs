@@ -83,8 +83,8 @@
 //! particle (offsets `eᵢ`, `r₀ − H₀ eᵢ`) on top of the shared correction would count the same
 //! constraint twice, and in place of it would sample what the linear update computes exactly.
 //!
-//! This path allocates in its updates (the MSCKF's dynamic matrices and feature lists);
-//! `msckf = false` is the allocation-free FastSLAM 2.0 path.
+//! This path allocates nothing per update (the MSCKF's workspace and feature pool are sized
+//! at construction), as the FastSLAM 2.0 path (`msckf = false`).
 //!
 //! # The FastSLAM 1.0 path (`pose_proposal = false`)
 //!
@@ -205,8 +205,8 @@ pub struct SlamParams {
     /// multi-state constraints of the tracks of immature landmarks (the point marginalised
     /// by the left null space), and the per-particle landmarks only weigh (see the
     /// [module docs](self), "Rao-Blackwellised pose step"). `false`: the FastSLAM 2.0 pose
-    /// step on the converged per-particle landmarks with a 15 × 15 covariance. With it an
-    /// update **allocates** (the MSCKF's dynamic matrices). Default `true`.
+    /// step on the converged per-particle landmarks with a 15 × 15 covariance. Both
+    /// allocate nothing per update. Default `true`.
     pub msckf: bool,
     /// Clone slots of the shared MSCKF part. Default 30 (as the MSCKF baseline; tuning
     /// flights 1001–1010, N = 64, not weighing, slots × every: 20 × 3 11.8 ± 2.6 cm,

@@ -1,0 +1,341 @@
+//! Dense kernels of the MSCKF's batched update ([`msckf`](super::msckf)), on column-major
+//! blocks of preallocated matrices: Cholesky factorisation and triangular solves, and a
+//! matrix product that accumulates into its output. They allocate nothing — nalgebra's own
+//! product of dynamic matrices hands large products to `matrixmultiply`, which allocates its
+//! packing buffers on every call.
+
+use nalgebra::DMatrix;
+
+/// A column-major block of a slice: element `(i, j)` at `offset + i + j · ld`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Block {
+    /// Index of element `(0, 0)`.
+    pub offset: usize,
+    /// Leading dimension (the stride between columns).
+    pub ld: usize,
+}
+
+macro_rules! gemm_body {
+    ($m:expr, $n:expr, $k:expr, $alpha:expr, $a:expr, $ab:expr, $b:expr, $bb:expr, $c:expr,
+     $cb:expr, $pack:expr, $madd:expr) => {{
+        let (m, n, k, alpha) = ($m, $n, $k, $alpha);
+        let (a, ab, b, bb, c, cb): (&[f64], Block, &[f64], Block, &mut [f64], Block) =
+            ($a, $ab, $b, $bb, $c, $cb);
+        let pack: &mut [f64] = $pack;
+        let madd = $madd;
+        // Panels of 8 rows of A, packed contiguously (`pack[8l + t] = A[i + t, l]`, in L1),
+        // times tiles of 4 columns of B: an 8 × 4 tile of C in eight four-lane accumulators.
+        // The rest (m mod 8 rows, n mod 4 columns) column by column.
+        let (m8, n4) = (m - m % 8, n - n % 4);
+        let panel = &mut pack[..8 * k];
+        let mut i = 0;
+        while i < m8 {
+            for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
+                let o = ab.offset + l * ab.ld + i;
+                dst.copy_from_slice(&a[o..o + 8]);
+            }
+            let mut j = 0;
+            while j < n4 {
+                let (mut c0, mut c1, mut c2, mut c3) = ([0.0f64; 8], [0.0; 8], [0.0; 8], [0.0; 8]);
+                let bcol = |q: usize| &b[bb.offset + (j + q) * bb.ld..][..k];
+                for ((((col, &x0), &x1), &x2), &x3) in panel
+                    .chunks_exact(8)
+                    .zip(bcol(0))
+                    .zip(bcol(1))
+                    .zip(bcol(2))
+                    .zip(bcol(3))
+                {
+                    for t in 0..8 {
+                        c0[t] = madd(col[t], x0, c0[t]);
+                        c1[t] = madd(col[t], x1, c1[t]);
+                        c2[t] = madd(col[t], x2, c2[t]);
+                        c3[t] = madd(col[t], x3, c3[t]);
+                    }
+                }
+                for (q, accq) in [c0, c1, c2, c3].iter().enumerate() {
+                    let o = cb.offset + i + (j + q) * cb.ld;
+                    for (x, y) in c[o..o + 8].iter_mut().zip(accq) {
+                        *x = madd(alpha, *y, *x);
+                    }
+                }
+                j += 4;
+            }
+            i += 8;
+        }
+        for j in 0..n {
+            let first = if j < n4 { m8 } else { 0 };
+            if first == m {
+                continue;
+            }
+            let bj = &b[bb.offset + j * bb.ld..bb.offset + j * bb.ld + k];
+            let cj = &mut c[cb.offset + j * cb.ld + first..cb.offset + j * cb.ld + m];
+            for (l, &bl) in bj.iter().enumerate() {
+                let bv = alpha * bl;
+                let o = ab.offset + l * ab.ld;
+                for (x, &y) in cj.iter_mut().zip(&a[o + first..o + m]) {
+                    *x = madd(y, bv, *x);
+                }
+            }
+        }
+    }};
+}
+
+/// `C += α A B`, `A` m × k, `B` k × n, `C` m × n (blocks of `a`, `b`, `c`); `pack` is
+/// scratch of at least `8 k`. Panics if a block runs past its slice (a caller's sizing error,
+/// never data-dependent).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_acc(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    ab: Block,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
+            // supports the features, checked just above at run time.
+            unsafe { gemm_acc_fma(m, n, k, alpha, a, ab, b, bb, c, cb, pack) };
+            return;
+        }
+    }
+    gemm_acc_plain(m, n, k, alpha, a, ab, b, bb, c, cb, pack);
+}
+
+/// [`gemm_acc`] for any CPU.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_acc_plain(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    ab: Block,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
+    gemm_body!(
+        m,
+        n,
+        k,
+        alpha,
+        a,
+        ab,
+        b,
+        bb,
+        c,
+        cb,
+        pack,
+        |x: f64, y: f64, z: f64| x * y + z
+    );
+}
+
+/// [`gemm_acc`] compiled for AVX2 and FMA (fused multiply-adds, four lanes).
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn gemm_acc_fma(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    ab: Block,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
+    gemm_body!(
+        m,
+        n,
+        k,
+        alpha,
+        a,
+        ab,
+        b,
+        bb,
+        c,
+        cb,
+        pack,
+        |x: f64, y: f64, z: f64| x.mul_add(y, z)
+    );
+}
+
+/// In-place Cholesky `A = L Lᵀ` of the leading `n × n` block of `a` (lower triangle written,
+/// strict upper zeroed), left-looking by columns. A pivot at or below `tol` (relative to the
+/// largest diagonal entry) is a null direction of a positive semi-definite `A`: its column
+/// of `L` is set to zero (`psd`), or the factorisation fails (`!psd`, `false` returned).
+pub(crate) fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
+    let mut max_diag = 0.0f64;
+    for j in 0..n {
+        max_diag = max_diag.max(a[(j, j)]);
+    }
+    if !(max_diag > 0.0 && max_diag.is_finite()) {
+        return psd && max_diag == 0.0;
+    }
+    let floor = tol * max_diag;
+    let rows = a.nrows();
+    let data = a.as_mut_slice();
+    for j in 0..n {
+        for i in 0..j {
+            data[j * rows + i] = 0.0;
+        }
+        for k in 0..j {
+            let ljk = data[k * rows + j];
+            if ljk == 0.0 {
+                continue;
+            }
+            let (left, right) = data.split_at_mut(j * rows);
+            let ck = &left[k * rows + j..k * rows + n];
+            let cj = &mut right[j..n];
+            for (x, y) in cj.iter_mut().zip(ck) {
+                *x -= ljk * y;
+            }
+        }
+        let d = data[j * rows + j];
+        if d.is_nan() || d <= floor {
+            if !psd || d.is_nan() {
+                return false;
+            }
+            for x in &mut data[j * rows + j..j * rows + n] {
+                *x = 0.0;
+            }
+            continue;
+        }
+        let s = libm::sqrt(d);
+        let inv = 1.0 / s;
+        data[j * rows + j] = s;
+        for x in &mut data[j * rows + j + 1..j * rows + n] {
+            *x *= inv;
+        }
+    }
+    true
+}
+
+/// Solves `L x = b` in place (`L` the lower factor of [`cholesky_in_place`], `n × n`; a zero
+/// pivot gives `x_j = 0`).
+pub(crate) fn forward_solve(l: &DMatrix<f64>, n: usize, b: &mut [f64]) {
+    let rows = l.nrows();
+    let data = l.as_slice();
+    for j in 0..n {
+        let d = data[j * rows + j];
+        if d == 0.0 {
+            b[j] = 0.0;
+            continue;
+        }
+        let x = b[j] / d;
+        b[j] = x;
+        for (bi, li) in b[j + 1..n]
+            .iter_mut()
+            .zip(&data[j * rows + j + 1..j * rows + n])
+        {
+            *bi -= li * x;
+        }
+    }
+}
+
+/// Solves `Lᵀ x = b` in place (after [`forward_solve`]: `A x = b`).
+pub(crate) fn backward_solve(l: &DMatrix<f64>, n: usize, b: &mut [f64]) {
+    let rows = l.nrows();
+    let data = l.as_slice();
+    for j in (0..n).rev() {
+        let d = data[j * rows + j];
+        if d == 0.0 {
+            b[j] = 0.0;
+            continue;
+        }
+        let dot: f64 = b[j + 1..n]
+            .iter()
+            .zip(&data[j * rows + j + 1..j * rows + n])
+            .map(|(x, y)| x * y)
+            .sum();
+        b[j] = (b[j] - dot) / d;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(m: usize, n: usize, k: usize, alpha: f64, a: &[f64], b: &[f64], c: &mut [f64]) {
+        for j in 0..n {
+            for i in 0..m {
+                let mut s = 0.0;
+                for l in 0..k {
+                    s += a[i + l * m] * b[l + j * k];
+                }
+                c[i + j * m] += alpha * s;
+            }
+        }
+    }
+
+    #[test]
+    fn both_products_match_the_naive_one() {
+        let mut rng = crate::rng::SeededRng::new(3);
+        for (m, n, k) in [(1, 1, 1), (7, 5, 3), (13, 9, 17), (16, 8, 4), (195, 40, 81)] {
+            let a: alloc::vec::Vec<f64> = (0..m * k).map(|_| rng.unit() - 0.5).collect();
+            let b: alloc::vec::Vec<f64> = (0..k * n).map(|_| rng.unit() - 0.5).collect();
+            let c0: alloc::vec::Vec<f64> = (0..m * n).map(|_| rng.unit()).collect();
+            let mut want = c0.clone();
+            naive(m, n, k, -0.7, &a, &b, &mut want);
+            let blk = |ld| Block { offset: 0, ld };
+            for f in [gemm_acc, gemm_acc_plain] {
+                let mut got = c0.clone();
+                let mut pack = alloc::vec![0.0; 8 * k];
+                f(
+                    m,
+                    n,
+                    k,
+                    -0.7,
+                    &a,
+                    blk(m),
+                    &b,
+                    blk(k),
+                    &mut got,
+                    blk(m),
+                    &mut pack,
+                );
+                for (x, y) in got.iter().zip(&want) {
+                    assert!(
+                        (x - y).abs() < 1e-12 * (1.0 + y.abs()),
+                        "{m}×{n}×{k}: {x} {y}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn blocks_address_submatrices() {
+        // A 2 × 2 block at (1, 1) of a 4 × 3 matrix times the identity, into a 3 × 3 at (1, 0).
+        let a: alloc::vec::Vec<f64> = (0..12).map(f64::from).collect();
+        let id = [1.0, 0.0, 0.0, 1.0];
+        let mut c = [0.0; 9];
+        gemm_acc(
+            2,
+            2,
+            2,
+            1.0,
+            &a,
+            Block { offset: 5, ld: 4 },
+            &id,
+            Block { offset: 0, ld: 2 },
+            &mut c,
+            Block { offset: 1, ld: 3 },
+            &mut [0.0; 16],
+        );
+        assert_eq!(c, [0.0, 5.0, 6.0, 0.0, 9.0, 10.0, 0.0, 0.0, 0.0]);
+    }
+}
