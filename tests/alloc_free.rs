@@ -177,7 +177,7 @@ fn the_counter_sees_allocations() {
 fn a_particle_filter_update_allocates_nothing() {
     use evstream::estimate::ekf::msckf::{MsckfParams, msckf_stage};
     use evstream::estimate::pf::slam::SlamParams;
-    use evstream::estimate::pf::{PfParams, pf_stage};
+    use evstream::estimate::pf::{PfParams, PfStage, pf_stage};
     use evstream::estimate::track::{VioInput, merge_inputs};
     use evstream::estimate::vio::VioParams;
     use evstream::sim::flight::{Flight, FlightConfig};
@@ -205,22 +205,28 @@ fn a_particle_filter_update_allocates_nothing() {
         .unwrap();
         let mut out = Vec::with_capacity(inputs.len());
         stage.process(&inputs[..split], &mut out);
-        let before = allocations();
+        let msckf_stats = |stage: &PfStage| {
+            stage
+                .filter()
+                .particle_maps()
+                .and_then(|m| m.msckf())
+                .map(|m| m.stats())
+        };
+        let warm = msckf_stats(&stage);
+        let (updates_warm, before) = (stage.vio_stats().updates, allocations());
         for packet in inputs[split..].chunks(256) {
             stage.process(packet, &mut out);
         }
         let allocated = allocations() - before;
-        let updates = stage.vio_stats().updates;
+        let updates = stage.vio_stats().updates - updates_warm;
         assert!(updates > 100, "{updates}");
         if msckf {
             // The default path did use features (multi-state constraints) while counted.
-            let st = stage
-                .filter()
-                .particle_maps()
-                .and_then(|m| m.msckf())
-                .unwrap()
-                .stats();
-            assert!(st.features > 50 && st.batches > 20, "{st:?}");
+            let (warm, end) = (warm.unwrap(), msckf_stats(&stage).unwrap());
+            assert!(
+                end.features - warm.features > 50 && end.batches - warm.batches > 20,
+                "{warm:?} -> {end:?}"
+            );
         }
         assert_eq!(allocated, 0, "msckf: {msckf}");
     }
@@ -234,10 +240,10 @@ fn a_particle_filter_update_allocates_nothing() {
     .unwrap();
     let mut out = Vec::with_capacity(inputs.len());
     stage.process(&inputs[..split], &mut out);
-    let before = allocations();
+    let (warm, before) = (stage.filter().stats().features, allocations());
     for packet in inputs[split..].chunks(256) {
         stage.process(packet, &mut out);
     }
-    assert!(stage.filter().stats().features > 50);
+    assert!(stage.filter().stats().features - warm > 50);
     assert_eq!(allocations() - before, 0, "msckf-ekf");
 }
