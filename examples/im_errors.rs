@@ -359,12 +359,15 @@ fn main() {
             total,
             100.0 * (tp + tn) as f64 / total.max(1) as f64
         );
-        for (c, n) in &cats {
-            println!("    {c:<24} {n}");
-        }
+        print_counts(&cats);
     }
     println!("all zones:");
-    for (c, n) in &grand {
+    print_counts(&grand);
+}
+
+/// One line per error category: name and count.
+fn print_counts(counts: &BTreeMap<String, usize>) {
+    for (c, n) in counts {
         println!("    {c:<24} {n}");
     }
 }
