@@ -21,23 +21,42 @@ macro_rules! gemm_body {
         let (m, n, k, alpha) = ($m, $n, $k, $alpha);
         let (a, ab, b, bb, c, cb): (&[f64], Block, &[f64], Block, &mut [f64], Block) =
             ($a, $ab, $b, $bb, $c, $cb);
-        let pack: &mut [f64] = $pack;
         let madd = $madd;
-        // Panels of 8 rows of A, packed contiguously (`pack[8l + t] = A[i + t, l]`, in L1),
+        // Panels of 8 rows of A, packed contiguously (`panel[8l + t] = A[i + t, l]`, in L1),
         // times tiles of 4 columns of B: an 8 × 4 tile of C in eight four-lane accumulators.
-        // The rest (m mod 8 rows, n mod 4 columns) column by column.
-        let (m8, n4) = (m - m % 8, n - n % 4);
-        let panel = &mut pack[..8 * k];
+        // The edges go through the same tile: the last panel (m mod 8 rows) is padded with
+        // zero rows, the last n mod 4 columns of B are copied into `bpad` (`bpad[lk + l] =
+        // B[l, n4 + q]`) padded with zero columns, and only the tile's rows and columns inside
+        // C are written.
+        let (panel, rest) = $pack.split_at_mut(8 * k);
+        let bpad = &mut rest[..4 * k];
+        let n4 = n - n % 4;
+        if n4 < n {
+            bpad.fill(0.0);
+            for (q, dst) in bpad.chunks_exact_mut(k.max(1)).take(n - n4).enumerate() {
+                let o = bb.offset + (n4 + q) * bb.ld;
+                dst[..k].copy_from_slice(&b[o..o + k]);
+            }
+        }
         let mut i = 0;
-        while i < m8 {
+        while i < m {
+            let mr = (m - i).min(8);
             for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
                 let o = ab.offset + l * ab.ld + i;
-                dst.copy_from_slice(&a[o..o + 8]);
+                dst[..mr].copy_from_slice(&a[o..o + mr]);
+                dst[mr..].fill(0.0);
             }
             let mut j = 0;
-            while j < n4 {
+            while j < n {
+                let nr = (n - j).min(4);
+                let bcol = |q: usize| {
+                    if nr == 4 {
+                        &b[bb.offset + (j + q) * bb.ld..][..k]
+                    } else {
+                        &bpad[q * k..(q + 1) * k]
+                    }
+                };
                 let (mut c0, mut c1, mut c2, mut c3) = ([0.0f64; 8], [0.0; 8], [0.0; 8], [0.0; 8]);
-                let bcol = |q: usize| &b[bb.offset + (j + q) * bb.ld..][..k];
                 for ((((col, &x0), &x1), &x2), &x3) in panel
                     .chunks_exact(8)
                     .zip(bcol(0))
@@ -52,9 +71,9 @@ macro_rules! gemm_body {
                         c3[t] = madd(col[t], x3, c3[t]);
                     }
                 }
-                for (q, accq) in [c0, c1, c2, c3].iter().enumerate() {
+                for (q, accq) in [c0, c1, c2, c3].iter().enumerate().take(nr) {
                     let o = cb.offset + i + (j + q) * cb.ld;
-                    for (x, y) in c[o..o + 8].iter_mut().zip(accq) {
+                    for (x, y) in c[o..o + mr].iter_mut().zip(accq) {
                         *x = madd(alpha, *y, *x);
                     }
                 }
@@ -62,26 +81,11 @@ macro_rules! gemm_body {
             }
             i += 8;
         }
-        for j in 0..n {
-            let first = if j < n4 { m8 } else { 0 };
-            if first == m {
-                continue;
-            }
-            let bj = &b[bb.offset + j * bb.ld..bb.offset + j * bb.ld + k];
-            let cj = &mut c[cb.offset + j * cb.ld + first..cb.offset + j * cb.ld + m];
-            for (l, &bl) in bj.iter().enumerate() {
-                let bv = alpha * bl;
-                let o = ab.offset + l * ab.ld;
-                for (x, &y) in cj.iter_mut().zip(&a[o + first..o + m]) {
-                    *x = madd(y, bv, *x);
-                }
-            }
-        }
     }};
 }
 
 /// `C += α A B`, `A` m × k, `B` k × n, `C` m × n (blocks of `a`, `b`, `c`); `pack` is
-/// scratch of at least `8 k`. Panics if a block runs past its slice (a caller's sizing error,
+/// scratch of at least `12 k`. Panics if a block runs past its slice (a caller's sizing error,
 /// never data-dependent).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm_acc(
@@ -171,6 +175,23 @@ fn gemm_acc_fma(
         pack,
         |x: f64, y: f64, z: f64| x.mul_add(y, z)
     );
+}
+
+/// Copies the strict upper triangle of the leading `n × n` block of a column-major matrix
+/// (leading dimension `ld`) onto its lower triangle, `A[i, j] = A[j, i]` for `i > j`, by
+/// 16 × 16 tiles (a plain column loop reads the upper triangle with stride `ld`, one cache
+/// line per element).
+pub(crate) fn mirror_upper(a: &mut [f64], ld: usize, n: usize) {
+    const T: usize = 16;
+    for j0 in (0..n).step_by(T) {
+        for i0 in (j0..n).step_by(T) {
+            for j in j0..(j0 + T).min(n) {
+                for i in i0.max(j + 1)..(i0 + T).min(n) {
+                    a[i + j * ld] = a[j + i * ld];
+                }
+            }
+        }
+    }
 }
 
 /// In-place Cholesky `A = L Lᵀ` of the leading `n × n` block of `a` (lower triangle written,
@@ -284,7 +305,25 @@ mod tests {
     #[test]
     fn both_products_match_the_naive_one() {
         let mut rng = crate::rng::SeededRng::new(3);
-        for (m, n, k) in [(1, 1, 1), (7, 5, 3), (13, 9, 17), (16, 8, 4), (195, 40, 81)] {
+        // Every edge of the tile: m mod 8, n mod 4 and k each zero and not, k = 0, and the
+        // sizes of the MSCKF's products (d = 195, about 80 rows, 141 clone columns).
+        let mut shapes = alloc::vec![
+            (1, 1, 1),
+            (16, 8, 4),
+            (195, 40, 81),
+            (195, 80, 141),
+            (8, 0, 3),
+            (0, 5, 2),
+            (9, 6, 0)
+        ];
+        for m in [1, 7, 8, 9, 15, 17] {
+            for n in [1, 2, 3, 4, 5, 7, 8] {
+                for k in [1, 2, 5, 8, 13] {
+                    shapes.push((m, n, k));
+                }
+            }
+        }
+        for (m, n, k) in shapes {
             let a: alloc::vec::Vec<f64> = (0..m * k).map(|_| rng.unit() - 0.5).collect();
             let b: alloc::vec::Vec<f64> = (0..k * n).map(|_| rng.unit() - 0.5).collect();
             let c0: alloc::vec::Vec<f64> = (0..m * n).map(|_| rng.unit()).collect();
@@ -293,7 +332,7 @@ mod tests {
             let blk = |ld| Block { offset: 0, ld };
             for f in [gemm_acc, gemm_acc_plain] {
                 let mut got = c0.clone();
-                let mut pack = alloc::vec![0.0; 8 * k];
+                let mut pack = alloc::vec![f64::NAN; 12 * k];
                 f(
                     m,
                     n,
@@ -334,8 +373,27 @@ mod tests {
             Block { offset: 0, ld: 2 },
             &mut c,
             Block { offset: 1, ld: 3 },
-            &mut [0.0; 16],
+            &mut [0.0; 24],
         );
         assert_eq!(c, [0.0, 5.0, 6.0, 0.0, 9.0, 10.0, 0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn mirror_upper_makes_the_block_symmetric() {
+        for (n, ld) in [(0, 1), (1, 1), (5, 7), (16, 16), (17, 20), (40, 41)] {
+            let a0: alloc::vec::Vec<f64> = (0..ld * n.max(1)).map(|x| x as f64).collect();
+            let mut a = a0.clone();
+            mirror_upper(&mut a, ld, n);
+            for j in 0..n {
+                for i in 0..ld {
+                    let want = if i > j && i < n {
+                        a0[j + i * ld]
+                    } else {
+                        a0[i + j * ld]
+                    };
+                    assert_eq!(a[i + j * ld], want, "{n} {ld} ({i}, {j})");
+                }
+            }
+        }
     }
 }

@@ -68,7 +68,9 @@ use alloc::vec::Vec;
 
 use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuaternion, Vector3};
 
-use super::dense::{Block, backward_solve, cholesky_in_place, forward_solve, gemm_acc};
+use super::dense::{
+    Block, backward_solve, cholesky_in_place, forward_solve, gemm_acc, mirror_upper,
+};
 use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
 use crate::estimate::imu::{NavState, gravity_world};
@@ -283,7 +285,7 @@ struct Work {
     /// 15 × 6W: `Φ P_IC`; 6 × d: the rows of a new clone.
     pic: DMatrix<f64>,
     aug: DMatrix<f64>,
-    /// Panel scratch of the products (8 × 6W).
+    /// Panel scratch of the products (12 × 6W: an 8-row panel of A and 4 padded columns of B).
     pack: Vec<f64>,
 }
 
@@ -320,7 +322,7 @@ impl Work {
             hv: alloc::vec![0.0; 2 * window],
             pic: DMatrix::zeros(15, c),
             aug: DMatrix::zeros(6, d),
-            pack: alloc::vec![0.0; 8 * c.max(15)],
+            pack: alloc::vec![0.0; 12 * c.max(15)],
         }
     }
 }
@@ -897,45 +899,29 @@ impl Msckf {
         ws.zt
             .view_mut((0, 0), (r, d))
             .tr_copy_from(&ws.z.view((0, 0), (d, r)));
-        // P −= Z Zᵀ on the upper rows and the lower-right block, then mirrored (symmetric:
-        // three quarters of the product).
-        let h = d / 2;
+        // P −= Z Zᵀ on the upper triangle, by panels of 8 rows from the diagonal on (half
+        // of the product and an 8 × 8 corner per panel), then mirrored: `P` is left exactly
+        // symmetric, so `inject` need not symmetrise it.
         let pd = self.p.nrows();
-        gemm_acc(
-            h,
-            d,
-            r,
-            -1.0,
-            ws.z.as_slice(),
-            at(&ws.z, 0, 0),
-            ws.zt.as_slice(),
-            at(&ws.zt, 0, 0),
-            self.p.as_mut_slice(),
-            Block { offset: 0, ld: pd },
-            &mut ws.pack,
-        );
-        gemm_acc(
-            d - h,
-            d - h,
-            r,
-            -1.0,
-            ws.z.as_slice(),
-            at(&ws.z, h, 0),
-            ws.zt.as_slice(),
-            at(&ws.zt, 0, h),
-            self.p.as_mut_slice(),
-            Block {
-                offset: h + h * pd,
-                ld: pd,
-            },
-            &mut ws.pack,
-        );
-        for j in 0..h {
-            for i in h..d {
-                self.p[(i, j)] = self.p[(j, i)];
-            }
+        for i0 in (0..d).step_by(8) {
+            gemm_acc(
+                (d - i0).min(8),
+                d - i0,
+                r,
+                -1.0,
+                ws.z.as_slice(),
+                at(&ws.z, i0, 0),
+                ws.zt.as_slice(),
+                at(&ws.zt, 0, i0),
+                self.p.as_mut_slice(),
+                Block {
+                    offset: i0 + i0 * pd,
+                    ld: pd,
+                },
+                &mut ws.pack,
+            );
         }
-        self.asymmetric = true;
+        mirror_upper(self.p.as_mut_slice(), pd, d);
     }
 
     fn update_mature(&mut self, o: &MatchedObservation) {
