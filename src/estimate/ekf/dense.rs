@@ -43,8 +43,14 @@ macro_rules! gemm_body {
             let mr = (m - i).min(8);
             for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
                 let o = ab.offset + l * ab.ld + i;
-                dst[..mr].copy_from_slice(&a[o..o + mr]);
-                dst[mr..].fill(0.0);
+                if mr == 8 {
+                    // A fixed-length copy: inlined, not a call to `memmove`.
+                    dst.copy_from_slice(&a[o..o + 8]);
+                } else {
+                    for (t, x) in dst.iter_mut().enumerate() {
+                        *x = if t < mr { a[o + t] } else { 0.0 };
+                    }
+                }
             }
             let mut j = 0;
             while j < n {

@@ -822,29 +822,30 @@ impl Msckf {
                 *x = src[ia];
             }
         }
-        let (sb, hcb, ycb) = (at(&ws.s, 0, 0), at(&ws.hc, 0, 0), at(&ws.yc, 0, 0));
+        // S = H₀ Y on the upper triangle by 8-row panels (as the downdate of `P`), mirrored:
+        // exactly symmetric, then the pixel noise on the diagonal.
         ws.s.view_mut((0, 0), (r, r)).fill(0.0);
-        gemm_acc(
-            r,
-            r,
-            c,
-            1.0,
-            ws.hc.as_slice(),
-            hcb,
-            ws.yc.as_slice(),
-            ycb,
-            ws.s.as_mut_slice(),
-            sb,
-            &mut ws.pack,
-        );
+        let sr = ws.s.nrows();
+        for i0 in (0..r).step_by(8) {
+            let sblk = at(&ws.s, i0, i0);
+            gemm_acc(
+                (r - i0).min(8),
+                r - i0,
+                c,
+                1.0,
+                ws.hc.as_slice(),
+                at(&ws.hc, i0, 0),
+                ws.yc.as_slice(),
+                at(&ws.yc, 0, i0),
+                ws.s.as_mut_slice(),
+                sblk,
+                &mut ws.pack,
+            );
+        }
+        mirror_upper(ws.s.as_mut_slice(), sr, r);
         let sig2 = self.params.ekf.pixel_sigma * self.params.ekf.pixel_sigma;
         for a in 0..r {
             ws.s[(a, a)] += sig2;
-            for b in 0..a {
-                let m = 0.5 * (ws.s[(a, b)] + ws.s[(b, a)]);
-                ws.s[(a, b)] = m;
-                ws.s[(b, a)] = m;
-            }
         }
         // Clear the batch's rows for the next one.
         ws.hb.view_mut((0, 0), (r, ws.hb.ncols())).fill(0.0);
