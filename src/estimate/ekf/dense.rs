@@ -204,7 +204,32 @@ pub(crate) fn mirror_upper(a: &mut [f64], ld: usize, n: usize) {
 /// strict upper zeroed), left-looking by columns. A pivot at or below `tol` (relative to the
 /// largest diagonal entry) is a null direction of a positive semi-definite `A`: its column
 /// of `L` is set to zero (`psd`), or the factorisation fails (`!psd`, `false` returned).
+///
+/// With AVX2 (checked at run time) the same code is compiled for four lanes: its column
+/// updates are independent multiplies and subtractions (no fused multiply-add, no reordered
+/// sum), so both builds give bit-identical factors.
 pub(crate) fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
+            // supports the feature, checked just above at run time.
+            return unsafe { cholesky_avx2(a, n, tol, psd) };
+        }
+    }
+    cholesky_plain(a, n, tol, psd)
+}
+
+/// [`cholesky_in_place`] compiled for AVX2.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+fn cholesky_avx2(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
+    cholesky_plain(a, n, tol, psd)
+}
+
+/// [`cholesky_in_place`] for any CPU.
+#[inline(always)]
+pub(crate) fn cholesky_plain(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
     let mut max_diag = 0.0f64;
     for j in 0..n {
         max_diag = max_diag.max(a[(j, j)]);
@@ -399,6 +424,27 @@ mod tests {
                     };
                     assert_eq!(a[i + j * ld], want, "{n} {ld} ({i}, {j})");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn both_cholesky_builds_agree_bit_for_bit() {
+        let mut rng = crate::rng::SeededRng::new(5);
+        for n in [1usize, 3, 8, 17, 80] {
+            let g = DMatrix::from_fn(n, n + 2, |_, _| rng.unit() - 0.5);
+            let mut a = &g * g.transpose();
+            for i in 0..n {
+                a[(i, i)] += 0.1;
+            }
+            let want = a.clone();
+            let (mut x, mut y) = (a.clone(), a);
+            assert!(cholesky_in_place(&mut x, n, 1e-14, false));
+            assert!(cholesky_plain(&mut y, n, 1e-14, false));
+            assert_eq!(x, y, "{n}");
+            let back = &x * x.transpose();
+            for (p, q) in back.iter().zip(want.iter()) {
+                assert!((p - q).abs() < 1e-10 * (1.0 + q.abs()), "{n}: {p} {q}");
             }
         }
     }
