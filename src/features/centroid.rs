@@ -406,36 +406,46 @@ mod tests {
     use crate::event::Event;
     use crate::features::cluster::ClusterParams;
 
-    #[test]
-    fn a_big_cluster_with_a_track_inside_is_an_intruder_and_keeps_its_id() {
+    /// One 20-event cluster around (51.5, 42), its centroid tracked with `params`.
+    fn one_cluster(params: CentroidParams) -> (Clusterer, CentroidTracker) {
         let mut clusters = Clusterer::new(ClusterParams {
             buffer: 200,
             ..ClusterParams::default()
         })
         .unwrap();
-        let mut ct = CentroidTracker::new(CentroidParams {
-            min_events: 10,
-            ..CentroidParams::default()
-        })
-        .unwrap();
-        let mut out = Vec::new();
+        let mut ct = CentroidTracker::new(params).unwrap();
         for k in 0..20i64 {
             let e = Event::new(Timestamp(k), 50 + (k % 4) as u16, 40 + (k % 5) as u16, true);
             let slot = clusters.add(&e);
             ct.update(&clusters, slot, e.t);
         }
-        // No feature track inside: not an intruder.
-        ct.intruders(&clusters, &[], Timestamp(19), &mut out);
-        assert!(out.is_empty());
-        let feature = Track {
+        (clusters, ct)
+    }
+
+    /// A feature track at (51, 42) in that cluster, last seen at 19, started at `(x0, 42)`.
+    fn feature_track(x0: f64) -> Track {
+        Track {
             id: 0,
             born: Timestamp(0),
             t: Timestamp(19),
             x: 51.0,
             y: 42.0,
-            x0: 51.0,
+            x0,
             y0: 42.0,
-        };
+        }
+    }
+
+    #[test]
+    fn a_big_cluster_with_a_track_inside_is_an_intruder_and_keeps_its_id() {
+        let (clusters, ct) = one_cluster(CentroidParams {
+            min_events: 10,
+            ..CentroidParams::default()
+        });
+        let mut out = Vec::new();
+        // No feature track inside: not an intruder.
+        ct.intruders(&clusters, &[], Timestamp(19), &mut out);
+        assert!(out.is_empty());
+        let feature = feature_track(51.0);
         ct.intruders(&clusters, &[feature], Timestamp(19), &mut out);
         assert_eq!(out.len(), 1);
         assert_eq!(out[0].track_id, 0);
@@ -447,45 +457,24 @@ mod tests {
     fn with_track_travel_only_feature_tracks_that_moved_count() {
         // One 20-event cluster, its centroid tracked with the given parameters.
         let run = |travel: f64| {
-            let mut clusters = Clusterer::new(ClusterParams {
-                buffer: 200,
-                ..ClusterParams::default()
-            })
-            .unwrap();
-            let mut ct = CentroidTracker::new(CentroidParams {
+            one_cluster(CentroidParams {
                 min_events: 10,
                 track_travel: travel,
                 ..CentroidParams::default()
             })
-            .unwrap();
-            for k in 0..20i64 {
-                let e = Event::new(Timestamp(k), 50 + (k % 4) as u16, 40 + (k % 5) as u16, true);
-                let slot = clusters.add(&e);
-                ct.update(&clusters, slot, e.t);
-            }
-            (clusters, ct)
-        };
-        let feature = |x0: f64| Track {
-            id: 0,
-            born: Timestamp(0),
-            t: Timestamp(19),
-            x: 51.0,
-            y: 42.0,
-            x0,
-            y0: 42.0,
         };
         let (clusters, ct) = run(3.0);
         let mut out = Vec::new();
         // Started 2 px away (a static corner seen through the vibration): not enough.
-        ct.intruders(&clusters, &[feature(49.0)], Timestamp(19), &mut out);
+        ct.intruders(&clusters, &[feature_track(49.0)], Timestamp(19), &mut out);
         assert!(out.is_empty());
         // Started 3 px away: it moved far enough.
-        ct.intruders(&clusters, &[feature(48.0)], Timestamp(19), &mut out);
+        ct.intruders(&clusters, &[feature_track(48.0)], Timestamp(19), &mut out);
         assert_eq!(out.len(), 1);
         // The default (0) counts the static one too, as the paper's decision does.
         let (clusters, ct) = run(CentroidParams::default().track_travel);
         out.clear();
-        ct.intruders(&clusters, &[feature(51.0)], Timestamp(19), &mut out);
+        ct.intruders(&clusters, &[feature_track(51.0)], Timestamp(19), &mut out);
         assert_eq!(out.len(), 1);
     }
 
@@ -494,33 +483,13 @@ mod tests {
         // One 20-event cluster (λ = 10) with a moving feature track in it at the first report,
         // none afterwards (the corners stopped, as at the sensor border).
         let run = |hold: i64| {
-            let mut clusters = Clusterer::new(ClusterParams {
-                buffer: 200,
-                ..ClusterParams::default()
-            })
-            .unwrap();
-            let mut ct = CentroidTracker::new(CentroidParams {
+            one_cluster(CentroidParams {
                 min_events: 10,
                 hold: TimeDelta(hold),
                 ..CentroidParams::default()
             })
-            .unwrap();
-            for k in 0..20i64 {
-                let e = Event::new(Timestamp(k), 50 + (k % 4) as u16, 40 + (k % 5) as u16, true);
-                let slot = clusters.add(&e);
-                ct.update(&clusters, slot, e.t);
-            }
-            (clusters, ct)
         };
-        let feature = Track {
-            id: 0,
-            born: Timestamp(0),
-            t: Timestamp(19),
-            x: 51.0,
-            y: 42.0,
-            x0: 45.0,
-            y0: 42.0,
-        };
+        let feature = feature_track(45.0);
         let mut out = Vec::new();
         let (clusters, mut ct) = run(300);
         // Not yet confirmed: no corners, no intruder.
@@ -559,31 +528,12 @@ mod tests {
     #[test]
     fn a_held_track_still_needs_lambda_events() {
         // λ = 30: the 20-event cluster is too small, so neither corners nor a hold report it.
-        let mut clusters = Clusterer::new(ClusterParams {
-            buffer: 200,
-            ..ClusterParams::default()
-        })
-        .unwrap();
-        let mut ct = CentroidTracker::new(CentroidParams {
+        let (clusters, mut ct) = one_cluster(CentroidParams {
             min_events: 10,
             hold: TimeDelta(1_000),
             ..CentroidParams::default()
-        })
-        .unwrap();
-        for k in 0..20i64 {
-            let e = Event::new(Timestamp(k), 50 + (k % 4) as u16, 40 + (k % 5) as u16, true);
-            let slot = clusters.add(&e);
-            ct.update(&clusters, slot, e.t);
-        }
-        let feature = Track {
-            id: 0,
-            born: Timestamp(0),
-            t: Timestamp(19),
-            x: 51.0,
-            y: 42.0,
-            x0: 51.0,
-            y0: 42.0,
-        };
+        });
+        let feature = feature_track(51.0);
         ct.confirm(&clusters, &[feature], Timestamp(100));
         ct.params.min_events = 30;
         let mut out = Vec::new();
