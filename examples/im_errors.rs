@@ -163,15 +163,7 @@ fn main() {
     let train: u64 = args.get(1).map_or(8, |a| a.parse().expect("TRAIN"));
     let travel: f64 = args.get(2).map_or(3.0, |a| a.parse().expect("TRAVEL"));
     let params = match args.get(3) {
-        Some(text) => {
-            let parsed = evstream::spec::parse(text).expect("SPEC parses");
-            let [stage] = parsed.stages.as_slice() else {
-                panic!("SPEC is one intrusion(...) stage");
-            };
-            evstream::spec::Registry::standard()
-                .read_params(stage, evstream::features::intrusion_params)
-                .expect("valid SPEC")
-        }
+        Some(text) => zones::intrusion_spec(text, "SPEC"),
         None => {
             let mut p = IntrusionParams::default();
             p.centroid.track_travel = travel;

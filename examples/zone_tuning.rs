@@ -143,15 +143,7 @@ fn main() {
 
     let space = table2_space();
     let mut base = match args.get(13) {
-        Some(text) => {
-            let parsed = evstream::spec::parse(text).expect("BASE parses");
-            let [stage] = parsed.stages.as_slice() else {
-                panic!("BASE is one intrusion(...) stage");
-            };
-            evstream::spec::Registry::standard()
-                .read_params(stage, evstream::features::intrusion_params)
-                .expect("valid BASE")
-        }
+        Some(text) => zones::intrusion_spec(text, "BASE"),
         None => IntrusionParams::default(),
     };
     base.centroid.track_travel = travel;

@@ -5,6 +5,7 @@
 #![allow(dead_code)]
 
 use evstream::event::{SensorSize, TimeDelta};
+use evstream::features::intrusion::IntrusionParams;
 use evstream::sim::SceneParams;
 use evstream::tune::im_params::LabelledEpisode;
 
@@ -98,4 +99,16 @@ pub fn episode(zone: &Zone, seed: u64) -> LabelledEpisode {
 /// ones `k = 5001..`.
 pub fn seed(z: usize, k: u64) -> u64 {
     10_000 * (z as u64 + 1) + k
+}
+
+/// The parameters of an `intrusion(…)` spec given on the command line as `what` (as `evstream
+/// tune` prints it); panics with a message naming `what` if it is not one valid such stage.
+pub fn intrusion_spec(text: &str, what: &str) -> IntrusionParams {
+    let parsed = evstream::spec::parse(text).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let [stage] = parsed.stages.as_slice() else {
+        panic!("{what} is one intrusion(...) stage");
+    };
+    evstream::spec::Registry::standard()
+        .read_params(stage, evstream::features::intrusion_params)
+        .unwrap_or_else(|e| panic!("{what}: {e}"))
 }
