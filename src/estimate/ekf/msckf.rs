@@ -999,7 +999,8 @@ impl Msckf {
         }
         self.dx.fill(0.0);
         // Symmetrise what the frame's updates wrote (the 15-block always: the propagation's
-        // `Φ P Φᵀ`; all of `P` after a batched or mature-landmark update).
+        // `Φ P Φᵀ`; all of `P` after a mature-landmark update — the batched feature update
+        // leaves `P` exactly symmetric, mirrored).
         let d = if self.asymmetric { self.p.nrows() } else { 15 };
         self.asymmetric = false;
         for j in 0..d {
