@@ -166,6 +166,20 @@ pub struct CentroidTrack {
     pub confirmed: Option<Timestamp>,
 }
 
+/// The intruder that track `tr` reports for its cluster `c`: the cluster's centroid and
+/// bounding box (inclusive pixel extents, so a one-pixel cluster is 1 × 1).
+fn intruder_of(tr: &CentroidTrack, c: &super::cluster::Cluster) -> Intruder {
+    let (bx0, by0, bx1, by1) = c.bbox();
+    let (cx, cy) = c.centroid();
+    Intruder {
+        track_id: tr.id,
+        cx,
+        cy,
+        w: f64::from(bx1 - bx0) + 1.0,
+        h: f64::from(by1 - by0) + 1.0,
+    }
+}
+
 /// Centroid tracking and the intruder decision. See the [module docs](self).
 #[derive(Clone, Debug)]
 pub struct CentroidTracker {
@@ -368,22 +382,47 @@ impl CentroidTracker {
             if !(self.held(tr, now) || self.supported(c, features)) {
                 continue;
             }
-            let (bx0, by0, bx1, by1) = c.bbox();
-            let (cx, cy) = c.centroid();
-            out.push(Intruder {
-                track_id: tr.id,
-                cx,
-                cy,
-                w: f64::from(bx1 - bx0) + 1.0,
-                h: f64::from(by1 - by0) + 1.0,
-            });
+            out.push(intruder_of(tr, c));
+        }
+        out[before..].sort_by_key(|i| i.track_id);
+    }
+
+    /// One report at `now`: pushes the [`intruders`](Self::intruders) at `now` to `out` and
+    /// marks the tracks that pass the full decision as confirmed at `now`, as
+    /// [`confirm`](Self::confirm) does — in one pass, each track's corner support evaluated
+    /// once (a scan of `features`). The monitor's 100 ms reports call it.
+    pub fn report(
+        &mut self,
+        clusters: &Clusterer,
+        features: &[Track],
+        now: Timestamp,
+        out: &mut Vec<Intruder>,
+    ) {
+        let before = out.len();
+        let hold = self.params.hold.as_micros() > 0;
+        for k in 0..self.tracks.len() {
+            let tr = &self.tracks[k];
+            let Some(c) = self.big_cluster(tr, clusters) else {
+                continue;
+            };
+            // The hold is read before this report's confirmation; a supported track is an
+            // intruder either way, so the order does not change the report.
+            let supported = self.supported(c, features);
+            if !(supported || self.held(tr, now)) {
+                continue;
+            }
+            out.push(intruder_of(tr, c));
+            if supported && hold {
+                self.tracks[k].confirmed = Some(now);
+            }
         }
         out[before..].sort_by_key(|i| i.track_id);
     }
 
     /// Marks, at the report time `now`, every track that passes the full decision (`λ` events
-    /// and corner support, not the hold) as confirmed at `now`. The monitor calls it after
-    /// each report's [`intruders`](Self::intruders); it changes nothing unless `hold` > 0.
+    /// and corner support, not the hold) as confirmed at `now`; it changes nothing unless
+    /// `hold` > 0. [`intruders`](Self::intruders) then `confirm` at the same `now` is what
+    /// [`report`](Self::report) does in one pass.
     pub fn confirm(&mut self, clusters: &Clusterer, features: &[Track], now: Timestamp) {
         if self.params.hold.as_micros() <= 0 {
             return;
@@ -523,6 +562,43 @@ mod tests {
         out.clear();
         ct.intruders(&clusters, &[], Timestamp(100), &mut out);
         assert!(out.is_empty());
+    }
+
+    #[test]
+    fn report_is_intruders_then_confirm() {
+        // Reports with and without corner support, across the hold's end, for hold = 0 and
+        // hold > 0: the one-pass report gives the same intruders and confirmations as the
+        // two calls.
+        let supported = [feature_track(45.0)];
+        let schedule: [(i64, &[Track]); 6] = [
+            (100, &[]),
+            (200, &supported),
+            (300, &[]),
+            (450, &[]),
+            (451, &[]),
+            (600, &supported),
+        ];
+        for hold in [0, 250] {
+            let (clusters, mut one_pass) = one_cluster(CentroidParams {
+                min_events: 10,
+                hold: TimeDelta(hold),
+                ..CentroidParams::default()
+            });
+            let mut two_calls = one_pass.clone();
+            let mut reported = 0;
+            for (now, features) in schedule {
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                one_pass.report(&clusters, features, Timestamp(now), &mut a);
+                two_calls.intruders(&clusters, features, Timestamp(now), &mut b);
+                two_calls.confirm(&clusters, features, Timestamp(now));
+                assert_eq!(a, b, "hold {hold}, report at {now}");
+                let confirmed = |ct: &CentroidTracker| ct.tracks()[0].confirmed;
+                assert_eq!(confirmed(&one_pass), confirmed(&two_calls), "at {now}");
+                reported += a.len();
+            }
+            // Supported at 200 and 600; held at 300 and 450 (≤ 200 + 250) with the hold.
+            assert_eq!(reported, if hold == 0 { 2 } else { 4 }, "hold {hold}");
+        }
     }
 
     #[test]

@@ -191,14 +191,12 @@ impl IntrusionMonitor {
 
     fn report(&mut self, t: i64, out: &mut Vec<Detection>) {
         self.intruders.clear();
-        self.centroids.intruders(
+        self.centroids.report(
             &self.clusters,
             self.tracker.tracks(),
             Timestamp(t),
             &mut self.intruders,
         );
-        self.centroids
-            .confirm(&self.clusters, self.tracker.tracks(), Timestamp(t));
         self.reported_clusters.clear();
         for tr in self.centroids.tracks() {
             if let Some(key) = tr.cluster
