@@ -9,17 +9,17 @@
 //! cargo run --release --example pf_cpu_time [-- ITERATIONS]
 //! ```
 //!
-//! Then the same frames in SLAM mode: every observation carries a landmark slot, each
-//! particle keeps its own landmark filters (`pf::slam`, FastSLAM 2.0 path) and is weighed on
-//! them. With a hovering camera the landmarks never gain parallax, so the weighing threshold
-//! `weigh_relative_sigma` is raised to 10 for this timing: every observation is linearised,
-//! weighed, enters the pose step and updates its landmark — the full per-update cost.
-//!
-//! The SLAM observations are immature in the shared map (`mature: false`), so that the
-//! default pose step — the shared MSCKF part (`SlamParams::msckf`) — clones every third frame
-//! and uses the tracks' multi-state constraints (here a track is used when it fills the
-//! 30-clone window: all 50 every 90 frames); the FastSLAM 2.0 pose step (`msckf: false`) and
-//! the MSCKF-EKF baseline alone are timed on the same frames.
+//! Then SLAM mode, on a moving camera: [`vio_frame::sway_frames`], a camera swaying 0.4 m
+//! sideways (4 s period) in front of 50 fixed landmarks, each tracked under its own slot for
+//! the whole run and immature in the shared map (`mature: false`), so that the tracks gain
+//! parallax and the MSCKF triangulates and uses them — a hovering camera never does (its
+//! tracks have no baseline), which made this block time bookkeeping only before. Timed: the
+//! MSCKF-EKF baseline, the PF whose pose step is the shared MSCKF part (`SlamParams::msckf`,
+//! the SLAM default) and the FastSLAM 2.0 pose step (`msckf: false`, each particle's own
+//! landmark filters; `weigh_relative_sigma` raised to 10 so that every observation is
+//! linearised, weighed, enters the pose step and updates its landmark). Printed with each: the
+//! features the MSCKF used per frame and the position error at the end (these frames are
+//! odometry: nothing bounds the drift).
 
 mod common;
 #[path = "common/vio_frame.rs"]
@@ -33,7 +33,7 @@ use evstream::estimate::ekf::{EkfParams, Eskf};
 use evstream::estimate::imu::{NavState, gravity_world};
 use evstream::estimate::pf::slam::SlamParams;
 use evstream::estimate::pf::{ParticleFilter, PfParams};
-use evstream::estimate::vio::{LandmarkSlot, MatchedObservation, VioFilter};
+use evstream::estimate::vio::{MatchedObservation, VioFilter};
 
 fn time_filter<F: VioFilter>(
     f: &mut F,
@@ -57,6 +57,51 @@ fn time_filter<F: VioFilter>(
     let c1 = common::thread_cpu_ns();
     let w = wall.elapsed().as_secs_f64() * 1e6 / f64::from(iters);
     ((c1 - c0) / 1e3 / f64::from(iters), w)
+}
+
+/// [`time_filter`] on the sway frames, cycled; also returns the position error against the
+/// sway's true position at the end.
+fn time_sway<F: VioFilter>(
+    f: &mut F,
+    start: &NavState,
+    frames: &[vio_frame::SwayFrame],
+    iters: u32,
+) -> (f64, f64, f64) {
+    let mut k = 0usize;
+    let mut obs = Vec::with_capacity(frames.iter().map(|f| f.obs.len()).max().unwrap_or(0));
+    let mut step = |f: &mut F| {
+        let frame = &frames[k % frames.len()];
+        // Each cycle's tracks are new landmarks: serials go on (a copy of ≈ 50 observations,
+        // about 1 µs, inside the timing).
+        let cycle = (k / frames.len()) as u32 * vio_frame::SWAY_SERIALS_PER_PERIOD;
+        obs.clear();
+        obs.extend(frame.obs.iter().map(|o| {
+            let mut o = *o;
+            if let Some(s) = o.slot.as_mut() {
+                s.serial += cycle;
+            }
+            o
+        }));
+        for a in &frame.accel {
+            f.propagate(a, &Vector3::zeros(), 0.005);
+        }
+        f.update(&obs, 0.01);
+        k += 1;
+    };
+    for _ in 0..iters / 10 {
+        step(f);
+    }
+    let wall = std::time::Instant::now();
+    let c0 = common::thread_cpu_ns();
+    for _ in 0..iters {
+        step(f);
+    }
+    let c1 = common::thread_cpu_ns();
+    let w = wall.elapsed().as_secs_f64() * 1e6 / f64::from(iters);
+    let n = iters / 10 + iters;
+    let truth = vio_frame::sway_position(start, n as usize);
+    let off = (f.estimate().0.p - truth).norm();
+    ((c1 - c0) / 1e3 / f64::from(iters), w, off)
 }
 
 fn main() {
@@ -94,24 +139,20 @@ fn main() {
             cpu / ekf_cpu
         );
     }
-    let slam_obs: Vec<MatchedObservation> = obs
-        .iter()
-        .enumerate()
-        .map(|(k, o)| MatchedObservation {
-            slot: Some(LandmarkSlot {
-                index: k as u32,
-                serial: 0,
-            }),
-            mature: false,
-            ..*o
-        })
-        .collect();
-    let mut msckf = Msckf::new(MsckfParams::default(), PinholeCamera::DVS240).unwrap();
-    msckf.reset(&state);
-    let (m_cpu, m_wall) = time_filter(&mut msckf, &hover, &slam_obs, iters);
+    let frames = vio_frame::sway_frames(&state, 50, 7);
+    let start = vio_frame::sway_start(&state);
+    let in_view: usize = frames.iter().map(|f| f.obs.len()).sum();
     println!(
-        "SLAM mode, immature landmarks: MSCKF-EKF cpu {m_cpu:8.2} µs  wall {m_wall:8.2} µs ({} features used)",
-        msckf.stats().features
+        "SLAM mode, a swaying camera ({:.1} of 50 landmarks tracked per frame, one track ending per frame):",
+        in_view as f64 / frames.len() as f64
+    );
+    let mut msckf = Msckf::new(MsckfParams::default(), PinholeCamera::DVS240).unwrap();
+    msckf.reset(&start);
+    let (m_cpu, m_wall, m_off) = time_sway(&mut msckf, &start, &frames, iters);
+    let used = msckf.stats().features as f64 / f64::from(iters + iters / 10);
+    println!(
+        "MSCKF-EKF          cpu {m_cpu:8.2} µs  wall {m_wall:8.2} µs  ({used:.1} features used per frame, {:.1} cm off at the end)",
+        m_off * 100.0
     );
     println!("PF with per-particle landmark maps, 50 landmarks each:");
     for (n, with_msckf) in [16usize, 32, 64, 128]
@@ -132,17 +173,18 @@ fn main() {
             PinholeCamera::DVS240,
         )
         .unwrap();
-        pf.reset(&state);
-        let (cpu, wall) = time_filter(&mut pf, &hover, &slam_obs, iters);
+        pf.reset(&start);
+        let (cpu, wall, off) = time_sway(&mut pf, &start, &frames, iters);
         let maps = pf.particle_maps().unwrap();
         println!(
-            "PF N={n:<3} {} cpu {cpu:8.2} µs  wall {wall:8.2} µs  ({:.1}× the EKF's CPU time; {} resamplings, {} chunk copies, {} chunks in use)",
+            "PF N={n:<3} {} cpu {cpu:8.2} µs  wall {wall:8.2} µs  ({:.1}× the EKF's CPU time; {:.1} cm off at the end; {} resamplings, {} chunk copies, {} chunks in use)",
             if with_msckf {
                 "MSCKF part   "
             } else {
                 "FastSLAM 2.0 "
             },
             cpu / ekf_cpu,
+            off * 100.0,
             pf.stats().resamples,
             maps.store.copies(),
             maps.store.chunks_in_use()
