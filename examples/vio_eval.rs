@@ -15,7 +15,8 @@
 //!
 //! `--from-events` runs the whole chain of paper 000 instead of the simulator's feature-level
 //! tracks: the flight's DVS events (`Flight::events`, 240 × 180) → FA-Harris → the tracker of
-//! Algorithm 2 (`estimate::events`, default parameters) → the estimators. It also prints what
+//! Algorithm 2 (`estimate::events`, default parameters) → the estimators, with the map's track
+//! stitching (`MapParams::for_event_tracks`). It also prints what
 //! the tracks look like: how many, how long, and how many updates lie within 1, 2 and 3 px of
 //! the true projection of some checker corner (all corners in front of the camera and on the
 //! image are candidates; occlusion is ignored, which can only raise the rate).
@@ -34,6 +35,7 @@ mod common;
 use evstream::estimate::ekf::msckf::{MsckfParams, msckf_stage};
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
+use evstream::estimate::map::MapParams;
 use evstream::estimate::pf::slam::{SlamLikelihood, SlamParams};
 use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
 use evstream::estimate::track::{TrackUpdate, VioInput, merge_inputs};
@@ -89,6 +91,9 @@ fn run_stage<F: VioFilter>(
     let started = Instant::now();
     s.process(inputs, out);
     s.flush(out);
+    if std::env::var("VIO_MAP_STATS").is_ok() {
+        eprintln!("map {:?}", s.map().stats());
+    }
     (started, s.vio_stats().updates)
 }
 
@@ -99,12 +104,28 @@ fn run(
     seed: u64,
     known_map: bool,
     slam: SlamParams,
+    from_events: bool,
 ) -> Run {
     let inputs = merge_inputs(&flight.imu, tracks);
     let cam = flight.config.camera;
     let init = flight.initial_state();
     let t0 = flight.imu[0].t;
-    let vio = VioParams::default();
+    let mut vio = VioParams::default();
+    if from_events {
+        vio.map = MapParams::for_event_tracks();
+    }
+    // Tuning overrides (tuning flights only): the map's track stitching window and handover
+    // (ms) and re-identification gate (px); VIO_MAP_STATS prints the map's counts per run.
+    if let Ok(v) = std::env::var("VIO_MAP_STITCH_MS") {
+        vio.map.stitch_window = TimeDelta::from_millis(v.parse().expect("VIO_MAP_STITCH_MS"));
+    }
+    if let Ok(v) = std::env::var("VIO_MAP_HANDOVER_MS") {
+        vio.map.handover =
+            TimeDelta::from_micros((v.parse::<f64>().expect("VIO_MAP_HANDOVER_MS") * 1e3) as i64);
+    }
+    if let Ok(v) = std::env::var("VIO_MAP_GATE_PX") {
+        vio.map.association_gate_px = v.parse().expect("VIO_MAP_GATE_PX");
+    }
     let mut out: Vec<PoseEstimate> = Vec::with_capacity(4096);
     let started;
     let updates;
@@ -376,7 +397,7 @@ fn main() {
             flight.tracks.clone()
         };
         for (k, kind) in kinds.iter().enumerate() {
-            let r = run(*kind, &flight, &tracks, seed, known_map, slam);
+            let r = run(*kind, &flight, &tracks, seed, known_map, slam, from_events);
             println!(
                 "seed {seed:>4} {:<20} rmse {:>8.2} cm  rot {:>6.3}°  ate {:>8.2} cm  nees {:>9.2}  {:>7.1} µs/update  cpu {:>7.1} µs/update",
                 kind.label(),

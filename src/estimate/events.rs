@@ -34,7 +34,13 @@
 //! 2. a new id is first **re-identified**: projected with the current pose, the nearest mature
 //!    landmark that no live track holds within `association_gate_px` (default 4 px) wins,
 //!    provided the second nearest is `ambiguity_ratio` (default 2) times farther; in
-//!    localisation mode (`insert_known`) this is how every track finds its known landmark;
+//!    localisation mode (`insert_known`) this is how every track finds its known landmark.
+//!    With the map of [`MapParams::for_event_tracks`](super::map::MapParams::for_event_tracks)
+//!    (what the CLI's `vio(tracks=events)` and `vio_eval --from-events` use) the immature
+//!    landmarks seen within the last 50 ms are ranked too, and a landmark whose track has not
+//!    updated for 1 ms is handed over (**track stitching**): this tracker forgets a corner
+//!    within tens of milliseconds and finds it again under a new id, so without it every
+//!    landmark saw a median of 3 updates, too few clone frames for the MSCKF;
 //! 3. otherwise the id **starts a new landmark** from this first observation, in anchored
 //!    inverse depth with the depth prior `initial_depth` (SLAM); it is used by the estimators
 //!    once mature.

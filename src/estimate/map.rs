@@ -74,6 +74,14 @@ pub struct MapParams {
     /// track (the old track lost the corner; it would only time out after `track_timeout`).
     /// Default 30 ms: three periods of a 100 Hz tracker.
     pub handover: TimeDelta,
+    /// Track stitching: a new track is also matched against the **immature** landmarks seen
+    /// within this long (projected from their current estimate), with the same gate, ratio
+    /// test and handover as the mature ones, so that a corner lost by the tracker and found
+    /// again under a new id goes on observing its landmark instead of starting another. The
+    /// event front end's tracks are short (paper 002's tracker forgets a corner within tens of
+    /// milliseconds; median 3 updates on the flights), so each landmark sees too few clones
+    /// for the MSCKF. Zero (the default): off, only mature landmarks are re-identified.
+    pub stitch_window: TimeDelta,
     /// Innovation gate of a refinement (χ², 2 dof). Default 13.8 (99.9 %).
     pub gate_chi2: f64,
     /// Stop refining a landmark once it is mature (it is still gated, to catch wrong
@@ -106,6 +114,7 @@ impl Default for MapParams {
             association_gate_px: 4.0,
             ambiguity_ratio: 2.0,
             handover: TimeDelta::from_millis(30),
+            stitch_window: TimeDelta(0),
             gate_chi2: 13.8,
             freeze_mature: false,
             pose_uncertainty: true,
@@ -115,6 +124,29 @@ impl Default for MapParams {
 }
 
 impl MapParams {
+    /// The map for tracks from the event front end ([`crate::estimate::events`]): the
+    /// defaults with track stitching over 50 ms ([`stitch_window`](Self::stitch_window)) and
+    /// a 1 ms handover (a corner lost by the tracker and re-detected under a new id usually
+    /// appears while its old track is still within the 30 ms default: the old track is then
+    /// released and the new one goes on observing the landmark; should the old one update
+    /// again, it is bound anew the same way).
+    ///
+    /// Chosen on the tuning flights 1001–1010 (30 s, `cargo run --release --example vio_eval
+    /// -- --from-events --tuning --only 64,msckf`, with `VIO_MAP_STITCH_MS=50
+    /// VIO_MAP_HANDOVER_MS=1`): PF N = 64 position RMSE 39.8 ± 19.6 → 25.2 ± 10.9 cm,
+    /// orientation 6.5° → 3.0°; MSCKF-EKF 37.0 ± 15.7 → 25.8 ± 11.9 cm. On the 10 s tuning
+    /// runs the new landmarks fell from ≈ 5 000 to ≈ 2 000 per flight. Not the default of the
+    /// feature-level tracks: there the same setting made the MSCKF-EKF worse on the tuning
+    /// flights (10.11 ± 2.42 → 12.50 ± 3.38 cm), because the simulator's tracks already last
+    /// (exponential lifetimes, mean 1 s) and a lost one is found again after a real gap.
+    pub fn for_event_tracks() -> Self {
+        MapParams {
+            stitch_window: TimeDelta::from_millis(50),
+            handover: TimeDelta::from_millis(1),
+            ..MapParams::default()
+        }
+    }
+
     /// Checks the documented ranges.
     pub fn validate(&self) -> Result<(), ParamError> {
         let err = |p, v: f64, e| Err(ParamError::new("map", p, v, e));
@@ -138,6 +170,13 @@ impl MapParams {
         }
         if self.ambiguity_ratio.is_nan() || self.ambiguity_ratio < 1.0 {
             return err("ambiguity_ratio", self.ambiguity_ratio, "≥ 1");
+        }
+        if self.stitch_window.as_micros() < 0 {
+            return err(
+                "stitch_window_us",
+                self.stitch_window.as_micros() as f64,
+                "≥ 0",
+            );
         }
         if !self.handover.is_positive() {
             return err("handover_us", self.handover.as_micros() as f64, "> 0");
@@ -388,7 +427,8 @@ impl LandmarkMap {
         }
     }
 
-    /// The mature landmark a new track observed at `(u, v)` at time `t` re-identifies, if any.
+    /// The mature landmark (or, with [`MapParams::stitch_window`], the recently seen immature
+    /// one) a new track observed at `(u, v)` at time `t` re-identifies, if any.
     ///
     /// Every mature landmark is ranked, bound ones included: a corner that is re-detected
     /// while the track that lost it has not yet timed out is nearest to its own landmark, and
@@ -410,8 +450,11 @@ impl LandmarkMap {
         let mut best = (f64::INFINITY, usize::MAX);
         let mut second = f64::INFINITY;
         let rt = r_wc.transpose();
+        let stitch = self.params.stitch_window.as_micros() > 0;
+        let recent = t - self.params.stitch_window;
         for (i, l) in self.landmarks.iter().enumerate() {
-            if !(l.alive && l.view.mature) {
+            let candidate = l.view.mature || (stitch && l.last_seen >= recent);
+            if !(l.alive && candidate) {
                 continue;
             }
             let pc = rt * (l.view.world - p_wc);
@@ -750,6 +793,59 @@ mod tests {
         let got = map.bind(4, Timestamp(645_000), obs(&r, &p, &a), &r, &p, 200.0);
         assert!(got != Some(ia) && got != Some(ib), "{got:?}");
         assert_eq!(map.stats().created, created + 1);
+    }
+
+    #[test]
+    fn stitching_binds_a_new_track_to_the_recent_immature_landmark_of_its_corner() {
+        // A corner tracked for 30 ms (immature: 4 observations, little parallax), lost, and
+        // found again under a new id 20 ms later; a second corner 40 px away.
+        let x = Vector3::new(0.5, 4.0, 1.2);
+        let other = Vector3::new(1.3, 4.0, 1.2);
+        let run = |params: MapParams, gap_ms: i64| {
+            let mut map = LandmarkMap::new(params).unwrap();
+            let mut first = 0;
+            for k in 0..4 {
+                let (r, p) = look(Vector3::new(0.002 * k as f64, 0.0, 1.0));
+                let t = Timestamp(k * 10_000);
+                for (id, pt) in [(1, &x), (2, &other)] {
+                    let uv = obs(&r, &p, pt);
+                    let i = map.bind(id, t, uv, &r, &p, 200.0).unwrap();
+                    map.refine(i, t, uv, &r, &p, 200.0);
+                    if id == 1 {
+                        first = i;
+                    }
+                }
+            }
+            assert_eq!(map.mature(), 0);
+            let t = 30_000 + gap_ms * 1000;
+            let (r, p) = look(Vector3::new(0.002 * (3 + gap_ms / 10) as f64, 0.0, 1.0));
+            let got = map.bind(3, Timestamp(t), obs(&r, &p, &x), &r, &p, 200.0);
+            (first, got, map.stats())
+        };
+        // Off (the default): a new landmark.
+        let (first, got, stats) = run(MapParams::default(), 20);
+        assert_ne!(got, Some(first));
+        assert_eq!((stats.created, stats.reidentified), (3, 0));
+        // The event front end's map: the same landmark, the old track released.
+        let (first, got, stats) = run(MapParams::for_event_tracks(), 20);
+        assert_eq!(got, Some(first));
+        assert_eq!((stats.created, stats.reidentified), (2, 1));
+        // Beyond the window: a new landmark again.
+        let (first, got, _) = run(MapParams::for_event_tracks(), 60);
+        assert_ne!(got, Some(first));
+        // With the default 30 ms handover the old track, updated 20 ms ago, still holds it.
+        let held = MapParams {
+            handover: TimeDelta::from_millis(30),
+            ..MapParams::for_event_tracks()
+        };
+        let (first, got, _) = run(held, 20);
+        assert_ne!(got, Some(first));
+        // A negative window is an error.
+        let bad = MapParams {
+            stitch_window: TimeDelta(-1),
+            ..MapParams::default()
+        };
+        assert!(LandmarkMap::new(bad).is_err());
     }
 
     #[test]

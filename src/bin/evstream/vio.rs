@@ -24,6 +24,7 @@ use evstream::estimate::camera::PinholeCamera;
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
 use evstream::estimate::imu::{NavState, level_from_accel};
+use evstream::estimate::map::MapParams;
 use evstream::estimate::pf::resample::Resampling;
 use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
 use evstream::estimate::track::{TrackUpdate, merge_inputs};
@@ -187,7 +188,11 @@ pub(crate) fn run(
     let t0 = imu[0].t;
     let (initial, init_source) = initial_state(&imu[0], groundtruth.as_deref(), t0);
     let inputs = merge_inputs(&imu, &tracks);
-    let vio = VioParams::default();
+    let mut vio = VioParams::default();
+    if from_events {
+        // Track stitching for the tracker's short tracks (see `MapParams::for_event_tracks`).
+        vio.map = MapParams::for_event_tracks();
+    }
     let mut out: Vec<PoseEstimate> = Vec::with_capacity(inputs.len() / 50 + 16);
     let started = std::time::Instant::now();
     let updates = match estimator.as_str() {
