@@ -62,19 +62,6 @@ fn main() {
                 counts = Some(d.counts());
             }
             "arc_star" => {
-                // `detect` over the whole stream (what the stage runs on each packet): batched
-                // circle tests where the CPU has AVX-512F, `is_corner` per event elsewhere.
-                let mut d = ArcStar::new(sensor, ArcStarParams::default()).unwrap();
-                let mut corner = Vec::with_capacity(events.len());
-                start = common::thread_cpu_ns();
-                d.detect(&events, &mut corner);
-                for (c, f) in corner.iter().zip(flags.iter_mut()) {
-                    *f = u8::from(*c);
-                }
-                counts = Some(d.counts());
-            }
-            "arc_star_event" => {
-                // `is_corner` event by event (the per-event circle test).
                 let mut d = ArcStar::new(sensor, ArcStarParams::default()).unwrap();
                 start = common::thread_cpu_ns();
                 for (e, f) in events.iter().zip(flags.iter_mut()) {

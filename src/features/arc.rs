@@ -30,9 +30,6 @@
 // Index loops over the circle read best here (the iterator form costs a call per element).
 #![allow(clippy::needless_range_loop)]
 
-mod batch;
-pub use batch::CircleBatch;
-
 /// `(dx, dy)` of the radius-3 circle, in the references' order.
 pub const SMALL_CIRCLE: [(i32, i32); 16] = [
     (0, 3),
@@ -314,14 +311,7 @@ pub fn branchy_newest_segment_len<const N: usize, const N2: usize>(
 fn circle_passes<const N: usize, const N2: usize>(v: &[i64; N2], min: usize, max: usize) -> bool {
     let size = branchy_newest_segment_len::<N, N2>(v, min);
     // (newest_segment_len and walk_newest_segment_len give the same size; see the tests.)
-    length_passes(size, N, min, max)
-}
-
-/// Whether a newest segment of `size` passes on an `n`-pixel circle: in `[min, max]` or
-/// `[n − max, n − min]`.
-#[inline(always)]
-fn length_passes(size: usize, n: usize, min: usize, max: usize) -> bool {
-    size <= max || (size >= n - max && size <= n - min)
+    size <= max || (size >= N - max && size <= N - min)
 }
 
 #[cfg(test)]
@@ -452,78 +442,6 @@ mod tests {
                 reference_len(&wide, 4),
                 "{wide:?}"
             );
-        }
-    }
-
-    /// The batched AVX-512 walk's lengths for eight circles against the references' loop.
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    fn check_batch<const N: usize>(circles: &[[i64; N]; batch::LANES], min: usize) {
-        let mut soa = [[0i64; batch::LANES]; N];
-        for (lane, c) in circles.iter().enumerate() {
-            for k in 0..N {
-                soa[k][lane] = c[k];
-            }
-        }
-        let scalar = batch::scalar_lengths::<N>(&soa, min);
-        for (lane, c) in circles.iter().enumerate() {
-            assert_eq!(scalar[lane] as usize, reference_len(c, min), "{c:?}");
-        }
-        if !CircleBatch::available() {
-            return;
-        }
-        // SAFETY: AVX-512F is present (checked just above).
-        let got = unsafe { batch::avx512::lengths::<N>(&soa, min) };
-        for (lane, c) in circles.iter().enumerate() {
-            assert_eq!(got[lane] as usize, reference_len(c, min), "{c:?}");
-        }
-    }
-
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[test]
-    fn batched_walk_equals_the_reference_loop() {
-        if !CircleBatch::available() {
-            std::eprintln!("no AVX-512F on this CPU: only the batch's scalar walk is tested here");
-        }
-        let mut rng = crate::rng::SeededRng::new(17);
-        for case in 0..20_000u64 {
-            // Few distinct levels make ties common; scales up to spans far beyond 2³¹ µs and
-            // offsets near the ends of i64 (the walk is exact in i64).
-            let levels = 1 + case % 7;
-            let scale: i64 = [1, 1_000, i32::MAX as i64, 1 << 33, 1 << 58][(case % 5) as usize];
-            let base = [0i64, 1 << 50, -(1 << 60)][(case % 3) as usize];
-            let small: [[i64; 16]; batch::LANES] = core::array::from_fn(|_| {
-                core::array::from_fn(|_| base + rng.below(levels) as i64 * scale)
-            });
-            let large: [[i64; 20]; batch::LANES] = core::array::from_fn(|_| {
-                core::array::from_fn(|_| base + rng.below(levels * 3) as i64 * scale)
-            });
-            check_batch::<16>(&small, 3);
-            check_batch::<20>(&large, 4);
-        }
-        // Extremes: i64::MIN and MAX in one circle, all equal, one newest.
-        let mut c = [[0i64; 16]; batch::LANES];
-        c[0][3] = i64::MAX;
-        c[0][9] = i64::MIN;
-        c[1] = [i64::MIN; 16];
-        c[2][15] = 1;
-        check_batch::<16>(&c, 3);
-    }
-
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    mod batch_props {
-        use super::*;
-        use proptest::prelude::*;
-
-        proptest! {
-            #[test]
-            fn batched_lengths_equal_the_reference_loop(
-                small in proptest::array::uniform8(proptest::array::uniform16(0i64..6)),
-                large in proptest::array::uniform8(proptest::array::uniform20(0i64..9)),
-                scale in prop_oneof![Just(1i64), Just(1 << 31), Just(1 << 40)],
-            ) {
-                check_batch::<16>(&small.map(|c| c.map(|t| t * scale)), 3);
-                check_batch::<20>(&large.map(|c| c.map(|t| t * scale)), 4);
-            }
         }
     }
 

@@ -15,7 +15,7 @@
 
 use alloc::vec::Vec;
 
-use super::arc::{CircleBatch, CircleOffsets};
+use super::arc::CircleOffsets;
 use super::fa_harris::{CornerCounts, WINDOW};
 use super::sae::{PolaritySurfaces, RefractoryFilter};
 use crate::event::{Event, SensorSize, TimeDelta};
@@ -62,12 +62,6 @@ pub struct ArcStar {
     sae: PolaritySurfaces,
     filter: RefractoryFilter,
     circles: CircleOffsets,
-    /// Deferred circle tests of [`detect`](ArcStar::detect) (AVX-512F only).
-    batch: CircleBatch,
-    /// Whether [`detect`](ArcStar::detect) batches (the CPU has AVX-512F).
-    batched: bool,
-    /// The flags of [`Stage::process`]'s packet.
-    flags: Vec<bool>,
     counts: CornerCounts,
     stats: StageStats,
 }
@@ -82,9 +76,6 @@ impl ArcStar {
             sae: PolaritySurfaces::new(sensor),
             filter: RefractoryFilter::new(sensor, params.filter.as_micros()),
             circles: CircleOffsets::new(usize::from(sensor.width())),
-            batch: CircleBatch::new(),
-            batched: CircleBatch::available(),
-            flags: Vec::new(),
             counts: CornerCounts::default(),
             stats: StageStats::default(),
         })
@@ -113,10 +104,9 @@ impl ArcStar {
         self.stats = StageStats::default();
     }
 
-    /// Steps 1–2 for one event (filter, SAE write, border check; counted): the pixel index if
-    /// the event goes on to the circle test.
-    #[inline(always)]
-    fn reaches_circle_test(&mut self, e: &Event) -> Option<usize> {
+    /// Processes one event: `true` if it is a corner.
+    #[inline]
+    pub fn is_corner(&mut self, e: &Event) -> bool {
         let (w, h) = (
             i32::from(self.sensor.width()),
             i32::from(self.sensor.height()),
@@ -124,59 +114,17 @@ impl ArcStar {
         let (x, y) = (i32::from(e.x), i32::from(e.y));
         if x >= w || y >= h {
             self.counts.outside_sensor += 1;
-            return None;
+            return false;
         }
         let i = self.sensor.index(e.x, e.y);
         if !self.filter.pass(i, e.t.0, e.polarity, &mut self.sae) {
             self.counts.refractory += 1;
-            return None;
+            return false;
         }
         if x < WINDOW || x >= w - WINDOW || y < WINDOW || y >= h - WINDOW {
             self.counts.border += 1;
-            return None;
-        }
-        Some(i)
-    }
-
-    /// Flags every event of `events` (`flags[k]`: event `k` is a corner): the same decisions
-    /// and counts as [`is_corner`](Self::is_corner) on each in turn. Where the CPU has
-    /// AVX-512F the circle tests are deferred and run eight at a time ([`CircleBatch`]), each
-    /// on the circles gathered at its event's own time; elsewhere this is `is_corner` in a loop.
-    pub fn detect(&mut self, events: &[Event], flags: &mut Vec<bool>) {
-        flags.clear();
-        flags.resize(events.len(), false);
-        if !self.batched {
-            for (e, f) in events.iter().zip(flags.iter_mut()) {
-                *f = self.is_corner(e);
-            }
-            return;
-        }
-        let (mut corners, mut not_candidate) = (0, 0);
-        let mut decide = |k: usize, corner: bool| {
-            flags[k] = corner;
-            if corner {
-                corners += 1;
-            } else {
-                not_candidate += 1;
-            }
-        };
-        for (k, e) in events.iter().enumerate() {
-            if let Some(i) = self.reaches_circle_test(e) {
-                self.batch
-                    .push(&self.circles, self.sae.plane(e.polarity), i, k, &mut decide);
-            }
-        }
-        self.batch.finish(&mut decide);
-        self.counts.corners += corners;
-        self.counts.not_candidate += not_candidate;
-    }
-
-    /// Processes one event: `true` if it is a corner.
-    #[inline]
-    pub fn is_corner(&mut self, e: &Event) -> bool {
-        let Some(i) = self.reaches_circle_test(e) else {
             return false;
-        };
+        }
         if self.circles.is_candidate(self.sae.plane(e.polarity), i) {
             self.counts.corners += 1;
             true
@@ -193,16 +141,11 @@ impl Stage for ArcStar {
 
     fn process(&mut self, input: &[Event], out: &mut Vec<Event>) {
         let before = out.len();
-        let mut flags = core::mem::take(&mut self.flags);
-        self.detect(input, &mut flags);
-        out.extend(
-            input
-                .iter()
-                .zip(&flags)
-                .filter(|(_, f)| **f)
-                .map(|(e, _)| *e),
-        );
-        self.flags = flags;
+        for e in input {
+            if self.is_corner(e) {
+                out.push(*e);
+            }
+        }
         self.stats.count_filter(input.len(), out.len() - before);
     }
 
@@ -231,64 +174,5 @@ mod tests {
         assert!(!d.is_corner(&Event::new(Timestamp(50_000), 10, 10, true)));
         assert_eq!(d.counts().refractory, 1);
         assert_eq!(d.surfaces().get(true, 10, 10), Some(Timestamp(0)));
-    }
-
-    /// A stream on a small sensor dense enough that many events reach the circle test and
-    /// both circle outcomes occur; times with many ties, optionally at an epoch-like offset
-    /// (circles then span more than 2³¹ µs where a pixel was never written).
-    fn stream(seed: u64, n: usize, offset: i64, sensor: SensorSize) -> Vec<Event> {
-        let mut rng = crate::rng::SeededRng::new(seed);
-        let mut t = offset;
-        (0..n)
-            .map(|_| {
-                t += rng.below(400) as i64;
-                let x = rng.below(u64::from(sensor.width())) as u16;
-                let y = rng.below(u64::from(sensor.height())) as u16;
-                Event::new(Timestamp(t), x, y, rng.below(2) == 0)
-            })
-            .collect()
-    }
-
-    /// `detect` (batched where the CPU has AVX-512F, and forced per-event) gives the flags and
-    /// counts of `is_corner` event by event, over packets of several sizes.
-    #[test]
-    fn detect_equals_is_corner_event_by_event() {
-        let sensor = SensorSize::new(24, 18).unwrap();
-        let mut corners_seen = 0;
-        for (seed, offset) in [
-            (1u64, 0i64),
-            (2, 0),
-            (3, 1_600_000_000_000_000),
-            (4, 1 << 40),
-        ] {
-            let events = stream(seed, 30_000, offset, sensor);
-            let mut one = ArcStar::new(sensor, ArcStarParams::default()).unwrap();
-            let expected: Vec<bool> = events.iter().map(|e| one.is_corner(e)).collect();
-            corners_seen += expected.iter().filter(|&&c| c).count();
-            for batched in [true, false] {
-                for packet in [1usize, 7, 8, 9, 4096, events.len()] {
-                    let mut d = ArcStar::new(sensor, ArcStarParams::default()).unwrap();
-                    d.batched &= batched;
-                    let mut flags = Vec::new();
-                    let mut got = Vec::new();
-                    for chunk in events.chunks(packet) {
-                        d.detect(chunk, &mut flags);
-                        got.extend_from_slice(&flags);
-                    }
-                    assert_eq!(
-                        got, expected,
-                        "seed {seed}, packet {packet}, batched {batched}"
-                    );
-                    assert_eq!(d.counts(), one.counts());
-                }
-            }
-        }
-        // The streams exercise both outcomes of the circle test.
-        assert!(corners_seen >= 20, "{corners_seen}");
-        let mut d = ArcStar::new(sensor, ArcStarParams::default()).unwrap();
-        for e in stream(5, 30_000, 0, sensor) {
-            d.is_corner(&e);
-        }
-        assert!(d.counts().not_candidate > 1000, "{:?}", d.counts());
     }
 }
