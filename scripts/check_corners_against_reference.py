@@ -4,7 +4,8 @@
 times both detector loops in the same run.
 
     pip install numpy dv-processing      # dv-processing only for the AEDAT4 recordings
-    apt-get install g++ libeigen3-dev
+    apt-get install g++ libeigen3-dev   # or: pip install cmeel-eigen, then
+                                        # EIGEN_INCLUDE=<site-packages>/cmeel.prefix/include/eigen3
     python3 scripts/check_corners_against_reference.py \
         --fa-harris-src DIR --arc-star-src DIR [--repeats 5] [--min-events 1000000]
 
@@ -90,7 +91,8 @@ def build(fa_src: Path, arc_src: Path, size: tuple[int, int], variant: str, cach
     shutil.copy(arc_src / "arc_star/src/arc_star_detector.cc", work / "arc_star_detector.cc")
     flags = ["-O3"] if variant == "spec" else ["-O3", "-march=native"]
     cmd = ["g++", "-std=c++14", *flags, "-w",
-           "-I", str(work), "-I", str(HERE / "shim"), "-I", "/usr/include/eigen3",
+           "-I", str(work), "-I", str(HERE / "shim"),
+           "-I", os.environ.get("EIGEN_INCLUDE", "/usr/include/eigen3"),
            str(HERE / "harness.cc"), str(work / "fa_harris_detector.cc"),
            str(work / "arc_star_detector.cc"), "-o", str(out)]
     subprocess.run(cmd, check=True)
