@@ -142,6 +142,15 @@ fn run(
             if std::env::var("VIO_MSCKF_MATURE").is_ok() {
                 p.use_mature = true;
             }
+            if let Ok(v) = std::env::var("VIO_MSCKF_SLAM") {
+                p.slam_features = v.parse().expect("VIO_MSCKF_SLAM");
+            }
+            if let Ok(v) = std::env::var("VIO_MSCKF_SLAM_MINOBS") {
+                p.slam_min_observations = v.parse().expect("VIO_MSCKF_SLAM_MINOBS");
+            }
+            if let Ok(v) = std::env::var("VIO_MSCKF_SLAM_RSIGMA") {
+                p.slam_max_relative_sigma = v.parse().expect("VIO_MSCKF_SLAM_RSIGMA");
+            }
             let s = msckf_stage(p, vio, cam, init, t0).unwrap();
             (started, updates) = run_stage(s, flight, known_map, &inputs, &mut out);
         }
@@ -255,6 +264,14 @@ fn main() {
     }
     if let Ok(v) = std::env::var("VIO_SLAM_EVERY") {
         slam.msckf_every = v.parse().expect("VIO_SLAM_EVERY");
+    }
+    // SLAM features in the MSCKF state (both the PF's shared part and the MSCKF-EKF):
+    // VIO_MSCKF_SLAM=L (0: off), VIO_MSCKF_SLAM_MINOBS.
+    if let Ok(v) = std::env::var("VIO_MSCKF_SLAM") {
+        slam.msckf_slam_features = v.parse().expect("VIO_MSCKF_SLAM");
+    }
+    if let Ok(v) = std::env::var("VIO_MSCKF_SLAM_MINOBS") {
+        slam.msckf_slam_min_observations = v.parse().expect("VIO_MSCKF_SLAM_MINOBS");
     }
     if let Ok(v) = std::env::var("VIO_SLAM_ROUGHEN") {
         let r: Vec<f64> = v

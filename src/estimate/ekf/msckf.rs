@@ -113,6 +113,20 @@ pub struct MsckfParams {
     /// --example vio_eval -- --tuning --only msckf`, seeds 1001–1010). Without them the filter
     /// is visual-inertial odometry: a revisited landmark does not pull drift back.
     pub use_mature: bool,
+    /// SLAM features held in the state (`L`, Li & Mourikis' hybrid MSCKF/EKF-SLAM; see the
+    /// [module docs](self), "SLAM features"). `0` switches them off: the filter is then the
+    /// visual-inertial odometry it was before (a revisited corner does not pull drift back).
+    pub slam_features: usize,
+    /// A feature is made a SLAM feature only if it has at least this many observations
+    /// (clones) when it is used.
+    pub slam_min_observations: usize,
+    /// A SLAM feature is marginalised after this many consecutive observations rejected by
+    /// its gate (a wrong re-identification, or a point that moved).
+    pub slam_max_misses: u32,
+    /// A feature is made a SLAM feature only if its initial standard deviation along the
+    /// ray from its last camera is at most this fraction of its distance (its linearisation
+    /// in world coordinates is then good).
+    pub slam_max_relative_sigma: f64,
 }
 
 impl Default for MsckfParams {
@@ -128,6 +142,10 @@ impl Default for MsckfParams {
             max_depth: 40.0,
             triangulation_px: 3.0,
             use_mature: false,
+            slam_features: 30,
+            slam_min_observations: 10,
+            slam_max_misses: 3,
+            slam_max_relative_sigma: 0.5,
         }
     }
 }
@@ -163,6 +181,29 @@ impl MsckfParams {
         if !(self.triangulation_px > 0.0 && self.triangulation_px.is_finite()) {
             return err("triangulation_px", self.triangulation_px, "> 0");
         }
+        if self.slam_features > 128 {
+            return err("slam_features", self.slam_features as f64, "in 0..=128");
+        }
+        if self.slam_features > 0
+            && (self.slam_min_observations < self.min_observations.max(3)
+                || self.slam_min_observations > self.window)
+        {
+            return err(
+                "slam_min_observations",
+                self.slam_min_observations as f64,
+                "in max(3, min_observations)..=window",
+            );
+        }
+        if !(self.slam_max_relative_sigma > 0.0) {
+            return err(
+                "slam_max_relative_sigma",
+                self.slam_max_relative_sigma,
+                "> 0",
+            );
+        }
+        if self.slam_max_misses == 0 {
+            return err("slam_max_misses", 0.0, "> 0");
+        }
         Ok(())
     }
 }
@@ -185,8 +226,31 @@ pub struct MsckfStats {
     pub batches: u64,
     /// Projected measurement rows of the used features (`Σ 2m − 3`).
     pub rows: u64,
-    /// Clone-block columns of the batched updates (`Σ 6 · involved clones`).
+    /// State columns of the batched updates (`Σ` involved columns: clone blocks, the pose
+    /// and SLAM features).
     pub columns: u64,
+    /// SLAM features initialised into the state.
+    pub slam_initialised: u64,
+    /// SLAM feature observations applied (EKF-SLAM updates).
+    pub slam_updates: u64,
+    /// SLAM feature observations rejected by the χ² gate.
+    pub slam_gated: u64,
+    /// SLAM features marginalised (to make room, or after `slam_max_misses` gated
+    /// observations).
+    pub slam_marginalised: u64,
+}
+
+/// A SLAM feature: a landmark of the shared map (by slot and serial, which the map keeps
+/// through a re-identification under a new track id) with its world position in the state.
+#[derive(Clone, Copy, Debug)]
+struct SlamFeature {
+    key: (u32, u32),
+    world: Vector3<f64>,
+    /// Measurement frame of the last observation (applied or gated).
+    seen: u64,
+    /// Consecutive gated observations.
+    misses: u32,
+    active: bool,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -228,6 +292,9 @@ pub struct Msckf {
     next_clone: u64,
     frames: u64,
     features: Vec<Feature>,
+    /// SLAM feature slots (`L`); slot `s` is state `slam_offset + 3s ..+ 3`.
+    slam: Vec<SlamFeature>,
+    slam_offset: usize,
     /// Observation lists of used features, kept for new ones (no allocation after warm-up).
     spare: Vec<Vec<FeatureObs>>,
     /// Features to use at the end of the frame (one batched update).
@@ -244,18 +311,18 @@ pub struct Msckf {
 }
 
 /// Preallocated workspace of the batched feature update (sized at construction: `W` clone
-/// slots, `d = 15 + 6W`, at most `R = 6W` stacked rows per batch).
+/// slots, `L` SLAM features, `d = 15 + 6W + 3L`, at most `R = 6W + 2L` stacked rows per
+/// batch).
 #[derive(Clone, Debug, Default)]
 struct Work {
-    /// The batch: stacked projected rows `H₀` (R × 6W, clone-block columns by slot), `r₀`,
-    /// their count, and which clones they touch.
+    /// The batch: stacked rows `H₀` (R × d, columns are state indices), `r₀`, their count,
+    /// and which state columns they touch.
     hb: DMatrix<f64>,
     rb: DVector<f64>,
     rows: usize,
     involved: Vec<bool>,
-    /// State indices (into `P`) and clone-block indices of the involved clones.
+    /// State indices (into `P`) of the involved columns.
     idx: Vec<usize>,
-    lidx: Vec<usize>,
     /// `H₀` on the involved columns (R × c) and its transpose (c × R); the columns of `P`
     /// at `c` (d × c); `Y = P_{:,c} H₀ᵀ` (d × R), its rows at `c` (c × R); `S` then its
     /// Cholesky factor `L` (R × R), `L⁻ᵀ` (R × R); `Z = Y L⁻ᵀ` (d × R), `Zᵀ` (R × d); a
@@ -285,27 +352,28 @@ struct Work {
     /// 15 × 6W: `Φ P_IC`; 6 × d: the rows of a new clone.
     pic: DMatrix<f64>,
     aug: DMatrix<f64>,
+    /// 3 × d: `H_x1 P_{c,:}` of a SLAM feature's initialisation.
+    brow: DMatrix<f64>,
     /// Panel scratch of the products (12 × 6W: an 8-row panel of A and 4 padded columns of B).
     pack: Vec<f64>,
 }
 
 impl Work {
-    fn new(window: usize) -> Self {
+    fn new(window: usize, slam: usize) -> Self {
         let c = 6 * window;
-        let d = 15 + c;
-        let r = c;
+        let d = 15 + c + 3 * slam;
+        let r = c + 2 * slam;
         Work {
-            hb: DMatrix::zeros(r, c),
+            hb: DMatrix::zeros(r, d),
             rb: DVector::zeros(r),
             rows: 0,
-            involved: alloc::vec![false; window],
-            idx: Vec::with_capacity(c),
-            lidx: Vec::with_capacity(c),
-            hc: DMatrix::zeros(r, c),
-            ht: DMatrix::zeros(c, r),
-            pc: DMatrix::zeros(d, c),
+            involved: alloc::vec![false; d],
+            idx: Vec::with_capacity(d),
+            hc: DMatrix::zeros(r, d),
+            ht: DMatrix::zeros(d, r),
+            pc: DMatrix::zeros(d, d),
             y: DMatrix::zeros(d, r),
-            yc: DMatrix::zeros(c, r),
+            yc: DMatrix::zeros(d.max(r), r),
             s: DMatrix::zeros(r, r),
             lit: DMatrix::zeros(r, r),
             z: DMatrix::zeros(d, r),
@@ -320,9 +388,10 @@ impl Work {
             rhs: DMatrix::zeros(2 * window, 4),
             hl: DMatrix::zeros(2 * window, 6 * window + 4),
             hv: alloc::vec![0.0; 2 * window],
-            pic: DMatrix::zeros(15, c),
+            pic: DMatrix::zeros(15, d - 15),
             aug: DMatrix::zeros(6, d),
-            pack: alloc::vec![0.0; 12 * c.max(15)],
+            brow: DMatrix::zeros(3, d),
+            pack: alloc::vec![0.0; 12 * d.max(r)],
         }
     }
 }
@@ -344,7 +413,8 @@ impl Msckf {
     /// A filter for observations from `camera`; fails if `params` are out of range.
     pub fn new(params: MsckfParams, camera: PinholeCamera) -> Result<Self, ParamError> {
         params.validate()?;
-        let d = 15 + 6 * params.window;
+        let slam_offset = 15 + 6 * params.window;
+        let d = slam_offset + 3 * params.slam_features;
         let mut f = Msckf {
             params,
             camera,
@@ -364,6 +434,17 @@ impl Msckf {
             next_clone: 0,
             frames: 0,
             features: Vec::with_capacity(params.max_features),
+            slam: alloc::vec![
+                SlamFeature {
+                    key: (0, 0),
+                    world: Vector3::zeros(),
+                    seen: 0,
+                    misses: 0,
+                    active: false,
+                };
+                params.slam_features
+            ],
+            slam_offset,
             spare: (0..params.max_features)
                 .map(|_| Vec::with_capacity(params.window))
                 .collect(),
@@ -371,7 +452,7 @@ impl Msckf {
             phi: M15::identity(),
             phi_pending: false,
             asymmetric: false,
-            work: Work::new(params.window),
+            work: Work::new(params.window, params.slam_features),
             stats: MsckfStats::default(),
         };
         f.reset(&NavState::default());
@@ -550,7 +631,7 @@ impl Msckf {
 
     /// Uses the pending features (one batched update) and recycles their observation lists.
     fn flush(&mut self) {
-        if self.pending.is_empty() {
+        if self.pending.is_empty() && self.work.rows == 0 {
             return;
         }
         self.apply_phi();
@@ -737,20 +818,24 @@ impl Msckf {
                 }
             }
         }
-        // Append the 2m − 3 rows (clone-block columns 6 · slot) to the batch.
+        // A long track becomes a SLAM feature: its first three rows initialise the point.
+        if m >= self.params.slam_min_observations && self.params.slam_features > 0 {
+            self.initialise_slam(f.key, world, m, ws);
+        }
+        // Append the 2m − 3 rows (clone-block columns 15 + 6 · slot) to the batch.
         let n0 = n - 3;
         if ws.rows + n0 > ws.rb.len() {
             self.apply_rows(ws);
         }
         let r0 = ws.rows;
         for k in 0..m {
-            let s6 = 6 * ws.slots[k];
+            let s6 = 15 + 6 * ws.slots[k];
             for b in 0..6 {
                 for i in 0..n0 {
                     ws.hb[(r0 + i, s6 + b)] = ws.hl[(3 + i, 3 + 6 * k + b)];
                 }
+                ws.involved[s6 + b] = true;
             }
-            ws.involved[ws.slots[k]] = true;
         }
         for i in 0..n0 {
             ws.rb[r0 + i] = ws.hl[(3 + i, cols - 1)];
@@ -759,6 +844,200 @@ impl Msckf {
         self.stats.features += 1;
         self.stats.rows += n0 as u64;
         true
+    }
+
+    /// A SLAM slot for a new feature: a free one, else the least recently observed one if it
+    /// was not observed in this frame (marginalised to make room); `None` if every feature
+    /// was observed in this frame.
+    fn slam_slot(&mut self) -> Option<usize> {
+        if let Some(s) = self.slam.iter().position(|f| !f.active) {
+            return Some(s);
+        }
+        let (s, f) = self.slam.iter().enumerate().min_by_key(|(_, f)| f.seen)?;
+        if f.seen >= self.frames {
+            return None;
+        }
+        self.marginalise_slam(s);
+        Some(s)
+    }
+
+    /// Marginalises SLAM feature `s`: its rows and columns of `P` are dropped (zeroed: the
+    /// state keeps its size; the rest of `P` is untouched, which is the marginal of a
+    /// Gaussian).
+    fn marginalise_slam(&mut self, s: usize) {
+        let fo = self.slam_offset + 3 * s;
+        let d = self.p.nrows();
+        self.p.view_mut((fo, 0), (3, d)).fill(0.0);
+        self.p.view_mut((0, fo), (d, 3)).fill(0.0);
+        self.dx.rows_mut(fo, 3).fill(0.0);
+        self.slam[s].active = false;
+        self.stats.slam_marginalised += 1;
+    }
+
+    /// Delayed initialisation of SLAM feature `s` from a feature's rows after the three
+    /// Householder reflections (Li & Mourikis 2012; OpenVINS' `StateHelper::initialize`):
+    /// the first three rows of `ws.hl` are `[R_f | H_x1 | r₁]` (`R_f` upper triangular,
+    /// `r₁ = H_x1 δx + R_f δX + n₁`, `n₁ ~ 𝒩(0, σ² I)`, against this frame's correction),
+    /// so `δX̂ = R_f⁻¹ r₁`, `P_XX = R_f⁻¹ (H_x1 P H_x1ᵀ + σ² I) R_f⁻ᵀ` and
+    /// `P_Xx = −R_f⁻¹ H_x1 P` — the point's Gaussian given the state, with its correlation to
+    /// the clones that observed it. The remaining `2m − 3` rows update the augmented state
+    /// (they are independent of `δX` and of `n₁`), so the two together are the joint update.
+    fn initialise_slam(&mut self, key: (u32, u32), world: Vector3<f64>, m: usize, ws: &mut Work) {
+        let hl = &ws.hl;
+        let rf = Matrix3::from_fn(|i, j| if j >= i { hl[(i, j)] } else { 0.0 });
+        let diag = [rf[(0, 0)].abs(), rf[(1, 1)].abs(), rf[(2, 2)].abs()];
+        let (lo, hi) = diag
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+        if !(lo > 1e-9 * hi && hi.is_finite()) {
+            return;
+        }
+        let Some(a) = rf.try_inverse() else {
+            return;
+        };
+        let d = self.p.nrows();
+        // B = H_x1 P_{c,:} (3 × d), from the columns of `P` at the feature's clones.
+        let brow = &mut ws.brow;
+        brow.fill(0.0);
+        for k in 0..m {
+            let o = 15 + 6 * ws.slots[k];
+            for b in 0..6 {
+                let g = Vector3::new(
+                    hl[(0, 3 + 6 * k + b)],
+                    hl[(1, 3 + 6 * k + b)],
+                    hl[(2, 3 + 6 * k + b)],
+                );
+                let col = self.p.column(o + b);
+                for j in 0..d {
+                    let pj = col[j];
+                    for i in 0..3 {
+                        brow[(i, j)] += g[i] * pj;
+                    }
+                }
+            }
+        }
+        // M = H_x1 P H_x1ᵀ + σ² I = B H_x1ᵀ (at the clone columns) + σ² I.
+        let sig2 = self.params.ekf.pixel_sigma * self.params.ekf.pixel_sigma;
+        let mut mm = Matrix3::identity() * sig2;
+        for k in 0..m {
+            let o = 15 + 6 * ws.slots[k];
+            for b in 0..6 {
+                for i in 0..3 {
+                    for q in 0..3 {
+                        mm[(i, q)] += brow[(i, o + b)] * hl[(q, 3 + 6 * k + b)];
+                    }
+                }
+            }
+        }
+        let pff = a * mm * a.transpose();
+        // Gated on the linearisation: the point's standard deviation along the ray from
+        // its last camera, relative to its distance.
+        let cam = ws.cams[m - 1].1;
+        let ray = world - cam;
+        let dist = ray.norm();
+        let ray = ray / dist;
+        let along = libm::sqrt((ray.transpose() * pff * ray)[0].max(0.0));
+        if !(along <= self.params.slam_max_relative_sigma * dist) {
+            return;
+        }
+        let Some(s) = self.slam_slot() else {
+            return;
+        };
+        let fo = self.slam_offset + 3 * s;
+        // The evicted feature's columns are zero in `P` now.
+        brow.view_mut((0, fo), (3, 3)).fill(0.0);
+        for j in 0..d {
+            let v = -(a * Vector3::new(brow[(0, j)], brow[(1, j)], brow[(2, j)]));
+            for i in 0..3 {
+                self.p[(fo + i, j)] = v[i];
+                self.p[(j, fo + i)] = v[i];
+            }
+        }
+        for i in 0..3 {
+            for q in 0..3 {
+                self.p[(fo + i, fo + q)] = 0.5 * (pff[(i, q)] + pff[(q, i)]);
+            }
+        }
+        let cols = 3 + 6 * m + 1;
+        let r1 = Vector3::new(hl[(0, cols - 1)], hl[(1, cols - 1)], hl[(2, cols - 1)]);
+        self.dx.rows_mut(fo, 3).copy_from(&(a * r1));
+        self.slam[s] = SlamFeature {
+            key,
+            world,
+            seen: self.frames,
+            misses: 0,
+            active: true,
+        };
+        self.stats.slam_initialised += 1;
+    }
+
+    /// The EKF-SLAM update of SLAM feature `s` with one observation at this frame: the
+    /// reprojection residual (pixels) `r = H_p δp + H_θ δθ + H_X δX + n` at the update-time
+    /// pose, gated by `χ²₂(gate_probability)` on `S = H P Hᵀ + σ² I` (9 × 9 of `P`) and
+    /// appended to the frame's batch. A revisited corner re-identified by the shared map
+    /// keeps its slot, so this is also the loop closure.
+    fn slam_rows(&mut self, o: &MatchedObservation, s: usize, ws: &mut Work) {
+        let sf = self.slam[s];
+        if sf.seen >= self.frames {
+            return;
+        }
+        self.slam[s].seen = self.frames;
+        let fo = self.slam_offset + 3 * s;
+        let focal = self.camera.focal();
+        let r = self.x.q.to_rotation_matrix().into_inner();
+        let r_t = r.transpose();
+        let y = r_t * (sf.world - self.x.p);
+        let xc = o.rel_r.tr_mul(&(y - o.rel_p));
+        if xc.z < 0.05 {
+            return;
+        }
+        let iz = 1.0 / xc.z;
+        let (u, v) = (xc.x * iz, xc.y * iz);
+        let jp = Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal;
+        let drt = o.rel_r.transpose();
+        let hx = jp * drt * r_t;
+        let hth = jp * drt * y.cross_matrix();
+        let cols = [0, 1, 2, 6, 7, 8, fo, fo + 1, fo + 2];
+        let mut h = SMatrix::<f64, 2, 9>::zeros();
+        h.fixed_view_mut::<2, 3>(0, 0).copy_from(&(-hx));
+        h.fixed_view_mut::<2, 3>(0, 3).copy_from(&hth);
+        h.fixed_view_mut::<2, 3>(0, 6).copy_from(&hx);
+        let dxs = SMatrix::<f64, 9, 1>::from_fn(|i, _| self.dx[cols[i]]);
+        let res = nalgebra::Vector2::new((o.uv.0 - u) * focal, (o.uv.1 - v) * focal) - h * dxs;
+        let psub = SMatrix::<f64, 9, 9>::from_fn(|i, j| self.p[(cols[i], cols[j])]);
+        let sig2 = self.params.ekf.pixel_sigma * self.params.ekf.pixel_sigma;
+        let sm = h * psub * h.transpose() + nalgebra::Matrix2::identity() * sig2;
+        let d2 = sm
+            .try_inverse()
+            .map_or(f64::NAN, |si| (res.transpose() * si * res)[0]);
+        let gate = -2.0 * libm::log(1.0 - self.params.gate_probability);
+        if !(d2 <= gate) {
+            self.stats.slam_gated += 1;
+            self.slam[s].misses += 1;
+            if self.slam[s].misses >= self.params.slam_max_misses {
+                self.marginalise_slam(s);
+            }
+            return;
+        }
+        self.slam[s].misses = 0;
+        if ws.rows + 2 > ws.rb.len() {
+            self.apply_rows(ws);
+        }
+        let r0 = ws.rows;
+        for (b, &c) in cols.iter().enumerate() {
+            ws.hb[(r0, c)] = h[(0, b)];
+            ws.hb[(r0 + 1, c)] = h[(1, b)];
+            ws.involved[c] = true;
+        }
+        ws.rb[r0] = res[0];
+        ws.rb[r0 + 1] = res[1];
+        ws.rows += 2;
+        self.stats.slam_updates += 1;
+    }
+
+    /// The SLAM feature holding the shared map's landmark `key`, if any.
+    fn slam_of(&self, key: (u32, u32)) -> Option<usize> {
+        self.slam.iter().position(|f| f.active && f.key == key)
     }
 
     /// The EKF update with the batch's stacked projected rows `r₀ = H₀ δx + n₀`
@@ -771,13 +1050,9 @@ impl Msckf {
             return;
         }
         ws.idx.clear();
-        ws.lidx.clear();
-        for (s, inv) in ws.involved.iter_mut().enumerate() {
+        for (j, inv) in ws.involved.iter_mut().enumerate() {
             if *inv {
-                for k in 0..6 {
-                    ws.idx.push(15 + 6 * s + k);
-                    ws.lidx.push(6 * s + k);
-                }
+                ws.idx.push(j);
             }
             *inv = false;
         }
@@ -786,7 +1061,7 @@ impl Msckf {
         self.stats.batches += 1;
         self.stats.columns += c as u64;
         // H₀ on the involved columns, and its transpose; the columns of P at c.
-        for (a, &la) in ws.lidx.iter().enumerate() {
+        for (a, &la) in ws.idx.iter().enumerate() {
             ws.hc
                 .view_mut((0, a), (r, 1))
                 .copy_from(&ws.hb.view((0, la), (r, 1)));
@@ -997,6 +1272,11 @@ impl Msckf {
                     .into_inner();
             }
         }
+        for (s, f) in self.slam.iter_mut().enumerate() {
+            if f.active {
+                f.world += v3(self.slam_offset + 3 * s);
+            }
+        }
         self.dx.fill(0.0);
         // Symmetrise what the frame's updates wrote (the 15-block always: the propagation's
         // `Φ P Φᵀ`; all of `P` after a mature-landmark update — the batched feature update
@@ -1025,6 +1305,9 @@ impl VioFilter for Msckf {
         self.dx.fill(0.0);
         for c in &mut self.clones {
             c.active = false;
+        }
+        for f in &mut self.slam {
+            f.active = false;
         }
         self.phi = M15::identity();
         self.phi_pending = false;
@@ -1069,16 +1352,34 @@ impl VioFilter for Msckf {
         let serial = clone_now.then(|| self.augment());
         // Known landmarks (no slot: localisation against a known map) are fixed points indeed.
         let use_mature = self.params.use_mature;
-        for o in observations
-            .iter()
-            .filter(|o| o.slot.is_none() || (use_mature && o.mature))
+        let in_slam = |f: &Self, o: &MatchedObservation| {
+            o.slot
+                .is_some_and(|s| f.slam_of((s.index, s.serial)).is_some())
+        };
+        for o in observations {
+            if o.slot.is_none() || (use_mature && o.mature && !in_slam(self, o)) {
+                self.update_mature(o);
+            }
+        }
+        // SLAM features: one EKF-SLAM observation each, at the clone rate, into the batch.
+        if self.params.slam_features > 0 && (self.frames - 1) % self.params.clone_every as u64 == 0
         {
-            self.update_mature(o);
+            let mut ws = core::mem::take(&mut self.work);
+            for o in observations {
+                let Some(slot) = o.slot else { continue };
+                if let Some(s) = self.slam_of((slot.index, slot.serial)) {
+                    self.slam_rows(o, s, &mut ws);
+                }
+            }
+            self.work = ws;
         }
         if let Some(serial) = serial {
             for o in observations.iter().filter(|o| !o.mature) {
                 let Some(slot) = o.slot else { continue };
                 let key = (slot.index, slot.serial);
+                if self.slam_of(key).is_some() {
+                    continue;
+                }
                 let obs = FeatureObs {
                     clone: serial,
                     uv: o.uv,
@@ -1114,8 +1415,8 @@ impl VioFilter for Msckf {
                     self.pending.push(f);
                 }
             }
-            self.flush();
         }
+        self.flush();
         self.inject();
     }
 
@@ -1253,10 +1554,24 @@ mod tests {
         let params = MsckfParams {
             window: 10,
             clone_every: 3,
+            slam_features: 0,
             ..MsckfParams::default()
         };
         let mut msckf = Msckf::new(params, cam).unwrap();
         let (rot, bias) = run(&mut msckf, 8.0, true);
+        let mut slam = Msckf::new(
+            MsckfParams {
+                slam_features: 20,
+                ..params
+            },
+            cam,
+        )
+        .unwrap();
+        let (rot_s, bias_s) = run(&mut slam, 8.0, true);
+        eprintln!(
+            "odometry {rot}° {bias}°/s, slam {rot_s}° {bias_s}°/s {:?}",
+            slam.stats()
+        );
         // Dead reckoning: 0.5 °/s for 4 s; the bias error stays 0.5 °/s.
         assert!(rot_ekf > 1.5 && bias_ekf > 0.45, "{rot_ekf}° {bias_ekf}°/s");
         assert!(msckf.stats().features > 100, "{:?}", msckf.stats());
@@ -1264,48 +1579,49 @@ mod tests {
         assert!(rot < 0.5 * rot_ekf, "{rot}° vs dead reckoning {rot_ekf}°");
     }
 
-    /// The batched update on the touched clone columns, with the products of `dense`, is the
-    /// textbook Kalman update `K = P Hᵀ (H P Hᵀ + σ² I)⁻¹`, `δx = K r`, `P − K H P`.
+    /// The batched update on the touched columns (two clones, the pose and a SLAM feature),
+    /// with the products of `dense`, is the textbook Kalman update
+    /// `K = P Hᵀ (H P Hᵀ + σ² I)⁻¹`, `δx = K r`, `P − K H P`.
     #[test]
     fn the_batched_update_is_the_kalman_update() {
         let params = MsckfParams {
             window: 4,
             min_observations: 2,
+            slam_features: 2,
+            slam_min_observations: 3,
             ..MsckfParams::default()
         };
         let mut f = Msckf::new(params, PinholeCamera::DVS240).unwrap();
-        let (w, d, r) = (24, 39, 7);
+        let (d, r) = (15 + 24 + 6, 9);
         let mut rng = crate::rng::SeededRng::new(11);
         let a = DMatrix::from_fn(d, d, |_, _| rng.unit() - 0.5);
         let p0 = &a * a.transpose() + DMatrix::identity(d, d) * 0.1;
         f.p.copy_from(&p0);
         let mut ws = core::mem::take(&mut f.work);
-        // Rows touching clones 1 and 3 only.
-        let h = DMatrix::from_fn(r, w, |_, j| {
-            if (6..12).contains(&j) || (18..24).contains(&j) {
-                rng.unit() - 0.5
-            } else {
-                0.0
-            }
-        });
+        // Rows touching clones 1 and 3, the pose (δp, δθ) and SLAM feature 1 only.
+        let touched = |j: usize| {
+            (21..27).contains(&j)
+                || (33..39).contains(&j)
+                || j < 3
+                || (6..9).contains(&j)
+                || (42..45).contains(&j)
+        };
+        let h = DMatrix::from_fn(r, d, |_, j| if touched(j) { rng.unit() - 0.5 } else { 0.0 });
         let res = DVector::from_fn(r, |_, _| rng.unit() - 0.5);
         for i in 0..r {
-            for j in 0..w {
+            for j in 0..d {
                 ws.hb[(i, j)] = h[(i, j)];
+                ws.involved[j] |= touched(j);
             }
             ws.rb[i] = res[i];
         }
         ws.rows = r;
-        ws.involved[1] = true;
-        ws.involved[3] = true;
         f.apply_rows(&mut ws);
-        let mut hf = DMatrix::zeros(r, d);
-        hf.view_mut((0, 15), (r, w)).copy_from(&h);
         let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
-        let s = &hf * &p0 * hf.transpose() + DMatrix::identity(r, r) * sig2;
-        let k = &p0 * hf.transpose() * s.try_inverse().unwrap();
+        let s = &h * &p0 * h.transpose() + DMatrix::identity(r, r) * sig2;
+        let k = &p0 * h.transpose() * s.try_inverse().unwrap();
         let dx = &k * &res;
-        let p1 = &p0 - &k * &hf * &p0;
+        let p1 = &p0 - &k * &h * &p0;
         assert!(
             (&f.dx - &dx).amax() < 1e-10 * (1.0 + dx.amax()),
             "{}",
@@ -1314,8 +1630,307 @@ mod tests {
         let err = (&f.p - &p1).amax();
         assert!(err < 1e-10 * p1.amax(), "{err}");
         assert_eq!(f.stats().batches, 1);
+        assert_eq!(f.stats().columns, 12 + 6 + 3);
         assert_eq!(ws.rows, 0);
         assert!(ws.hb.iter().all(|&x| x == 0.0) && !ws.involved.iter().any(|&i| i));
+    }
+
+    /// Marginalising a SLAM feature drops its rows and columns and leaves every other entry
+    /// of `P` as it was (the marginal of a Gaussian); a later update is then the update of
+    /// the reduced state.
+    #[test]
+    fn marginalising_a_slam_feature_leaves_the_rest_of_the_covariance() {
+        let params = MsckfParams {
+            window: 3,
+            slam_features: 3,
+            slam_min_observations: 3,
+            ..MsckfParams::default()
+        };
+        let mut f = Msckf::new(params, PinholeCamera::DVS240).unwrap();
+        let d = 15 + 18 + 9;
+        let mut rng = crate::rng::SeededRng::new(5);
+        let a = DMatrix::from_fn(d, d, |_, _| rng.unit() - 0.5);
+        let p0 = &a * a.transpose() + DMatrix::identity(d, d) * 0.1;
+        f.p.copy_from(&p0);
+        for s in &mut f.slam {
+            s.active = true;
+        }
+        f.frames = 5;
+        f.slam[1].seen = 2;
+        f.slam[0].seen = 4;
+        f.slam[2].seen = 4;
+        // Full: the least recently seen feature (1, columns 36..39) makes room.
+        assert_eq!(f.slam_slot(), Some(1));
+        assert!(!f.slam[1].active && f.slam[0].active && f.slam[2].active);
+        assert_eq!(f.stats().slam_marginalised, 1);
+        let gone = |i: usize| (36..39).contains(&i);
+        for i in 0..d {
+            for j in 0..d {
+                if gone(i) || gone(j) {
+                    assert_eq!(f.p[(i, j)], 0.0, "({i}, {j})");
+                } else {
+                    assert_eq!(f.p[(i, j)], p0[(i, j)], "({i}, {j})");
+                }
+            }
+        }
+        // Every feature seen in this frame: no room.
+        f.slam[1].active = true;
+        f.slam[1].seen = 5;
+        f.slam[0].seen = 5;
+        f.slam[2].seen = 5;
+        assert_eq!(f.slam_slot(), None);
+        f.slam[1].active = false;
+        // An update on the remaining columns equals the update of the reduced state.
+        let keep: Vec<usize> = (0..d).filter(|&i| !gone(i)).collect();
+        let pr = DMatrix::from_fn(keep.len(), keep.len(), |i, j| p0[(keep[i], keep[j])]);
+        let (r, dk) = (4, keep.len());
+        let hr = DMatrix::from_fn(r, dk, |_, _| rng.unit() - 0.5);
+        let res = DVector::from_fn(r, |_, _| rng.unit() - 0.5);
+        let mut ws = core::mem::take(&mut f.work);
+        for i in 0..r {
+            for (jr, &j) in keep.iter().enumerate() {
+                ws.hb[(i, j)] = hr[(i, jr)];
+                ws.involved[j] = true;
+            }
+            ws.rb[i] = res[i];
+        }
+        ws.rows = r;
+        f.apply_rows(&mut ws);
+        let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
+        let sm = &hr * &pr * hr.transpose() + DMatrix::identity(r, r) * sig2;
+        let k = &pr * hr.transpose() * sm.try_inverse().unwrap();
+        let p1 = &pr - &k * &hr * &pr;
+        for (ir, &i) in keep.iter().enumerate() {
+            for (jr, &j) in keep.iter().enumerate() {
+                assert!((f.p[(i, j)] - p1[(ir, jr)]).abs() < 1e-10, "({i}, {j})");
+            }
+        }
+        for i in 0..d {
+            for j in 36..39 {
+                assert_eq!(f.p[(i, j)], 0.0);
+                assert_eq!(f.p[(j, i)], 0.0);
+            }
+        }
+    }
+
+    /// Delayed initialisation of a SLAM feature through the filter's own path (triangulation,
+    /// gate, Householder split, initialisation, the null-space rows' update): over repeated
+    /// draws of the clones' true errors from their covariance and of the pixel noise, the
+    /// point's error against its initial covariance has mean NEES 3 (consistent), and the
+    /// point is correlated with the clones that saw it.
+    #[test]
+    fn slam_initialisation_is_consistent() {
+        let params = MsckfParams {
+            window: 6,
+            min_observations: 3,
+            slam_features: 1,
+            slam_min_observations: 6,
+            ..MsckfParams::default()
+        };
+        let cam = PinholeCamera::DVS240;
+        let focal = cam.focal();
+        let mut f = Msckf::new(params, cam).unwrap();
+        let mut rng = crate::rng::SeededRng::new(3);
+        let truth = Vector3::new(0.4, -0.3, 4.0);
+        let (mut nees, mut n) = (0.0, 0);
+        let trials = 300;
+        for _ in 0..trials {
+            f.reset(&NavState::default());
+            f.frames = 1;
+            // Clone covariance: correlated, ≈ 1 cm and 0.25° per clone.
+            let c = 36;
+            let a = DMatrix::from_fn(c, c, |_, _| rng.normal() * 0.001);
+            let mut pcc = &a * a.transpose();
+            for i in 0..c {
+                pcc[(i, i)] += if i % 6 < 3 { 1e-4 } else { 1e-5 };
+            }
+            f.p.view_mut((15, 15), (c, c)).copy_from(&pcc);
+            let l = pcc.clone().cholesky().unwrap().l();
+            let e = &l * DVector::from_fn(c, |_, _| rng.normal());
+            let mut obs = Vec::new();
+            for k in 0..6 {
+                let rhat =
+                    UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.02 * k as f64, 0.0))
+                        .to_rotation_matrix()
+                        .into_inner();
+                let phat = Vector3::new(0.25 * k as f64, 0.05 * k as f64, 0.0);
+                f.clones[k] = CloneSlot {
+                    r: rhat,
+                    p: phat,
+                    serial: k as u64,
+                    active: true,
+                };
+                let ep = Vector3::new(e[6 * k], e[6 * k + 1], e[6 * k + 2]);
+                let et = Vector3::new(e[6 * k + 3], e[6 * k + 4], e[6 * k + 5]);
+                let rt = rhat
+                    * UnitQuaternion::from_scaled_axis(et)
+                        .to_rotation_matrix()
+                        .into_inner();
+                let xc = rt.transpose() * (truth - (phat + ep));
+                let sig = params.ekf.pixel_sigma / focal;
+                obs.push(FeatureObs {
+                    clone: k as u64,
+                    uv: (
+                        xc.x / xc.z + sig * rng.normal(),
+                        xc.y / xc.z + sig * rng.normal(),
+                    ),
+                    rel_r: Matrix3::identity(),
+                    rel_p: Vector3::zeros(),
+                });
+            }
+            f.next_clone = 6;
+            f.pending.push(Feature {
+                key: (7, 0),
+                obs,
+                seen: 5,
+                world: truth + Vector3::new(0.3, -0.2, 0.5),
+            });
+            f.flush();
+            if !f.slam[0].active {
+                continue;
+            }
+            let fo = f.slam_offset;
+            let est = f.slam[0].world + f.dx.rows(fo, 3);
+            let pff: Matrix3<f64> = f.p.fixed_view::<3, 3>(fo, fo).into_owned();
+            let err = truth - est;
+            nees += (err.transpose() * pff.try_inverse().unwrap() * err)[0];
+            n += 1;
+            // Correlated with the clones, not with the (uncorrelated) 15-state.
+            assert!(f.p.view((fo, 15), (3, c)).amax() > 1e-6);
+            assert!(f.p.view((fo, 0), (3, 15)).amax() < 1e-15);
+        }
+        assert!(
+            n > trials * 9 / 10,
+            "{n} of {trials} initialised, {:?}",
+            f.stats()
+        );
+        let mean = nees / n as f64;
+        // Mean of n χ²₃ draws: 3 ± 3.3 · sqrt(6 / n) at 99.9 %.
+        assert!(
+            (mean - 3.0).abs() < 3.3 * (6.0 / n as f64).sqrt(),
+            "mean NEES {mean} over {n}"
+        );
+    }
+
+    /// Loops of radius 1.5 m, the camera looking outwards at 40 points on a wall 5 m away,
+    /// with noisy IMU readings (0.01 g, 0.1 °/s per sample), an unknown gyro bias and 1 px
+    /// pixel noise. Each point leaves the view and comes back a loop later under the same
+    /// landmark slot (the shared map's re-identification). Returns the position error (m) at
+    /// the end of each loop.
+    fn run_loops(f: &mut Msckf, loops: usize, seed: u64) -> Vec<f64> {
+        let period = 6.0;
+        let (radius, w) = (1.5, core::f64::consts::TAU / period);
+        let bias = Vector3::new(
+            0.3f64.to_radians(),
+            -0.2f64.to_radians(),
+            0.1f64.to_radians(),
+        );
+        let g = gravity_world();
+        let mut rng = crate::rng::SeededRng::new(seed);
+        let points: Vec<Vector3<f64>> = (0..40)
+            .map(|_| {
+                let a = rng.unit() * core::f64::consts::TAU;
+                let r = 5.0 + rng.unit();
+                Vector3::new(r * a.cos(), r * a.sin(), rng.unit() * 2.0 - 1.0)
+            })
+            .collect();
+        // Camera axes in the world: x = −y_w, y = −z_w, z = x_w, turned by the heading.
+        let r0 = Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
+        let truth = |t: f64| {
+            let a = w * t;
+            let rz = Matrix3::new(a.cos(), -a.sin(), 0.0, a.sin(), a.cos(), 0.0, 0.0, 0.0, 1.0);
+            let p = Vector3::new(a.cos(), a.sin(), 0.0) * radius;
+            let v = Vector3::new(-a.sin(), a.cos(), 0.0) * (radius * w);
+            let acc = -Vector3::new(a.cos(), a.sin(), 0.0) * (radius * w * w);
+            (rz * r0, p, v, acc)
+        };
+        let (r_start, _, v0, _) = truth(0.0);
+        let start = NavState {
+            p: Vector3::new(radius, 0.0, 0.0),
+            v: v0,
+            q: UnitQuaternion::from_matrix(&r_start),
+            ..NavState::default()
+        };
+        f.reset(&start);
+        let omega_b = r0.transpose() * Vector3::new(0.0, 0.0, w);
+        let cam = PinholeCamera::DVS240;
+        let dt = 0.005;
+        let steps_per_loop = (period / dt) as usize;
+        let mut obs = Vec::new();
+        let mut errors = Vec::new();
+        let (sa, sg) = (0.01 * crate::estimate::imu::GRAVITY, 0.1f64.to_radians());
+        for k in 0..loops * steps_per_loop {
+            let t = k as f64 * dt;
+            let (r, _, _, acc) = truth(t + 0.5 * dt);
+            let noise = |rng: &mut crate::rng::SeededRng, s: f64| {
+                Vector3::new(rng.normal(), rng.normal(), rng.normal()) * s
+            };
+            let accel = r.transpose() * (acc - g) + noise(&mut rng, sa);
+            let gyro = omega_b + bias + noise(&mut rng, sg);
+            f.propagate(&accel, &gyro, dt);
+            if k % 2 == 1 {
+                let (r, p, _, _) = truth(t + dt);
+                obs.clear();
+                for (i, x) in points.iter().enumerate() {
+                    let c = r.transpose() * (x - p);
+                    let Some((px, py)) = cam.project(&c) else {
+                        continue;
+                    };
+                    if !cam.contains(px, py, 2.0) {
+                        continue;
+                    }
+                    let (px, py) = (px + rng.normal(), py + rng.normal());
+                    obs.push(MatchedObservation {
+                        uv: cam.normalize(px, py),
+                        px: (px, py),
+                        world: p + r * (c * (4.0 / c.z)),
+                        world_cov: Matrix3::identity(),
+                        rel_r: Matrix3::identity(),
+                        rel_p: Vector3::zeros(),
+                        slot: Some(LandmarkSlot {
+                            index: i as u32,
+                            serial: 0,
+                        }),
+                        mature: false,
+                    });
+                }
+                f.update(&obs, 0.01);
+            }
+            if (k + 1) % steps_per_loop == 0 {
+                let (_, p, _, _) = truth(t + dt);
+                errors.push((f.estimate().0.p - p).norm());
+            }
+        }
+        errors
+    }
+
+    /// SLAM features in the state pull the drift back when their points come back into view
+    /// a loop later: the odometry (no SLAM features) drifts loop after loop, the hybrid filter
+    /// ends closer to the truth, and its features are observed again after being out of view.
+    #[test]
+    fn a_revisit_pulls_the_drift_back() {
+        let cam = PinholeCamera::DVS240;
+        let base = MsckfParams {
+            window: 10,
+            slam_features: 0,
+            ..MsckfParams::default()
+        };
+        let slam_params = MsckfParams {
+            slam_features: 40,
+            ..base
+        };
+        let (mut odo_sum, mut slam_sum) = (0.0, 0.0);
+        for seed in [1, 2] {
+            let mut odo = Msckf::new(base, cam).unwrap();
+            let e_odo = run_loops(&mut odo, 3, seed);
+            let mut slam = Msckf::new(slam_params, cam).unwrap();
+            let e_slam = run_loops(&mut slam, 3, seed);
+            // The points seen in the first loop pull the drift of the first loop back.
+            assert!(e_slam[2] < 0.5 * e_slam[0], "seed {seed}: {e_slam:?}");
+            odo_sum += e_odo[2];
+            slam_sum += e_slam[2];
+        }
+        assert!(slam_sum < 0.5 * odo_sum, "{slam_sum} vs {odo_sum}");
     }
 
     #[test]

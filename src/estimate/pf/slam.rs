@@ -215,6 +215,12 @@ pub struct SlamParams {
     pub msckf_window: usize,
     /// Clone every this many measurement frames. Default 3.
     pub msckf_every: usize,
+    /// SLAM features in the shared MSCKF part's state
+    /// ([`MsckfParams::slam_features`]; `0`: off, the odometry of before). Default as the
+    /// MSCKF baseline's.
+    pub msckf_slam_features: usize,
+    /// See [`MsckfParams::slam_min_observations`]. Default as the MSCKF baseline's.
+    pub msckf_slam_min_observations: usize,
     /// With `msckf`: weigh the particles with their converged landmarks (the FastSLAM part,
     /// the weight of the FastSLAM 2.0 path without its pose correction). Default `false`:
     /// no weighting; the particles differ by the roughening only. Tuning flights 1001–1010,
@@ -242,6 +248,8 @@ impl Default for SlamParams {
             msckf: true,
             msckf_window: 30,
             msckf_every: 3,
+            msckf_slam_features: MsckfParams::default().slam_features,
+            msckf_slam_min_observations: MsckfParams::default().slam_min_observations,
             weigh_mature: false,
             marginal_weight: true,
             normaliser: false,
@@ -281,6 +289,8 @@ impl SlamParams {
             MsckfParams {
                 window: self.msckf_window,
                 clone_every: self.msckf_every,
+                slam_features: self.msckf_slam_features,
+                slam_min_observations: self.msckf_slam_min_observations,
                 ..MsckfParams::default()
             }
             .validate()?;
@@ -472,6 +482,8 @@ impl ParticleMaps {
                     MsckfParams {
                         window: params.msckf_window,
                         clone_every: params.msckf_every,
+                        slam_features: params.msckf_slam_features,
+                        slam_min_observations: params.msckf_slam_min_observations,
                         ..MsckfParams::default()
                     },
                     camera,
