@@ -247,7 +247,8 @@ fn main() {
     let mut known_map = false;
     let mut slam = SlamParams::default();
     // Tuning overrides (used on the tuning flights only): VIO_SLAM_PX, VIO_SLAM_WRS, VIO_SLAM_TEMP,
-    // VIO_SLAM_ANCHOR; VIO_MSCKF_WINDOW, VIO_MSCKF_EVERY, VIO_MSCKF_MATURE (the MSCKF's).
+    // VIO_SLAM_ANCHOR; VIO_MSCKF_WINDOW, VIO_MSCKF_EVERY, VIO_MSCKF_MATURE,
+    // VIO_MSCKF_SLAM_RSIGMA (the MSCKF's).
     if let Ok(v) = std::env::var("VIO_SLAM_PX") {
         slam.pixel_sigma = v.parse().expect("VIO_SLAM_PX");
     }

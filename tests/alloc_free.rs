@@ -172,7 +172,8 @@ fn the_counter_sees_allocations() {
 /// The particle filter's SLAM update allocates nothing after warm-up, on its default pose
 /// step (the shared MSCKF part: feature lists from a preallocated pool, the batched update in
 /// a workspace sized at construction) and on the FastSLAM 2.0 pose step
-/// (`SlamParams::msckf = false`); and the MSCKF-EKF baseline (the same implementation) alike.
+/// (`SlamParams::msckf = false`); and the MSCKF-EKF baseline (the same implementation) alike,
+/// with SLAM features in the state (the default) initialised, updated and marginalised.
 #[test]
 fn a_particle_filter_update_allocates_nothing() {
     use evstream::estimate::ekf::msckf::{MsckfParams, msckf_stage};
@@ -227,6 +228,12 @@ fn a_particle_filter_update_allocates_nothing() {
                 end.features - warm.features > 50 && end.batches - warm.batches > 20,
                 "{warm:?} -> {end:?}"
             );
+            // ... and SLAM features in its state (initialised and updated while counted).
+            assert!(
+                end.slam_initialised > warm.slam_initialised
+                    && end.slam_updates - warm.slam_updates > 50,
+                "{warm:?} -> {end:?}"
+            );
         }
         assert_eq!(allocated, 0, "msckf: {msckf}");
     }
@@ -240,10 +247,15 @@ fn a_particle_filter_update_allocates_nothing() {
     .unwrap();
     let mut out = Vec::with_capacity(inputs.len());
     stage.process(&inputs[..split], &mut out);
-    let (warm, before) = (stage.filter().stats().features, allocations());
+    let (warm, before) = (stage.filter().stats(), allocations());
     for packet in inputs[split..].chunks(256) {
         stage.process(packet, &mut out);
     }
-    assert!(stage.filter().stats().features - warm > 50);
+    let end = stage.filter().stats();
+    assert!(end.features - warm.features > 50, "{warm:?} -> {end:?}");
+    assert!(
+        end.slam_initialised > warm.slam_initialised && end.slam_updates - warm.slam_updates > 50,
+        "{warm:?} -> {end:?}"
+    );
     assert_eq!(allocations() - before, 0, "msckf-ekf");
 }

@@ -51,18 +51,68 @@
 //! built them, which no state holds — the defect described above, and on the tuning flights the
 //! largest error source of the ESKF. The filter is then visual-inertial odometry.
 //!
+//! # SLAM features (the hybrid MSCKF/EKF-SLAM)
+//!
+//! The features above are odometry: each track is used once, through the null space, over
+//! the 0.9 s window, and a corner that comes back into view constrains nothing older. Li &
+//! Mourikis' hybrid filter (Li & Mourikis, "Optimization-based estimator design for
+//! vision-aided inertial navigation", RSS 2012, §IV; OpenVINS' SLAM features) keeps a bounded
+//! number `L` ([`MsckfParams::slam_features`]) of long-lived points **in the state**, with
+//! their cross-covariances: the state becomes `[15 | 6W clones | 3L points]`, sized at
+//! construction. This is paper 001 §2.2's EKF-SLAM (eqs. 2.4–2.5 on the joint state of
+//! vehicle and landmarks) restricted to `L` landmarks, on top of the MSCKF.
+//!
+//! - **Parameterisation: global XYZ** (`X = X̂ + δX`, world frame). A point enters the state
+//!   only after the window has given it parallax (at least `slam_min_observations` clones,
+//!   default 10, i.e. ≥ 0.3 s of flight, and a standard deviation along its ray of at most
+//!   `slam_max_relative_sigma` of its distance), so its Gaussian in XYZ is not the long
+//!   banana of a first sighting that anchored inverse depth exists for; and a global point
+//!   needs no anchor clone, which would leave the window after 0.9 s and force an anchor
+//!   change (a Jacobian of the re-anchoring and a covariance transform) for every
+//!   long-lived feature. The cost is a poorer linearisation of far points (see
+//!   *Measured* in the README: the orientation error).
+//! - **Delayed initialisation.** A feature used by the MSCKF update with at least
+//!   `slam_min_observations` observations, which passed its χ² gate, is split by the same
+//!   three Householder reflections: the first three rows `[R_f | H_x1 | r₁]` (`R_f`
+//!   invertible) give the point its mean `X̂ + R_f⁻¹ r₁`, covariance
+//!   `R_f⁻¹ (H_x1 P H_x1ᵀ + σ² I) R_f⁻ᵀ` and cross-covariance `−R_f⁻¹ H_x1 P` with the whole
+//!   state (`Msckf::initialise_slam`); the other `2m − 3` rows update the state as before,
+//!   in the same batch (they then also move the point through its cross-covariance). Unit
+//!   test: the initial covariance is consistent (NEES 3 over repeated draws of the clone
+//!   errors and the pixel noise).
+//! - **Updates.** Every `clone_every`-th frame each observation of a SLAM feature (keyed by
+//!   the shared map's landmark slot and serial, so a corner re-detected under a new track id
+//!   and re-identified by the map is the same feature — the loop closure) is one standard
+//!   EKF observation `r = H_p δp + H_θ δθ + H_X δX + n` at the update-time pose, gated by
+//!   `χ²₂(gate_probability)` on its own 9 × 9 block of `P` (`Msckf::slam_rows`), and its two
+//!   rows join the frame's batch: still **one** Kalman update per frame, on the touched
+//!   columns (clones, the pose, the points). Observations of SLAM features are no longer
+//!   MSCKF features.
+//! - **Marginalisation.** A SLAM feature leaves the state (its rows and columns dropped —
+//!   zeroed in the fixed-size `P`, which is exactly the Gaussian marginal of the rest) when a
+//!   new one needs its slot and it is the least recently observed (not in this frame), or
+//!   after `slam_max_misses` consecutive gated observations.
+//! - **Default on, `L = 30`**: on the tuning flights 1001–1010 (30 s) position RMSE
+//!   10.11 ± 2.42 → 9.02 ± 1.79 cm (MSCKF-EKF) and 10.19 ± 2.32 → 9.36 ± 1.74 cm (PF N = 64,
+//!   whose shared part is this filter), but orientation RMSE 0.66 → 1.25° and 0.65 → 1.33°,
+//!   at about 1.5× the time per update (`cargo run --release --example vio_eval -- --tuning
+//!   --only 64,msckf`, `VIO_MSCKF_SLAM=L`; L = 10: 9.66 cm, 20: 9.08, 50: 8.87). The issue's
+//!   target is position; the orientation cost is reported, not hidden. `slam_features = 0`
+//!   is the odometry of before, bit for bit.
+//!
 //! Corrections are accumulated over the frame (each later residual against the accumulated
 //! correction, as in the ESKF) and injected into the nominal state and the clones once.
 //!
 //! # Cost, and no allocation
 //!
-//! Every buffer is sized at construction (`W` clones: the feature lists come from a pool of
-//! `max_features` lists of `W` observations; the batch's matrices in a workspace of at most
-//! `6W` rows; the products by [`dense`](super::dense), since nalgebra's product of dynamic
+//! Every buffer is sized at construction (`W` clones and `L` SLAM features: the feature lists
+//! come from a pool of `max_features` lists of `W` observations; the batch's matrices in a
+//! workspace of at most `6W + 2L` rows over `d = 15 + 6W + 3L` columns; the products by [`dense`](super::dense), since nalgebra's product of dynamic
 //! matrices allocates): an update allocates nothing (`tests/alloc_free.rs`). The IMU's
 //! transition is applied to the cross-covariance of the 15-state with the clones once per
-//! update (`P_IC ← (Φ_k ⋯ Φ_1) P_IC`), not per IMU sample. The cost of a batch is
-//! `O(d · c · rows + d² · rows)` (`d = 15 + 6W`, `c` the touched clone columns).
+//! update (`P_IC ← (Φ_k ⋯ Φ_1) P_IC`, the points included), not per IMU sample. The cost of a
+//! batch is `O(d · c · rows + d² · rows)` (`c` the touched columns): with `L = 30`, `d` is 285
+//! instead of 195, and the SLAM rows add up to `2L` rows per update frame.
 
 use alloc::vec::Vec;
 
@@ -114,7 +164,8 @@ pub struct MsckfParams {
     /// is visual-inertial odometry: a revisited landmark does not pull drift back.
     pub use_mature: bool,
     /// SLAM features held in the state (`L`, Li & Mourikis' hybrid MSCKF/EKF-SLAM; see the
-    /// [module docs](self), "SLAM features"). `0` switches them off: the filter is then the
+    /// [module docs](self), "SLAM features"). Default 30 (chosen on the tuning flights; the
+    /// figures are in the module docs). `0` switches them off: the filter is then the
     /// visual-inertial odometry it was before (a revisited corner does not pull drift back).
     pub slam_features: usize,
     /// A feature is made a SLAM feature only if it has at least this many observations
@@ -194,7 +245,7 @@ impl MsckfParams {
                 "in max(3, min_observations)..=window",
             );
         }
-        if !(self.slam_max_relative_sigma > 0.0) {
+        if self.slam_max_relative_sigma.is_nan() || self.slam_max_relative_sigma <= 0.0 {
             return err(
                 "slam_max_relative_sigma",
                 self.slam_max_relative_sigma,
@@ -937,7 +988,7 @@ impl Msckf {
         let dist = ray.norm();
         let ray = ray / dist;
         let along = libm::sqrt((ray.transpose() * pff * ray)[0].max(0.0));
-        if !(along <= self.params.slam_max_relative_sigma * dist) {
+        if along.is_nan() || along > self.params.slam_max_relative_sigma * dist {
             return;
         }
         let Some(s) = self.slam_slot() else {
@@ -1011,7 +1062,7 @@ impl Msckf {
             .try_inverse()
             .map_or(f64::NAN, |si| (res.transpose() * si * res)[0]);
         let gate = -2.0 * libm::log(1.0 - self.params.gate_probability);
-        if !(d2 <= gate) {
+        if d2.is_nan() || d2 > gate {
             self.stats.slam_gated += 1;
             self.slam[s].misses += 1;
             if self.slam[s].misses >= self.params.slam_max_misses {
@@ -1956,6 +2007,19 @@ mod tests {
             MsckfParams {
                 min_depth: 5.0,
                 max_depth: 1.0,
+                ..MsckfParams::default()
+            },
+            MsckfParams {
+                window: 8,
+                slam_min_observations: 9,
+                ..MsckfParams::default()
+            },
+            MsckfParams {
+                slam_max_relative_sigma: 0.0,
+                ..MsckfParams::default()
+            },
+            MsckfParams {
+                slam_features: 129,
                 ..MsckfParams::default()
             },
         ] {

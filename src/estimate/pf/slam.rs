@@ -50,7 +50,12 @@
 //! the 15-state plus `msckf_window` cloned poses `(δp_c, δθ_c)` every `msckf_every` frames,
 //! and the pose step is its update with the multi-state constraints of the tracks of
 //! immature landmarks (each track triangulated over the clones, the point removed by the
-//! left null space, `χ²` gate).
+//! left null space, `χ²` gate), and, since the slam-6 session, the EKF-SLAM update of up to
+//! `msckf_slam_features` long-lived points kept in that state with their cross-covariances
+//! (the hybrid MSCKF/EKF-SLAM of the [`ekf::msckf`](crate::estimate::ekf::msckf) module docs,
+//! "SLAM features"): a corner that comes back, re-identified by the shared map, corrects the
+//! shared part and so every particle — the loop closure. `msckf_slam_features = 0` is the
+//! odometry of before.
 //!
 //! *Which part is Rao-Blackwellised, and why.* Paper 000 §3 samples the whole 6-DoF pose per
 //! particle (§3.2 eq. 1) and weighs it (§3.4); paper 001 §2.2.3 factorises SLAM so that what
