@@ -148,6 +148,9 @@ fn run(
             if let Ok(v) = std::env::var("VIO_MSCKF_SLAM_MINOBS") {
                 p.slam_min_observations = v.parse().expect("VIO_MSCKF_SLAM_MINOBS");
             }
+            if std::env::var("VIO_MSCKF_SLAM_NOFEJ").is_ok() {
+                p.slam_first_estimates = false;
+            }
             if let Ok(v) = std::env::var("VIO_MSCKF_SLAM_RSIGMA") {
                 p.slam_max_relative_sigma = v.parse().expect("VIO_MSCKF_SLAM_RSIGMA");
             }

@@ -69,8 +69,7 @@
 //!   banana of a first sighting that anchored inverse depth exists for; and a global point
 //!   needs no anchor clone, which would leave the window after 0.9 s and force an anchor
 //!   change (a Jacobian of the re-anchoring and a covariance transform) for every
-//!   long-lived feature. The cost is a poorer linearisation of far points (see
-//!   *Measured* in the README: the orientation error).
+//!   long-lived feature.
 //! - **Delayed initialisation.** A feature used by the MSCKF update with at least
 //!   `slam_min_observations` observations, which passed its χ² gate, is split by the same
 //!   three Householder reflections: the first three rows `[R_f | H_x1 | r₁]` (`R_f`
@@ -92,12 +91,18 @@
 //!   zeroed in the fixed-size `P`, which is exactly the Gaussian marginal of the rest) when a
 //!   new one needs its slot and it is the least recently observed (not in this frame), or
 //!   after `slam_max_misses` consecutive gated observations.
-//! - **Default on, `L = 30`**: on the tuning flights 1001–1010 (30 s) position RMSE
-//!   10.11 ± 2.42 → 9.02 ± 1.79 cm (MSCKF-EKF) and 10.19 ± 2.32 → 9.36 ± 1.74 cm (PF N = 64,
-//!   whose shared part is this filter), but orientation RMSE 0.66 → 1.25° and 0.65 → 1.33°,
-//!   at about 1.5× the time per update (`cargo run --release --example vio_eval -- --tuning
-//!   --only 64,msckf`, `VIO_MSCKF_SLAM=L`; L = 10: 9.66 cm, 20: 9.08, 50: 8.87). The issue's
-//!   target is position; the orientation cost is reported, not hidden. `slam_features = 0`
+//! - **First-estimates Jacobians** ([`MsckfParams::slam_first_estimates`], Huang, Mourikis &
+//!   Roumeliotis 2010): a point's observation Jacobians are evaluated at its first estimate,
+//!   its residuals at the current one. Without it the re-linearised filter gains spurious
+//!   information in the unobservable yaw and global position and locks their errors in: on
+//!   the tuning flights the orientation error doubled (below).
+//! - **Default on, `L = 30`, with first estimates**: tuning flights 1001–1010 (30 s), position
+//!   RMSE, orientation RMSE (`cargo run --release --example vio_eval -- --tuning --only
+//!   64,msckf`; `VIO_MSCKF_SLAM=L`, `VIO_MSCKF_SLAM_NOFEJ`): MSCKF-EKF 10.11 ± 2.42 cm, 0.66°
+//!   without SLAM features; 9.02 ± 1.79 cm, 1.25° with them at the current estimate;
+//!   **7.54 ± 1.69 cm, 0.59° with first estimates** (L = 20: 7.67, L = 50: 7.55 cm). The PF
+//!   (N = 64), whose shared part is this filter: 10.19 ± 2.32 cm, 0.65° → 9.36 ± 1.74 cm,
+//!   1.33° → **7.73 ± 2.40 cm, 0.67°**. About 1.5× the time per update. `slam_features = 0`
 //!   is the odometry of before, bit for bit.
 //!
 //! Corrections are accumulated over the frame (each later residual against the accumulated
@@ -178,6 +183,16 @@ pub struct MsckfParams {
     /// ray from its last camera is at most this fraction of its distance (its linearisation
     /// in world coordinates is then good).
     pub slam_max_relative_sigma: f64,
+    /// Evaluate the Jacobians of a SLAM feature's observations at the point's first estimate
+    /// (its mean at initialisation) instead of its current one: the first-estimates Jacobian
+    /// EKF of Huang, Mourikis & Roumeliotis ("Observability-based rules for designing
+    /// consistent EKF SLAM estimators", IJRR 2010), here for the point only (the pose part is
+    /// at the current estimate, as the MSCKF's). Re-linearising at every update makes the
+    /// linearised system observe directions the real one cannot (yaw about gravity, global
+    /// position), so the filter gains spurious information there and locks its errors in.
+    /// Default `true`: tuning flights 1001–1010, MSCKF-EKF, 9.02 ± 1.79 cm and 1.25° without,
+    /// 7.54 ± 1.69 cm and 0.59° with (see the [module docs](self)).
+    pub slam_first_estimates: bool,
 }
 
 impl Default for MsckfParams {
@@ -197,6 +212,7 @@ impl Default for MsckfParams {
             slam_min_observations: 10,
             slam_max_misses: 3,
             slam_max_relative_sigma: 0.5,
+            slam_first_estimates: true,
         }
     }
 }
@@ -297,6 +313,9 @@ pub struct MsckfStats {
 struct SlamFeature {
     key: (u32, u32),
     world: Vector3<f64>,
+    /// The point's first estimate (its mean at initialisation): where its Jacobians are
+    /// evaluated with [`MsckfParams::slam_first_estimates`].
+    first: Vector3<f64>,
     /// Measurement frame of the last observation (applied or gated).
     seen: u64,
     /// Consecutive gated observations.
@@ -489,6 +508,7 @@ impl Msckf {
                 SlamFeature {
                     key: (0, 0),
                     world: Vector3::zeros(),
+                    first: Vector3::zeros(),
                     seen: 0,
                     misses: 0,
                     active: false,
@@ -1015,6 +1035,7 @@ impl Msckf {
         self.slam[s] = SlamFeature {
             key,
             world,
+            first: world + a * r1,
             seen: self.frames,
             misses: 0,
             active: true,
@@ -1046,8 +1067,22 @@ impl Msckf {
         let (u, v) = (xc.x * iz, xc.y * iz);
         let jp = Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal;
         let drt = o.rel_r.transpose();
-        let hx = jp * drt * r_t;
-        let hth = jp * drt * y.cross_matrix();
+        // The Jacobians at the point's first estimate (FEJ) or at its current one; the
+        // residual is always at the current one.
+        let (jp_h, y_h) = if self.params.slam_first_estimates {
+            let y = r_t * (sf.first - self.x.p);
+            let xc = o.rel_r.tr_mul(&(y - o.rel_p));
+            let iz = 1.0 / xc.z.max(0.05);
+            let (u, v) = (xc.x * iz, xc.y * iz);
+            (
+                Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal,
+                y,
+            )
+        } else {
+            (jp, y)
+        };
+        let hx = jp_h * drt * r_t;
+        let hth = jp_h * drt * y_h.cross_matrix();
         let cols = [0, 1, 2, 6, 7, 8, fo, fo + 1, fo + 2];
         let mut h = SMatrix::<f64, 2, 9>::zeros();
         h.fixed_view_mut::<2, 3>(0, 0).copy_from(&(-hx));
