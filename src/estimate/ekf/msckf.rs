@@ -49,7 +49,8 @@
 //! against the given point and covariance). The shared map's own mature landmarks are not used
 //! by default ([`MsckfParams::use_mature`]): their errors are correlated with the poses that
 //! built them, which no state holds — the defect described above, and on the tuning flights the
-//! largest error source of the ESKF. The filter is then visual-inertial odometry.
+//! largest error source of the ESKF. Without SLAM features (below) the filter is then
+//! visual-inertial odometry.
 //!
 //! # SLAM features (the hybrid MSCKF/EKF-SLAM)
 //!
@@ -112,8 +113,9 @@
 //!
 //! Every buffer is sized at construction (`W` clones and `L` SLAM features: the feature lists
 //! come from a pool of `max_features` lists of `W` observations; the batch's matrices in a
-//! workspace of at most `6W + 2L` rows over `d = 15 + 6W + 3L` columns; the products by [`dense`](super::dense), since nalgebra's product of dynamic
-//! matrices allocates): an update allocates nothing (`tests/alloc_free.rs`). The IMU's
+//! workspace of at most `6W + 2L` rows over `d = 15 + 6W + 3L` columns; the products by
+//! [`dense`](super::dense), since nalgebra's product of dynamic matrices allocates): an
+//! update allocates nothing (`tests/alloc_free.rs`). The IMU's
 //! transition is applied to the cross-covariance of the 15-state with the clones once per
 //! update (`P_IC ← (Φ_k ⋯ Φ_1) P_IC`, the points included), not per IMU sample. The cost of a
 //! batch is `O(d · c · rows + d² · rows)` (`c` the touched columns): with `L = 30`, `d` is 285
@@ -166,7 +168,8 @@ pub struct MsckfParams {
     /// tuning flights 1001–1010, 30 s, window 10 × 3: 44.9 ± 23.5 cm, 4.19°, position NEES
     /// 3·10⁴ with them, 14.8 ± 4.7 cm, 1.26°, NEES 1.2 without (`VIO_MSCKF_MATURE=1 cargo run --release
     /// --example vio_eval -- --tuning --only msckf`, seeds 1001–1010). Without them the filter
-    /// is visual-inertial odometry: a revisited landmark does not pull drift back.
+    /// is visual-inertial odometry unless it keeps SLAM features (`slam_features`, the default),
+    /// whose cross-covariances are in its state: then a revisited landmark pulls drift back.
     pub use_mature: bool,
     /// SLAM features held in the state (`L`, Li & Mourikis' hybrid MSCKF/EKF-SLAM; see the
     /// [module docs](self), "SLAM features"). Default 30 (chosen on the tuning flights; the
