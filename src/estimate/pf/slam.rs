@@ -50,7 +50,12 @@
 //! the 15-state plus `msckf_window` cloned poses `(δp_c, δθ_c)` every `msckf_every` frames,
 //! and the pose step is its update with the multi-state constraints of the tracks of
 //! immature landmarks (each track triangulated over the clones, the point removed by the
-//! left null space, `χ²` gate).
+//! left null space, `χ²` gate), and, since the slam-6 session, the EKF-SLAM update of up to
+//! `msckf_slam_features` long-lived points kept in that state with their cross-covariances
+//! (the hybrid MSCKF/EKF-SLAM of the [`ekf::msckf`](crate::estimate::ekf::msckf) module docs,
+//! "SLAM features"): a corner that comes back, re-identified by the shared map, corrects the
+//! shared part and so every particle — the loop closure. `msckf_slam_features = 0` is the
+//! odometry of before.
 //!
 //! *Which part is Rao-Blackwellised, and why.* Paper 000 §3 samples the whole 6-DoF pose per
 //! particle (§3.2 eq. 1) and weighs it (§3.4); paper 001 §2.2.3 factorises SLAM so that what
@@ -215,6 +220,12 @@ pub struct SlamParams {
     pub msckf_window: usize,
     /// Clone every this many measurement frames. Default 3.
     pub msckf_every: usize,
+    /// SLAM features in the shared MSCKF part's state
+    /// ([`MsckfParams::slam_features`]; `0`: off, the odometry of before). Default as the
+    /// MSCKF baseline's.
+    pub msckf_slam_features: usize,
+    /// See [`MsckfParams::slam_min_observations`]. Default as the MSCKF baseline's.
+    pub msckf_slam_min_observations: usize,
     /// With `msckf`: weigh the particles with their converged landmarks (the FastSLAM part,
     /// the weight of the FastSLAM 2.0 path without its pose correction). Default `false`:
     /// no weighting; the particles differ by the roughening only. Tuning flights 1001–1010,
@@ -242,6 +253,8 @@ impl Default for SlamParams {
             msckf: true,
             msckf_window: 30,
             msckf_every: 3,
+            msckf_slam_features: MsckfParams::default().slam_features,
+            msckf_slam_min_observations: MsckfParams::default().slam_min_observations,
             weigh_mature: false,
             marginal_weight: true,
             normaliser: false,
@@ -281,6 +294,8 @@ impl SlamParams {
             MsckfParams {
                 window: self.msckf_window,
                 clone_every: self.msckf_every,
+                slam_features: self.msckf_slam_features,
+                slam_min_observations: self.msckf_slam_min_observations,
                 ..MsckfParams::default()
             }
             .validate()?;
@@ -472,6 +487,8 @@ impl ParticleMaps {
                     MsckfParams {
                         window: params.msckf_window,
                         clone_every: params.msckf_every,
+                        slam_features: params.msckf_slam_features,
+                        slam_min_observations: params.msckf_slam_min_observations,
                         ..MsckfParams::default()
                     },
                     camera,
