@@ -1657,9 +1657,12 @@ mod tests {
         )
         .unwrap();
         let (rot_s, bias_s) = run(&mut slam, 8.0, true);
-        eprintln!(
-            "odometry {rot}° {bias}°/s, slam {rot_s}° {bias_s}°/s {:?}",
-            slam.stats()
+        // The static scene keeps its points in view: as SLAM features they pin the attitude
+        // (0.02° and 0.002 °/s against the odometry's 0.95° and 0.12 °/s when written).
+        assert!(slam.stats().slam_updates > 0, "{:?}", slam.stats());
+        assert!(
+            rot_s < 0.5 * rot && bias_s < 0.5 * bias,
+            "SLAM features {rot_s}° {bias_s}°/s vs odometry {rot}° {bias}°/s"
         );
         // Dead reckoning: 0.5 °/s for 4 s; the bias error stays 0.5 °/s.
         assert!(rot_ekf > 1.5 && bias_ekf > 0.45, "{rot_ekf}° {bias_ekf}°/s");
