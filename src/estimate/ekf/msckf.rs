@@ -1059,28 +1059,18 @@ impl Msckf {
         self.slam[s].seen = self.frames;
         let fo = self.slam_offset + 3 * s;
         let focal = self.camera.focal();
-        let r = self.x.q.to_rotation_matrix().into_inner();
-        let r_t = r.transpose();
-        let y = r_t * (sf.world - self.x.p);
-        let xc = o.rel_r.tr_mul(&(y - o.rel_p));
+        let r_t = self.x.q.to_rotation_matrix().into_inner().transpose();
+        let (y, xc) = observed_point(&r_t, &self.x.p, o, &sf.world);
         if xc.z < 0.05 {
             return;
         }
-        let iz = 1.0 / xc.z;
-        let (u, v) = (xc.x * iz, xc.y * iz);
-        let jp = Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal;
+        let ((u, v), jp) = pinhole(&xc, xc.z, focal);
         let drt = o.rel_r.transpose();
         // The Jacobians at the point's first estimate (FEJ) or at its current one; the
         // residual is always at the current one.
         let (jp_h, y_h) = if self.params.slam_first_estimates {
-            let y = r_t * (sf.first - self.x.p);
-            let xc = o.rel_r.tr_mul(&(y - o.rel_p));
-            let iz = 1.0 / xc.z.max(0.05);
-            let (u, v) = (xc.x * iz, xc.y * iz);
-            (
-                Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal,
-                y,
-            )
+            let (y, xc) = observed_point(&r_t, &self.x.p, o, &sf.first);
+            (pinhole(&xc, xc.z.max(0.05), focal).1, y)
         } else {
             (jp, y)
         };
@@ -1291,16 +1281,12 @@ impl Msckf {
 
     fn update_mature(&mut self, o: &MatchedObservation) {
         let focal = self.camera.focal();
-        let r = self.x.q.to_rotation_matrix().into_inner();
-        let r_t = r.transpose();
-        let y = r_t * (o.world - self.x.p);
-        let xc = o.rel_r.tr_mul(&(y - o.rel_p));
+        let r_t = self.x.q.to_rotation_matrix().into_inner().transpose();
+        let (y, xc) = observed_point(&r_t, &self.x.p, o, &o.world);
         if xc.z < 0.05 {
             return;
         }
-        let iz = 1.0 / xc.z;
-        let (u, v) = (xc.x * iz, xc.y * iz);
-        let jp = Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal;
+        let ((u, v), jp) = pinhole(&xc, xc.z, focal);
         let drt = o.rel_r.transpose();
         // Without clones only the 15-block is non-zero: work on it alone (localisation).
         let d = if self.clones.iter().any(|c| c.active) {
@@ -1380,6 +1366,30 @@ impl Msckf {
             }
         }
     }
+}
+
+/// A world point seen by observation `o` from the nominal pose `(R, p)` (`r_t = Rᵀ`): the
+/// point in the update-time camera frame, `y = Rᵀ (world − p)`, and in the observing camera,
+/// `x_c = ΔRᵀ (y − Δp)` (the observation's relative motion).
+fn observed_point(
+    r_t: &Matrix3<f64>,
+    p: &Vector3<f64>,
+    o: &MatchedObservation,
+    world: &Vector3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let y = r_t * (world - p);
+    (y, o.rel_r.tr_mul(&(y - o.rel_p)))
+}
+
+/// The normalised projection of `x_c` at depth `z` and its Jacobian `∂(u, v)/∂x_c` in pixels
+/// (`z` is `x_c.z`, or a floor of it where a Jacobian must stay finite).
+fn pinhole(xc: &Vector3<f64>, z: f64, focal: f64) -> ((f64, f64), Matrix2x3<f64>) {
+    let iz = 1.0 / z;
+    let (u, v) = (xc.x * iz, xc.y * iz);
+    (
+        (u, v),
+        Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal,
+    )
 }
 
 impl VioFilter for Msckf {
