@@ -12,7 +12,9 @@
 //!   ([`evstream::estimate::events`], `n^T = 200`), and `tracks.txt` is not read. Their
 //!   parameters can be set with `tracker_n`, `tracker_nu`, `tracker_radius`, `tracker_d`,
 //!   `filter_us` and `threshold` (only with `tracks=events`). Track ids are bound to landmarks
-//!   as that module documents (re-identification of mature landmarks, else a new landmark).
+//!   as that module documents (re-identification of mature landmarks and, with the map of
+//!   `MapParams::for_event_tracks`, track stitching onto recently seen immature ones; else a
+//!   new landmark).
 //!
 //! `estimator=imu` (dead reckoning) uses no tracks, so it runs on any directory with `imu.txt`.
 
