@@ -376,15 +376,27 @@ impl CentroidTracker {
     ) {
         let before = out.len();
         for tr in &self.tracks {
-            let Some(c) = self.big_cluster(tr, clusters) else {
-                continue;
-            };
-            if !(self.held(tr, now) || self.supported(c, features)) {
-                continue;
+            if let Some((intruder, _)) = self.decision(tr, clusters, features, now) {
+                out.push(intruder);
             }
-            out.push(intruder_of(tr, c));
         }
         out[before..].sort_by_key(|i| i.track_id);
+    }
+
+    /// The decision for one track at `now`: its intruder if its cluster has at least `λ`
+    /// events and it is corner-supported or held, with whether it was corner-supported (the
+    /// hold is read as it stands, before any confirmation at `now`; a supported track is an
+    /// intruder either way).
+    fn decision(
+        &self,
+        tr: &CentroidTrack,
+        clusters: &Clusterer,
+        features: &[Track],
+        now: Timestamp,
+    ) -> Option<(Intruder, bool)> {
+        let c = self.big_cluster(tr, clusters)?;
+        let supported = self.supported(c, features);
+        (supported || self.held(tr, now)).then(|| (intruder_of(tr, c), supported))
     }
 
     /// One report at `now`: pushes the [`intruders`](Self::intruders) at `now` to `out` and
@@ -401,17 +413,12 @@ impl CentroidTracker {
         let before = out.len();
         let hold = self.params.hold.as_micros() > 0;
         for k in 0..self.tracks.len() {
-            let tr = &self.tracks[k];
-            let Some(c) = self.big_cluster(tr, clusters) else {
+            let Some((intruder, supported)) =
+                self.decision(&self.tracks[k], clusters, features, now)
+            else {
                 continue;
             };
-            // The hold is read before this report's confirmation; a supported track is an
-            // intruder either way, so the order does not change the report.
-            let supported = self.supported(c, features);
-            if !(supported || self.held(tr, now)) {
-                continue;
-            }
-            out.push(intruder_of(tr, c));
+            out.push(intruder);
             if supported && hold {
                 self.tracks[k].confirmed = Some(now);
             }
