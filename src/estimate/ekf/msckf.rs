@@ -1567,6 +1567,45 @@ mod tests {
         }
     }
 
+    /// Replaces `obs` with the immature observations of the `points` in view (2 px from the
+    /// border) of a camera at `(r, p)` (camera-to-world rotation, position): point `i` under
+    /// slot `i`, its pixel moved by `noise()`, the map's prior for it at `depth` along its ray.
+    fn observe(
+        cam: &PinholeCamera,
+        points: &[Vector3<f64>],
+        r: &Matrix3<f64>,
+        p: &Vector3<f64>,
+        depth: f64,
+        mut noise: impl FnMut() -> (f64, f64),
+        obs: &mut Vec<MatchedObservation>,
+    ) {
+        obs.clear();
+        for (i, x) in points.iter().enumerate() {
+            let c = r.transpose() * (x - p);
+            let Some((px, py)) = cam.project(&c) else {
+                continue;
+            };
+            if !cam.contains(px, py, 2.0) {
+                continue;
+            }
+            let (dx, dy) = noise();
+            let (px, py) = (px + dx, py + dy);
+            obs.push(MatchedObservation {
+                uv: cam.normalize(px, py),
+                px: (px, py),
+                world: p + r * (c * (depth / c.z)),
+                world_cov: Matrix3::identity(),
+                rel_r: Matrix3::identity(),
+                rel_p: Vector3::zeros(),
+                slot: Some(LandmarkSlot {
+                    index: i as u32,
+                    serial: 0,
+                }),
+                mature: false,
+            });
+        }
+    }
+
     /// A camera moving at 1 m/s along x while turning slowly about its optical axis, looking at
     /// 60 points 3–6 m ahead; exact IMU readings from a true gyro bias of 0.5 °/s that the
     /// filter starts without. Every landmark is immature: the front end hands the ESKF none of
@@ -1606,30 +1645,8 @@ mod tests {
             f.propagate(&accel, &(omega + bias), dt);
             if k % 2 == 1 {
                 let (q, p) = truth(t + dt);
-                let rt = q.inverse();
-                obs.clear();
-                for (i, x) in points.iter().enumerate() {
-                    let c = rt * (x - p);
-                    let Some((px, py)) = cam.project(&c) else {
-                        continue;
-                    };
-                    if !cam.contains(px, py, 2.0) {
-                        continue;
-                    }
-                    obs.push(MatchedObservation {
-                        uv: cam.normalize(px, py),
-                        px: (px, py),
-                        world: p + q * (c * (3.0 / c.z)),
-                        world_cov: Matrix3::identity(),
-                        rel_r: Matrix3::identity(),
-                        rel_p: Vector3::zeros(),
-                        slot: Some(LandmarkSlot {
-                            index: i as u32,
-                            serial: 0,
-                        }),
-                        mature: false,
-                    });
-                }
+                let r = q.to_rotation_matrix().into_inner();
+                observe(&cam, &points, &r, &p, 3.0, || (0.0, 0.0), &mut obs);
                 if !feed {
                     obs.clear();
                 }
@@ -1972,30 +1989,8 @@ mod tests {
             f.propagate(&accel, &gyro, dt);
             if k % 2 == 1 {
                 let (r, p, _, _) = truth(t + dt);
-                obs.clear();
-                for (i, x) in points.iter().enumerate() {
-                    let c = r.transpose() * (x - p);
-                    let Some((px, py)) = cam.project(&c) else {
-                        continue;
-                    };
-                    if !cam.contains(px, py, 2.0) {
-                        continue;
-                    }
-                    let (px, py) = (px + rng.normal(), py + rng.normal());
-                    obs.push(MatchedObservation {
-                        uv: cam.normalize(px, py),
-                        px: (px, py),
-                        world: p + r * (c * (4.0 / c.z)),
-                        world_cov: Matrix3::identity(),
-                        rel_r: Matrix3::identity(),
-                        rel_p: Vector3::zeros(),
-                        slot: Some(LandmarkSlot {
-                            index: i as u32,
-                            serial: 0,
-                        }),
-                        mature: false,
-                    });
-                }
+                let noise = || (rng.normal(), rng.normal());
+                observe(&cam, &points, &r, &p, 4.0, noise, &mut obs);
                 f.update(&obs, 0.01);
             }
             if (k + 1) % steps_per_loop == 0 {
