@@ -155,13 +155,10 @@ pub fn log_likelihood(sq_residuals: &[f64], kernels: &[Kernel], terms: &mut [f64
     if m == 0 {
         return f64::NEG_INFINITY;
     }
-    let mut max = f64::NEG_INFINITY;
     for ((t, &r2), k) in terms.iter_mut().zip(sq_residuals).zip(kernels) {
         *t = k.log_norm - r2 * k.inv2h2;
-        max = max.max(*t);
     }
-    let s: f64 = terms[..m].iter().map(|t| libm::exp(t - max)).sum();
-    max + libm::log(s) - libm::log(m as f64)
+    super::log_sum_exp::log_mean_exp(&mut terms[..m])
 }
 
 #[cfg(test)]

@@ -39,6 +39,8 @@
 
 pub mod cow;
 pub mod kde;
+pub mod log_sum_exp;
+pub mod packed;
 pub mod proposal;
 pub mod resample;
 pub mod slam;
@@ -49,6 +51,7 @@ use alloc::vec::Vec;
 use nalgebra::{Matrix6, Quaternion, UnitQuaternion, Vector3, Vector6};
 
 use self::kde::{KdeParams, Kernel};
+use self::packed::PackedObservations;
 use self::proposal::{FeaturePose, FeatureTerm, ProposalParams, feature_pose};
 use self::resample::{Resampling, effective_sample_size, resample};
 use self::slam::{ParticleMaps, SlamParams};
@@ -263,6 +266,8 @@ pub struct ParticleFilter {
     /// log-normaliser.
     coef: Vec<(f64, f64)>,
     terms: Vec<f64>,
+    /// The step's observations column-wise, for the per-particle likelihood.
+    packed: PackedObservations,
     mean: NavState,
     cov: Matrix6<f64>,
     feat_chol: Matrix6<f64>,
@@ -293,6 +298,7 @@ impl ParticleFilter {
             points: vec![(0.0, 0.0); m],
             coef: vec![(0.0, 0.0); m],
             terms: vec![0.0; m],
+            packed: PackedObservations::new(m),
             mean: NavState::default(),
             cov: Matrix6::zeros(),
             feat_chol: Matrix6::zeros(),
@@ -511,6 +517,7 @@ impl ParticleFilter {
             };
             *c = (k.inv2h2 * focal * focal, k.log_norm);
         }
+        self.packed.fill(obs, &self.coef[..m]);
         for i in 0..self.particles.len() {
             let pred = self.particles[i];
             let (np, na) = self.move_noise(i, dt);
@@ -561,32 +568,10 @@ impl ParticleFilter {
             x.p = p;
             x.q = q;
             // KDE likelihood over pixel residuals, each from the pose at its own time: the
-            // kernel exponents in one pass (focal² folded into the kernel scale), then the
-            // log-mean-exp (`kde::log_likelihood`, fused here to keep the hot loop tight).
+            // kernel exponents over the packed observations (focal² folded into the kernel
+            // scale), then their log-mean-exp (`kde::log_likelihood`, column-wise).
             let r_t = q.to_rotation_matrix().into_inner().transpose();
-            let mut max = f64::NEG_INFINITY;
-            for ((t, o), k) in self.terms.iter_mut().zip(obs).zip(&self.coef) {
-                let c = o.camera_point(&r_t, &p);
-                let r2 = if c.z > 0.05 {
-                    let iz = 1.0 / c.z;
-                    let du = c.x * iz - o.uv.0;
-                    let dv = c.y * iz - o.uv.1;
-                    du * du + dv * dv
-                } else {
-                    1e6
-                };
-                *t = k.1 - r2 * k.0;
-                max = max.max(*t);
-            }
-            let mut sum = 0.0;
-            for &t in &self.terms[..m] {
-                // exp(−40) ≈ 4·10⁻¹⁸ relative to the largest term (≥ 1): negligible.
-                let d = t - max;
-                if d > -40.0 {
-                    sum += libm::exp(d);
-                }
-            }
-            let ll = max + libm::log(sum) - libm::log(m as f64);
+            let ll = self.packed.log_likelihood(&r_t, &p);
             self.log_w[i] += corr + ll;
         }
         self.normalise();

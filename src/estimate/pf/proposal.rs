@@ -183,12 +183,14 @@ pub(crate) fn project_with_jacobian(
     let iz = 1.0 / xc.z;
     let (u, v) = (xc.x * iz, xc.y * iz);
     let jp = Matrix2x3::new(iz, 0.0, -u * iz, 0.0, iz, -v * iz) * focal;
-    let drt = o.rel_r.transpose();
-    let d_dp = -(drt * r_t);
-    let d_dth = drt * y.cross_matrix();
+    // ∂(u, v)/∂y through ΔRᵀ first (2 × 3), then its two factors: −R_t for the position and
+    // [y]× for the rotation error — the same products as `jp (ΔRᵀ R_t)`, `jp (ΔRᵀ [y]×)`
+    // associated the cheaper way.
+    let a = jp * o.rel_r.transpose();
     let mut j = SMatrix::<f64, 2, 6>::zeros();
-    j.fixed_view_mut::<2, 3>(0, 0).copy_from(&(jp * d_dp));
-    j.fixed_view_mut::<2, 3>(0, 3).copy_from(&(jp * d_dth));
+    j.fixed_view_mut::<2, 3>(0, 0).copy_from(&-(a * r_t));
+    j.fixed_view_mut::<2, 3>(0, 3)
+        .copy_from(&(a * y.cross_matrix()));
     Some(((u, v), j))
 }
 
@@ -209,7 +211,9 @@ pub fn feature_pose(
     let mut weighted_sq = 0.0;
     let mut used = 0usize;
     for it in 0..=params.iterations {
-        h = Matrix6::zeros();
+        // The upper triangle of `JᵀWJ`, row by row (21 entries): half the products of the
+        // full 6 × 6, mirrored after the pass.
+        let mut upper = [0.0f64; 21];
         let mut b = Vector6::zeros();
         weighted_sq = 0.0;
         used = 0;
@@ -225,10 +229,25 @@ pub fn feature_pose(
             } else {
                 params.huber_px / n
             };
-            h += j.transpose() * j * w;
-            b += j.transpose() * res * w;
+            let mut k = 0;
+            for r in 0..6 {
+                let (w0, w1) = (j[(0, r)] * w, j[(1, r)] * w);
+                for c in r..6 {
+                    upper[k] += w0 * j[(0, c)] + w1 * j[(1, c)];
+                    k += 1;
+                }
+                b[r] += w0 * res.x + w1 * res.y;
+            }
             weighted_sq += w * n * n;
             used += 1;
+        }
+        let mut k = 0;
+        for r in 0..6 {
+            for c in r..6 {
+                h[(r, c)] = upper[k];
+                h[(c, r)] = upper[k];
+                k += 1;
+            }
         }
         if used < params.min_observations {
             return None;

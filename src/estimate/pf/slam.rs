@@ -656,13 +656,11 @@ impl ParticleFilter {
             }
             maps.weighed += used as u64;
             if used > 0 {
-                let terms = &self.terms[..used];
+                let terms = &mut self.terms[..used];
                 if kde_mode {
-                    let max = terms.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-                    let sum: f64 = terms.iter().map(|t| libm::exp(t - max)).sum();
-                    ll = max + libm::log(sum) - libm::log(used as f64);
+                    ll = super::log_sum_exp::log_mean_exp(terms);
                 } else {
-                    for &t in terms {
+                    for &t in terms.iter() {
                         // ln((1 − ε) 𝒩 + ε / A)
                         let a = ln_in + t;
                         let hi = a.max(ln_out);
