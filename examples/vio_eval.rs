@@ -32,7 +32,7 @@ use std::time::Instant;
 
 mod common;
 
-use evstream::estimate::ekf::msckf::{MsckfParams, msckf_stage};
+use evstream::estimate::ekf::msckf::{MsckfParams, MsckfStats, msckf_stage};
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
 use evstream::estimate::map::MapParams;
@@ -82,19 +82,68 @@ fn run_stage<F: VioFilter>(
     known_map: bool,
     inputs: &[VioInput],
     out: &mut Vec<PoseEstimate>,
-) -> (Instant, u64) {
+    stats: impl Fn(&F) -> Option<MsckfStats>,
+) -> (Instant, u64, Option<MsckfStats>) {
     if known_map {
         for l in &flight.warehouse.landmarks {
             s.map_mut().insert_known(l.position, 0.002);
         }
     }
     let started = Instant::now();
-    s.process(inputs, out);
+    if std::env::var("VIO_ASSOC").is_ok() {
+        // Association against the ground truth: the true landmark of every track update
+        // whose track is bound to a map landmark, against the first true landmark of that
+        // landmark (slot, serial).
+        let mut first = std::collections::HashMap::new();
+        let (mut total, mut wrong) = (0u64, 0u64);
+        let mut bad = std::collections::HashSet::new();
+        let mut last = std::collections::HashMap::new();
+        let (mut revisits, mut revisits_wrong) = (0u64, 0u64);
+        let oracle = std::env::var("VIO_ASSOC").is_ok_and(|v| v == "oracle");
+        let mut dropped = std::collections::HashSet::new();
+        for i in 0..inputs.len() {
+            if let VioInput::Track(u) = &inputs[i]
+                && dropped.contains(&u.id)
+            {
+                continue;
+            }
+            s.process(&inputs[i..=i], out);
+            if let VioInput::Track(u) = &inputs[i]
+                && let Some(idx) = s.map().track_binding(u.id)
+                && let Some((serial, _)) = s.map().slot_info(idx)
+            {
+                let truth = flight.track_landmarks[u.id as usize];
+                let f = *first.entry((idx, serial)).or_insert(truth);
+                let prev = last.insert((idx, serial), u.t.0).unwrap_or(u.t.0);
+                if u.t.0 - prev >= 1_000_000 {
+                    revisits += 1;
+                    if f != truth {
+                        revisits_wrong += 1;
+                    }
+                }
+                total += 1;
+                if f != truth {
+                    if oracle {
+                        dropped.insert(u.id);
+                    }
+                    wrong += 1;
+                    bad.insert((idx, serial));
+                }
+            }
+        }
+        println!(
+            "assoc: {wrong} of {total} bound track updates on a landmark first bound to another true corner; {} of {} landmarks; revisits after >= 1 s: {revisits}, {revisits_wrong} wrong",
+            bad.len(),
+            first.len()
+        );
+    } else {
+        s.process(inputs, out);
+    }
     s.flush(out);
     if std::env::var("VIO_MAP_STATS").is_ok() {
         eprintln!("map {:?}", s.map().stats());
     }
-    (started, s.vio_stats().updates)
+    (started, s.vio_stats().updates, stats(s.filter()))
 }
 
 fn run(
@@ -129,6 +178,7 @@ fn run(
     let mut out: Vec<PoseEstimate> = Vec::with_capacity(4096);
     let started;
     let updates;
+    let mut msckf_stats: Option<MsckfStats> = None;
     let cpu0 = common::thread_cpu_ns();
     match kind {
         Kind::Pf(n) => {
@@ -139,7 +189,11 @@ fn run(
                 ..PfParams::default()
             };
             let s = pf_stage(params, vio, cam, init, t0).unwrap();
-            (started, updates) = run_stage(s, flight, known_map, &inputs, &mut out);
+            let stats;
+            (started, updates, stats) = run_stage(s, flight, known_map, &inputs, &mut out, |f| {
+                f.particle_maps().and_then(|m| m.msckf()).map(|m| m.stats())
+            });
+            msckf_stats = stats;
         }
         Kind::ImuOnly => {
             let params = PfParams {
@@ -153,34 +207,22 @@ fn run(
             updates = out.len() as u64;
         }
         Kind::Msckf => {
-            let mut p = MsckfParams::default();
+            let mut p = msckf_from_env(MsckfParams::default());
             if let Ok(v) = std::env::var("VIO_MSCKF_WINDOW") {
                 p.window = v.parse().expect("VIO_MSCKF_WINDOW");
             }
             if let Ok(v) = std::env::var("VIO_MSCKF_EVERY") {
                 p.clone_every = v.parse().expect("VIO_MSCKF_EVERY");
             }
-            if std::env::var("VIO_MSCKF_MATURE").is_ok() {
-                p.use_mature = true;
-            }
-            if let Ok(v) = std::env::var("VIO_MSCKF_SLAM") {
-                p.slam_features = v.parse().expect("VIO_MSCKF_SLAM");
-            }
-            if let Ok(v) = std::env::var("VIO_MSCKF_SLAM_MINOBS") {
-                p.slam_min_observations = v.parse().expect("VIO_MSCKF_SLAM_MINOBS");
-            }
-            if std::env::var("VIO_MSCKF_SLAM_NOFEJ").is_ok() {
-                p.slam_first_estimates = false;
-            }
-            if let Ok(v) = std::env::var("VIO_MSCKF_SLAM_RSIGMA") {
-                p.slam_max_relative_sigma = v.parse().expect("VIO_MSCKF_SLAM_RSIGMA");
-            }
             let s = msckf_stage(p, vio, cam, init, t0).unwrap();
-            (started, updates) = run_stage(s, flight, known_map, &inputs, &mut out);
+            let stats;
+            (started, updates, stats) =
+                run_stage(s, flight, known_map, &inputs, &mut out, |f| Some(f.stats()));
+            msckf_stats = stats;
         }
         Kind::Ekf => {
             let s = ekf_stage(EkfParams::default(), vio, cam, init, t0).unwrap();
-            (started, updates) = run_stage(s, flight, known_map, &inputs, &mut out);
+            (started, updates, _) = run_stage(s, flight, known_map, &inputs, &mut out, |_| None);
         }
     }
     let wall = started.elapsed().as_secs_f64();
@@ -201,6 +243,9 @@ fn run(
             nees_n += 1;
         }
     }
+    if std::env::var("VIO_TRACE").is_ok() {
+        trace(kind, seed, &out, &pairs, msckf_stats);
+    }
     Run {
         rmse_cm: m::position_rmse(&pairs) * 100.0,
         rot_deg: m::orientation_rmse_deg(&pairs),
@@ -208,6 +253,124 @@ fn run(
         nees: nees_sum / nees_n.max(1) as f64,
         us_per_update: wall * 1e6 / updates.max(1) as f64,
         cpu_us_per_update: cpu * 1e6 / updates.max(1) as f64,
+    }
+}
+
+/// The tuning knobs of an MSCKF (the MSCKF-EKF and the PF's shared part), from environment
+/// variables (tuning flights only): VIO_MSCKF_MATURE, VIO_MSCKF_SLAM, VIO_MSCKF_SLAM_MINOBS,
+/// VIO_MSCKF_SLAM_NOFEJ, VIO_MSCKF_SLAM_RSIGMA, VIO_MSCKF_SLAM_MISSES, VIO_MSCKF_PX (pixel
+/// noise), VIO_MSCKF_GATE (gate probability), VIO_MSCKF_TRI_PX, VIO_MSCKF_KEEP, VIO_MSCKF_KEEP_UPDATES,
+/// VIO_MSCKF_KEEP_FRAMES, VIO_MSCKF_IMU_FEJ (0/1).
+fn msckf_from_env(mut p: MsckfParams) -> MsckfParams {
+    let var = |k: &str| std::env::var(k).ok();
+    if var("VIO_MSCKF_MATURE").is_some() {
+        p.use_mature = true;
+    }
+    if let Some(v) = var("VIO_MSCKF_SLAM") {
+        p.slam_features = v.parse().expect("VIO_MSCKF_SLAM");
+    }
+    if let Some(v) = var("VIO_MSCKF_SLAM_MINOBS") {
+        p.slam_min_observations = v.parse().expect("VIO_MSCKF_SLAM_MINOBS");
+    }
+    if var("VIO_MSCKF_SLAM_NOFEJ").is_some() {
+        p.slam_first_estimates = false;
+    }
+    if let Some(v) = var("VIO_MSCKF_SLAM_RSIGMA") {
+        p.slam_max_relative_sigma = v.parse().expect("VIO_MSCKF_SLAM_RSIGMA");
+    }
+    if let Some(v) = var("VIO_MSCKF_SLAM_MISSES") {
+        p.slam_max_misses = v.parse().expect("VIO_MSCKF_SLAM_MISSES");
+    }
+    if let Some(v) = var("VIO_MSCKF_PX") {
+        p.ekf.pixel_sigma = v.parse().expect("VIO_MSCKF_PX");
+    }
+    if let Some(v) = var("VIO_MSCKF_GATE") {
+        p.gate_probability = v.parse().expect("VIO_MSCKF_GATE");
+    }
+    if let Some(v) = var("VIO_MSCKF_TRI_PX") {
+        p.triangulation_px = v.parse().expect("VIO_MSCKF_TRI_PX");
+    }
+    if let Some(v) = var("VIO_MSCKF_KEEP") {
+        p.slam_keepers = v.parse().expect("VIO_MSCKF_KEEP");
+    }
+    if let Some(v) = var("VIO_MSCKF_KEEP_UPDATES") {
+        p.slam_keep_min_updates = v.parse().expect("VIO_MSCKF_KEEP_UPDATES");
+    }
+    if let Some(v) = var("VIO_MSCKF_KEEP_FRAMES") {
+        p.slam_keep_frames = v.parse().expect("VIO_MSCKF_KEEP_FRAMES");
+    }
+    if let Some(v) = var("VIO_MSCKF_IMU_FEJ") {
+        p.imu_first_estimates = v != "0";
+    }
+    p
+}
+
+/// VIO_TRACE: where the error comes from — the position error averaged over 5 s bins (a
+/// drift grows, an offset does not), yaw (about gravity) vs tilt RMSE, the pose NEES over
+/// time and the MSCKF's counts (SLAM features, their revisits after ≥ 1 s: loop closures).
+fn trace(
+    kind: Kind,
+    seed: u64,
+    out: &[PoseEstimate],
+    pairs: &[(Pose, Pose)],
+    stats: Option<MsckfStats>,
+) {
+    let per_s = std::env::var("VIO_TRACE").is_ok_and(|v| v == "2");
+    let mut bins = [(0.0f64, 0usize); 30];
+    let t0 = pairs.first().map_or(0, |(e, _)| e.t.0);
+    let (mut yaw2, mut tilt2) = (0.0, 0.0);
+    let mut nees_bins = [(0.0f64, 0usize); 30];
+    let (w, nb) = if per_s { (1.0, 30) } else { (5.0, 6) };
+    for (e, (pe, g)) in out.iter().zip(pairs) {
+        let b = (((pe.t.0 - t0) as f64 * 1e-6 / w) as usize).min(nb - 1);
+        let err = pe.position - g.position;
+        bins[b].0 += err.norm_squared();
+        bins[b].1 += 1;
+        // World-frame rotation error R_e R_gᵀ: its z component is the yaw about gravity.
+        let d = (pe.orientation * g.orientation.inverse()).scaled_axis();
+        yaw2 += d.z * d.z;
+        tilt2 += d.x * d.x + d.y * d.y;
+        let cov = e.covariance.fixed_view::<3, 3>(0, 0).into_owned();
+        if let Some(ci) = cov.try_inverse() {
+            nees_bins[b].0 += (err.transpose() * ci * err)[0];
+            nees_bins[b].1 += 1;
+        }
+    }
+    let n = pairs.len().max(1) as f64;
+    let fmt = |v: &[(f64, usize)], sq: bool| {
+        v.iter()
+            .map(|(s, k)| {
+                let m = s / (*k).max(1) as f64;
+                if sq {
+                    format!("{:.1}", m.sqrt() * 100.0)
+                } else {
+                    format!("{m:.1}")
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    println!(
+        "trace {seed:>4} {:<12} rms cm per 5 s: {}  yaw {:.3}° tilt {:.3}°  nees per 5 s: {}",
+        kind.label(),
+        fmt(&bins[..nb], true),
+        (yaw2 / n).sqrt().to_degrees(),
+        (tilt2 / n).sqrt().to_degrees(),
+        fmt(&nees_bins[..nb], false)
+    );
+    if let Some(s) = stats {
+        println!(
+            "trace {seed:>4} {:<12} slam init {} updates {} revisits {} gated {} marginalised {}; features {} gated {} dropped {}",
+            kind.label(),
+            s.slam_initialised,
+            s.slam_updates,
+            s.slam_revisits,
+            s.slam_gated,
+            s.slam_marginalised,
+            s.features,
+            s.features_gated,
+            s.features_dropped
+        );
     }
 }
 
@@ -269,7 +432,10 @@ fn main() {
         Kind::ImuOnly,
     ];
     let mut known_map = false;
-    let mut slam = SlamParams::default();
+    let mut slam = SlamParams {
+        msckf_base: msckf_from_env(MsckfParams::default()),
+        ..SlamParams::default()
+    };
     // Tuning overrides (used on the tuning flights only): VIO_SLAM_PX, VIO_SLAM_WRS, VIO_SLAM_TEMP,
     // VIO_SLAM_ANCHOR; VIO_MSCKF_WINDOW, VIO_MSCKF_EVERY, VIO_MSCKF_MATURE,
     // VIO_MSCKF_SLAM_RSIGMA (the MSCKF's).

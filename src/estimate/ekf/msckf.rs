@@ -105,6 +105,29 @@
 //!   (N = 64), whose shared part is this filter: 10.19 ± 2.32 cm, 0.65° → 9.36 ± 1.74 cm,
 //!   1.33° → **7.73 ± 2.40 cm, 0.67°**. About 1.5× the time per update. `slam_features = 0`
 //!   is the odometry of before, bit for bit.
+//! - **Where the error comes from (slam-7, tuning flights, `VIO_TRACE=1 … vio_eval --tuning
+//!   --only 64,msckf`):** a drift that grows (position RMSE per 5 s bin, over the ten
+//!   flights: 3.0, 6.7, 8.1, 8.5, 9.7, 8.5 cm for the MSCKF-EKF), mostly yaw (0.67° RMSE about
+//!   gravity against 0.10° of tilt); the MSCKF-EKF is not over-confident (mean position NEES
+//!   0.6–2.2 per bin). **No SLAM point is ever observed again after an absence of a second**
+//!   ([`MsckfStats::slam_revisits`] = 0 on all ten flights, also with `L = 100`): ~40 points
+//!   a second are initialised and least-recently-seen marginalisation drops each within a
+//!   second of its last sighting, so the SLAM features are long tracks, not loop closures.
+//! - **Kept points** ([`MsckfParams::slam_keepers`], off by default): points that would be
+//!   marginalised but have enough updates stay through their absence, and are revisited (≈ 80
+//!   revisits per flight with 20 of 30 kept). On four tuning flights that brought the error to
+//!   2.9–4.0 cm; on three others it diverged (20–27 cm, NEES > 100 after the first revisit):
+//!   mean 10.54 ± 8.83 cm. Against the ground truth (`VIO_ASSOC=1`), up to 90 % of the shared
+//!   map's re-identifications after ≥ 1 s pick a neighbouring checker corner on the bad
+//!   flights (the drift is a good part of the corner spacing, and the wrong corner's residual
+//!   is small by construction), but even with those tracks removed one flight still diverged
+//!   (`VIO_ASSOC=oracle`: 7.19 ± 5.15 cm). Not kept as the default.
+//! - **IMU transition at first estimates** ([`MsckfParams::imu_first_estimates`], off by
+//!   default; unit test: it keeps the four unobservable directions exactly): 7.52 ± 1.74 cm
+//!   at 1 px, 7.21 ± 2.20 cm at 0.7 px (against 6.91 without it); it did not stop the kept
+//!   points' divergence either (10.77 ± 8.36 cm).
+//! - **Pixel noise 0.7 px** (slam-7 default, see [`MsckfParams::ekf`]): 7.54 → **6.91 ± 2.23
+//!   cm**, 0.59° → 0.56° (MSCKF-EKF); the PF (N = 64) 7.73 → 7.43 ± 2.97 cm.
 //!
 //! Corrections are accumulated over the frame (each later residual against the accumulated
 //! correction, as in the ESKF) and injected into the nominal state and the clones once.
@@ -140,7 +163,13 @@ type M15 = SMatrix<f64, 15, 15>;
 /// Parameters of the [`Msckf`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MsckfParams {
-    /// The IMU noise, pixel noise, mature-landmark gate and initial uncertainty, as the ESKF's.
+    /// The IMU noise, pixel noise, mature-landmark gate and initial uncertainty, as the ESKF's,
+    /// except the pixel noise: default 0.7 px (the ESKF's 1 px before the slam-7 session).
+    /// Chosen on the tuning flights 1001–1010 (30 s, MSCKF-EKF position RMSE mean ± sd,
+    /// `VIO_MSCKF_PX=σ cargo run --release --example vio_eval -- --tuning --only msckf`):
+    /// 0.5 px 7.86 ± 2.65 cm, 0.6 px 7.43 ± 2.54, **0.7 px 6.91 ± 2.23**, 0.8 px
+    /// 7.10 ± 2.21, 1 px 7.54 ± 1.69, 1.2 px 8.39 ± 2.06 (the simulator's tracks have 0.5 px
+    /// noise and 1 % outliers, which the χ² gates only partly remove).
     pub ekf: EkfParams,
     /// Clone slots. Default 30.
     pub window: usize,
@@ -196,6 +225,31 @@ pub struct MsckfParams {
     /// Default `true`: tuning flights 1001–1010, MSCKF-EKF, 9.02 ± 1.79 cm and 1.25° without,
     /// 7.54 ± 1.69 cm and 0.59° with (see the [module docs](self)).
     pub slam_first_estimates: bool,
+    /// SLAM slots reserved for **kept** points (`K < slam_features`; `0`: none, every point
+    /// is marginalised least-recently-seen first). A point that must make room but has at
+    /// least `slam_keep_min_updates` applied observations is kept instead (flagged, while
+    /// fewer than `K` are), and a kept point is marginalised only after `slam_keep_frames`
+    /// measurement frames without an observation, or by its gate (`slam_max_misses`). With
+    /// least-recently-seen marginalisation alone, a point leaves the state within about a
+    /// second of its last sighting (the tuning flights initialise ~40 points a second), so
+    /// no point is ever observed again after a longer absence: the SLAM features are long
+    /// tracks, not loop closures. Kept points stay through the loop, and a corner that comes
+    /// back — re-identified by the shared map — corrects the drift accumulated meanwhile.
+    pub slam_keepers: usize,
+    /// See `slam_keepers`.
+    pub slam_keep_min_updates: u32,
+    /// See `slam_keepers`.
+    pub slam_keep_frames: u64,
+    /// The IMU transition at first estimates (Huang, Mourikis & Roumeliotis 2010, the
+    /// closed form of OpenVINS' FEJ propagation): each step's `Φ` from its start state and
+    /// its propagated end state, `Φ_θθ = R₁ᵀ R₀`, `Φ_vθ = −⌊v₁ − v₀ − g Δt⌋ R₀`,
+    /// `Φ_pθ = −⌊p₁ − p₀ − v₀ Δt − ½ g Δt²⌋ R₀`, where the start of the first step after an
+    /// update is the state **before** that update (its first estimate), while the end is
+    /// propagated from the corrected one. Then `Φ` maps the unobservable directions of the
+    /// linearised system (global position, yaw about gravity) at the prior onto those at the
+    /// next prior, and the filter gains no spurious information along them; without it (the
+    /// per-step `Φ` at the corrected state) it does, which long-lived SLAM points expose.
+    pub imu_first_estimates: bool,
 }
 
 impl Default for MsckfParams {
@@ -216,6 +270,10 @@ impl Default for MsckfParams {
             slam_max_misses: 3,
             slam_max_relative_sigma: 0.5,
             slam_first_estimates: true,
+            slam_keepers: 0,
+            slam_keep_min_updates: 5,
+            slam_keep_frames: 3000,
+            imu_first_estimates: false,
         }
     }
 }
@@ -274,6 +332,13 @@ impl MsckfParams {
         if self.slam_max_misses == 0 {
             return err("slam_max_misses", 0.0, "> 0");
         }
+        if self.slam_keepers > 0 && self.slam_keepers >= self.slam_features {
+            return err(
+                "slam_keepers",
+                self.slam_keepers as f64,
+                "0, or less than slam_features",
+            );
+        }
         Ok(())
     }
 }
@@ -308,7 +373,15 @@ pub struct MsckfStats {
     /// SLAM features marginalised (to make room, or after `slam_max_misses` gated
     /// observations).
     pub slam_marginalised: u64,
+    /// SLAM feature observations applied after the point had not been observed for at least
+    /// [`REVISIT_FRAMES`] measurement frames: the loop closures (a corner that came back,
+    /// re-identified by the shared map), as opposed to the updates of a continuing track.
+    pub slam_revisits: u64,
 }
+
+/// A SLAM observation after this many measurement frames without one (1 s at the
+/// simulator's 100 Hz frames) counts as a revisit ([`MsckfStats::slam_revisits`]).
+pub const REVISIT_FRAMES: u64 = 100;
 
 /// A SLAM feature: a landmark of the shared map (by slot and serial, which the map keeps
 /// through a re-identification under a new track id) with its world position in the state.
@@ -323,6 +396,10 @@ struct SlamFeature {
     seen: u64,
     /// Consecutive gated observations.
     misses: u32,
+    /// Applied observations.
+    updates: u32,
+    /// Kept through absences ([`MsckfParams::slam_keepers`]).
+    keeper: bool,
     active: bool,
 }
 
@@ -376,6 +453,9 @@ pub struct Msckf {
     /// cross-covariance of the 15-state with the clones (`P_IC ← Φ P_IC` once per frame).
     phi: M15,
     phi_pending: bool,
+    /// The nominal state before the last update (the first estimate of the next step's
+    /// start, [`MsckfParams::imu_first_estimates`]), while no step has used it.
+    prior: Option<NavState>,
     /// `P` was written by an update that is symmetric only up to rounding (symmetrised at
     /// the end of the frame).
     asymmetric: bool,
@@ -514,6 +594,8 @@ impl Msckf {
                     first: Vector3::zeros(),
                     seen: 0,
                     misses: 0,
+                    updates: 0,
+                    keeper: false,
                     active: false,
                 };
                 params.slam_features
@@ -525,6 +607,7 @@ impl Msckf {
             pending: Vec::with_capacity(params.max_features),
             phi: M15::identity(),
             phi_pending: false,
+            prior: None,
             asymmetric: false,
             work: Work::new(params.window, params.slam_features),
             stats: MsckfStats::default(),
@@ -922,17 +1005,43 @@ impl Msckf {
 
     /// A SLAM slot for a new feature: a free one, else the least recently observed one if it
     /// was not observed in this frame (marginalised to make room); `None` if every feature
-    /// was observed in this frame.
+    /// was observed in this frame. With [`MsckfParams::slam_keepers`], kept points are not
+    /// candidates (a kept point unseen for `slam_keep_frames` is marginalised first), and a
+    /// candidate with `slam_keep_min_updates` applied observations is kept instead of
+    /// marginalised while fewer than `slam_keepers` are.
     fn slam_slot(&mut self) -> Option<usize> {
+        if self.params.slam_keepers > 0 {
+            let stale = self.params.slam_keep_frames;
+            let frames = self.frames;
+            if let Some(s) = self
+                .slam
+                .iter()
+                .position(|f| f.active && f.keeper && frames - f.seen >= stale)
+            {
+                self.marginalise_slam(s);
+            }
+        }
         if let Some(s) = self.slam.iter().position(|f| !f.active) {
             return Some(s);
         }
-        let (s, f) = self.slam.iter().enumerate().min_by_key(|(_, f)| f.seen)?;
-        if f.seen >= self.frames {
-            return None;
+        loop {
+            let (s, f) = self
+                .slam
+                .iter()
+                .enumerate()
+                .filter(|(_, f)| !f.keeper)
+                .min_by_key(|(_, f)| f.seen)?;
+            if f.seen >= self.frames {
+                return None;
+            }
+            let kept = self.slam.iter().filter(|f| f.keeper).count();
+            if kept < self.params.slam_keepers && f.updates >= self.params.slam_keep_min_updates {
+                self.slam[s].keeper = true;
+                continue;
+            }
+            self.marginalise_slam(s);
+            return Some(s);
         }
-        self.marginalise_slam(s);
-        Some(s)
     }
 
     /// Marginalises SLAM feature `s`: its rows and columns of `P` are dropped (zeroed: the
@@ -945,6 +1054,7 @@ impl Msckf {
         self.p.view_mut((0, fo), (d, 3)).fill(0.0);
         self.dx.rows_mut(fo, 3).fill(0.0);
         self.slam[s].active = false;
+        self.slam[s].keeper = false;
         self.stats.slam_marginalised += 1;
     }
 
@@ -1041,6 +1151,8 @@ impl Msckf {
             first: world + a * r1,
             seen: self.frames,
             misses: 0,
+            updates: 0,
+            keeper: false,
             active: true,
         };
         self.stats.slam_initialised += 1;
@@ -1099,6 +1211,10 @@ impl Msckf {
             return;
         }
         self.slam[s].misses = 0;
+        self.slam[s].updates += 1;
+        if self.frames - sf.seen >= REVISIT_FRAMES {
+            self.stats.slam_revisits += 1;
+        }
         if ws.rows + 2 > ws.rb.len() {
             self.apply_rows(ws);
         }
@@ -1368,6 +1484,29 @@ impl Msckf {
     }
 }
 
+/// The error-state transition of one IMU step at first estimates
+/// ([`MsckfParams::imu_first_estimates`]): from the step's start `x0` (the state before the
+/// last update, for the first step after one) to its propagated end `x1`, in this crate's
+/// convention (world `δp`, `δv`; body `δθ` with `R = R̂ Exp(δθ)`; biases).
+fn fej_transition(x0: &NavState, x1: &NavState, dt: f64, g_w: &Vector3<f64>) -> M15 {
+    let r0 = x0.q.to_rotation_matrix().into_inner();
+    let r1 = x1.q.to_rotation_matrix().into_inner();
+    let dp = x1.p - x0.p - x0.v * dt - g_w * (0.5 * dt * dt);
+    let dv = x1.v - x0.v - g_w * dt;
+    let i3 = Matrix3::identity() * dt;
+    let mut a = M15::identity();
+    a.fixed_view_mut::<3, 3>(0, 3).copy_from(&i3);
+    a.fixed_view_mut::<3, 3>(0, 6)
+        .copy_from(&(-(dp.cross_matrix() * r0)));
+    a.fixed_view_mut::<3, 3>(3, 6)
+        .copy_from(&(-(dv.cross_matrix() * r0)));
+    a.fixed_view_mut::<3, 3>(3, 12).copy_from(&(-r0 * dt));
+    a.fixed_view_mut::<3, 3>(6, 6)
+        .copy_from(&(r1.transpose() * r0));
+    a.fixed_view_mut::<3, 3>(6, 9).copy_from(&(-i3));
+    a
+}
+
 /// A world point seen by observation `o` from the nominal pose `(R, p)` (`r_t = Rᵀ`): the
 /// point in the update-time camera frame, `y = Rᵀ (world − p)`, and in the observing camera,
 /// `x_c = ΔRᵀ (y − Δp)` (the observation's relative motion).
@@ -1410,6 +1549,7 @@ impl VioFilter for Msckf {
         }
         self.phi = M15::identity();
         self.phi_pending = false;
+        self.prior = None;
         for mut f in self.features.drain(..).chain(self.pending.drain(..)) {
             f.obs.clear();
             self.spare.push(f.obs);
@@ -1422,7 +1562,14 @@ impl VioFilter for Msckf {
         if !(dt > 0.0 && dt.is_finite()) {
             return;
         }
-        let a = error_transition(&self.x, accel, gyro, dt);
+        let start = self.prior.take().unwrap_or(self.x);
+        let a = if self.params.imu_first_estimates {
+            let mut end = self.x;
+            end.propagate(accel, gyro, dt, &self.g_w);
+            fej_transition(&start, &end, dt, &self.g_w)
+        } else {
+            error_transition(&self.x, accel, gyro, dt)
+        };
         let mut pii: M15 = self.p.fixed_view::<15, 15>(0, 0).into_owned();
         pii = a * pii * a.transpose();
         add_imu_noise(&mut pii, &self.params.ekf, dt);
@@ -1442,6 +1589,9 @@ impl VioFilter for Msckf {
             return;
         }
         self.frames += 1;
+        if self.params.imu_first_estimates {
+            self.prior = Some(self.x);
+        }
         // Clones only serve features: none when no immature landmark is observed (localisation
         // against a known map, where this filter reduces to the ESKF).
         let clone_now = (self.frames - 1) % self.params.clone_every as u64 == 0
@@ -1559,6 +1709,59 @@ mod tests {
     use crate::estimate::ekf::Eskf;
     use crate::estimate::vio::LandmarkSlot;
 
+    /// The unobservable directions of visual-inertial navigation at state `x`: global
+    /// translation (three columns) and yaw about gravity (`δp = ⌊e_z⌋ p`, `δv = ⌊e_z⌋ v`,
+    /// `δθ = Rᵀ e_z` for `R = R̂ Exp(δθ)`), in the 15-dimensional error state.
+    fn null_space(x: &NavState) -> SMatrix<f64, 15, 4> {
+        let mut n = SMatrix::<f64, 15, 4>::zeros();
+        n.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&Matrix3::identity());
+        let ez = Vector3::z();
+        let r = x.q.to_rotation_matrix().into_inner();
+        n.fixed_view_mut::<3, 1>(0, 3).copy_from(&ez.cross(&x.p));
+        n.fixed_view_mut::<3, 1>(3, 3).copy_from(&ez.cross(&x.v));
+        n.fixed_view_mut::<3, 1>(6, 3)
+            .copy_from(&(r.transpose() * ez));
+        n
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// The first-estimates transition maps the unobservable directions at the prior (the
+        /// state before an update) onto those at the step's end, propagated from the
+        /// corrected state, exactly; the per-step transition at the corrected state does not
+        /// (the spurious information of the re-linearised EKF).
+        #[test]
+        fn the_first_estimates_transition_keeps_the_four_unobservable_directions(
+            v in proptest::array::uniform12(-2.0f64..2.0),
+            corr in proptest::array::uniform6(-0.05f64..0.05),
+        ) {
+            let g = gravity_world();
+            let prior = NavState {
+                p: Vector3::new(v[0], v[1], v[2]),
+                v: Vector3::new(v[3], v[4], v[5]),
+                q: UnitQuaternion::from_scaled_axis(Vector3::new(v[6], v[7], v[8])),
+                ..NavState::default()
+            };
+            let mut post = prior;
+            post.p += Vector3::new(corr[0], corr[1], corr[2]);
+            post.q *= UnitQuaternion::from_scaled_axis(Vector3::new(corr[3], corr[4], corr[5]));
+            let accel = Vector3::new(v[9], v[10], v[11]) - g;
+            let gyro = Vector3::new(v[11], v[9], v[10]) * 0.5;
+            let dt = 0.005;
+            let mut end = post;
+            end.propagate(&accel, &gyro, dt, &g);
+            let kept = fej_transition(&prior, &end, dt, &g) * null_space(&prior) - null_space(&end);
+            proptest::prop_assert!(kept.abs().max() < 1e-12, "{kept}");
+            // Without first estimates, the corrected state's null space is not the prior's:
+            // the transition then maps the prior's directions elsewhere.
+            let lost = error_transition(&post, &accel, &gyro, dt) * null_space(&prior)
+                - null_space(&end);
+            proptest::prop_assume!(corr[0].hypot(corr[1]) > 0.01);
+            proptest::prop_assert!(lost.abs().max() > 1e-4, "{lost}");
+        }
+    }
+
     #[test]
     fn chi2_quantiles_match_the_tables() {
         for (k, q) in [(3, 11.345), (5, 15.086), (9, 21.666), (17, 33.409)] {
@@ -1668,6 +1871,8 @@ mod tests {
         let (rot_ekf, bias_ekf) = run(&mut ekf, 8.0, false);
         // A short window keeps the debug-build test fast.
         let params = MsckfParams {
+            // The tests' simulated pixel noise is 1 px.
+            ekf: EkfParams::default(),
             window: 10,
             clone_every: 3,
             slam_features: 0,
@@ -2008,6 +2213,8 @@ mod tests {
     fn a_revisit_pulls_the_drift_back() {
         let cam = PinholeCamera::DVS240;
         let base = MsckfParams {
+            // The tests' simulated pixel noise is 1 px.
+            ekf: EkfParams::default(),
             window: 10,
             slam_features: 0,
             ..MsckfParams::default()
@@ -2024,10 +2231,48 @@ mod tests {
             let e_slam = run_loops(&mut slam, 3, seed);
             // The points seen in the first loop pull the drift of the first loop back.
             assert!(e_slam[2] < 0.5 * e_slam[0], "seed {seed}: {e_slam:?}");
+            assert!(
+                slam.stats().slam_revisits > 0,
+                "seed {seed}: {:?}",
+                slam.stats()
+            );
+            assert_eq!(odo.stats().slam_revisits, 0);
             odo_sum += e_odo[2];
             slam_sum += e_slam[2];
         }
         assert!(slam_sum < 0.5 * odo_sum, "{slam_sum} vs {odo_sum}");
+    }
+
+    /// With fewer SLAM slots than points in view, least-recently-seen marginalisation drops
+    /// every point before it comes back a loop later: no revisit. Kept points
+    /// (`slam_keepers`) stay through the absence and are observed again.
+    #[test]
+    fn kept_points_are_observed_again_after_an_absence() {
+        let cam = PinholeCamera::DVS240;
+        let lru = MsckfParams {
+            // The tests' simulated pixel noise is 1 px.
+            ekf: EkfParams::default(),
+            window: 10,
+            slam_features: 8,
+            ..MsckfParams::default()
+        };
+        let keep = MsckfParams {
+            slam_keepers: 4,
+            ..lru
+        };
+        for seed in [1, 2] {
+            let mut a = Msckf::new(lru, cam).unwrap();
+            run_loops(&mut a, 2, seed);
+            let mut b = Msckf::new(keep, cam).unwrap();
+            run_loops(&mut b, 2, seed);
+            let (sa, sb) = (a.stats(), b.stats());
+            assert!(sb.slam_revisits > 0, "seed {seed}: {sb:?}");
+            assert!(
+                sb.slam_revisits > 2 * sa.slam_revisits,
+                "seed {seed}: {sa:?} {sb:?}"
+            );
+            assert!(b.slam.iter().filter(|f| f.keeper).count() <= 4);
+        }
     }
 
     #[test]
@@ -2066,6 +2311,10 @@ mod tests {
             },
             MsckfParams {
                 slam_features: 129,
+                ..MsckfParams::default()
+            },
+            MsckfParams {
+                slam_keepers: 30,
                 ..MsckfParams::default()
             },
         ] {

@@ -226,6 +226,10 @@ pub struct SlamParams {
     pub msckf_slam_features: usize,
     /// See [`MsckfParams::slam_min_observations`]. Default as the MSCKF baseline's.
     pub msckf_slam_min_observations: usize,
+    /// The shared MSCKF part's other parameters (pixel noise, gates, first estimates, …);
+    /// its `window`, `clone_every`, `slam_features` and `slam_min_observations` are the four
+    /// fields above. Default [`MsckfParams::default`], the MSCKF baseline's.
+    pub msckf_base: MsckfParams,
     /// With `msckf`: weigh the particles with their converged landmarks (the FastSLAM part,
     /// the weight of the FastSLAM 2.0 path without its pose correction). Default `false`:
     /// no weighting; the particles differ by the roughening only. Tuning flights 1001–1010,
@@ -255,6 +259,7 @@ impl Default for SlamParams {
             msckf_every: 3,
             msckf_slam_features: MsckfParams::default().slam_features,
             msckf_slam_min_observations: MsckfParams::default().slam_min_observations,
+            msckf_base: MsckfParams::default(),
             weigh_mature: false,
             marginal_weight: true,
             normaliser: false,
@@ -264,6 +269,18 @@ impl Default for SlamParams {
 }
 
 impl SlamParams {
+    /// The parameters of the shared MSCKF part: [`SlamParams::msckf_base`] with the window,
+    /// clone rate and SLAM-feature fields of these parameters.
+    pub fn shared_msckf(&self) -> MsckfParams {
+        MsckfParams {
+            window: self.msckf_window,
+            clone_every: self.msckf_every,
+            slam_features: self.msckf_slam_features,
+            slam_min_observations: self.msckf_slam_min_observations,
+            ..self.msckf_base
+        }
+    }
+
     /// Checks the documented ranges.
     pub fn validate(&self) -> Result<(), ParamError> {
         if self.capacity == 0 {
@@ -291,14 +308,7 @@ impl SlamParams {
             ));
         }
         if self.msckf {
-            MsckfParams {
-                window: self.msckf_window,
-                clone_every: self.msckf_every,
-                slam_features: self.msckf_slam_features,
-                slam_min_observations: self.msckf_slam_min_observations,
-                ..MsckfParams::default()
-            }
-            .validate()?;
+            self.shared_msckf().validate()?;
         }
         if !(self.outlier_probability > 0.0 && self.outlier_probability < 1.0) {
             return Err(ParamError::new(
@@ -483,17 +493,8 @@ impl ParticleMaps {
     ) -> Self {
         ParticleMaps {
             msckf: params.msckf.then(|| {
-                Msckf::new(
-                    MsckfParams {
-                        window: params.msckf_window,
-                        clone_every: params.msckf_every,
-                        slam_features: params.msckf_slam_features,
-                        slam_min_observations: params.msckf_slam_min_observations,
-                        ..MsckfParams::default()
-                    },
-                    camera,
-                )
-                .expect("SlamParams::validate checks the MSCKF window")
+                Msckf::new(params.shared_msckf(), camera)
+                    .expect("SlamParams::validate checks the MSCKF window")
             }),
             ekf: Eskf::new(
                 EkfParams::default(),
