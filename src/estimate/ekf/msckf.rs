@@ -255,7 +255,10 @@ pub struct MsckfParams {
 impl Default for MsckfParams {
     fn default() -> Self {
         MsckfParams {
-            ekf: EkfParams::default(),
+            ekf: EkfParams {
+                pixel_sigma: 0.7,
+                ..EkfParams::default()
+            },
             window: 30,
             clone_every: 3,
             min_observations: 3,
