@@ -183,6 +183,60 @@ fn gemm_acc_fma(
     );
 }
 
+/// `Z ← Z L⁻ᵀ` in place for the leading `m × n` block of `z` (leading dimension `zld`),
+/// given `Lᵀ` (`lt`, leading dimension `ltld`: the transpose of a lower-triangular `L`
+/// with a non-zero diagonal): the triangular solve `X Lᵀ = Z`, by panels of 8 columns left
+/// to right — `X_J = (Z_J − X_{<J} L_{J,<J}ᵀ)` by [`gemm_acc`], then the panel's own 8 × 8
+/// triangle column by column. No `L⁻¹` is formed. `pack` is scratch of at least `12 n`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn solve_lower_t_right(
+    m: usize,
+    n: usize,
+    z: &mut [f64],
+    zld: usize,
+    lt: &[f64],
+    ltld: usize,
+    pack: &mut [f64],
+) {
+    const W: usize = 8;
+    for j0 in (0..n).step_by(W) {
+        let w = (n - j0).min(W);
+        let (left, right) = z.split_at_mut(j0 * zld);
+        gemm_acc(
+            m,
+            w,
+            j0,
+            -1.0,
+            left,
+            Block { offset: 0, ld: zld },
+            lt,
+            Block {
+                offset: j0 * ltld,
+                ld: ltld,
+            },
+            right,
+            Block { offset: 0, ld: zld },
+            pack,
+        );
+        for q in 0..w {
+            let (done, rest) = right.split_at_mut(q * zld);
+            let xq = &mut rest[..m];
+            // L[j0 + q, j0 + t] = Lᵀ[j0 + t, j0 + q].
+            let col = &lt[(j0 + q) * ltld..];
+            for t in 0..q {
+                let l = col[j0 + t];
+                for (x, y) in xq.iter_mut().zip(&done[t * zld..t * zld + m]) {
+                    *x -= l * y;
+                }
+            }
+            let inv = 1.0 / col[j0 + q];
+            for x in xq.iter_mut() {
+                *x *= inv;
+            }
+        }
+    }
+}
+
 /// Copies the strict upper triangle of the leading `n × n` block of a column-major matrix
 /// (leading dimension `ld`) onto its lower triangle, `A[i, j] = A[j, i]` for `i > j`, by
 /// 16 × 16 tiles (a plain column loop reads the upper triangle with stride `ld`, one cache
@@ -192,8 +246,17 @@ pub(crate) fn mirror_upper(a: &mut [f64], ld: usize, n: usize) {
     for j0 in (0..n).step_by(T) {
         for i0 in (j0..n).step_by(T) {
             for j in j0..(j0 + T).min(n) {
-                for i in i0.max(j + 1)..(i0 + T).min(n) {
-                    a[i + j * ld] = a[j + i * ld];
+                let (lo, hi) = (i0.max(j + 1), (i0 + T).min(n));
+                if lo >= hi {
+                    continue;
+                }
+                // Column j's rows lo..hi (before column j + 1) from row j of columns lo..hi
+                // (from column j + 1 on, stride ld): iterators, no per-element bounds checks.
+                let (left, right) = a.split_at_mut((j + 1) * ld);
+                let dst = &mut left[j * ld + lo..j * ld + hi];
+                let src = right[(lo - j - 1) * ld + j..].iter().step_by(ld);
+                for (x, y) in dst.iter_mut().zip(src) {
+                    *x = *y;
                 }
             }
         }
@@ -407,6 +470,62 @@ mod tests {
             &mut [0.0; 24],
         );
         assert_eq!(c, [0.0, 5.0, 6.0, 0.0, 9.0, 10.0, 0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn the_right_triangular_solve_is_z_times_the_inverse_transpose() {
+        let mut rng = crate::rng::SeededRng::new(7);
+        // Column counts across the 8-column panel edges, row counts across the kernel's.
+        for (m, n) in [
+            (1, 1),
+            (5, 3),
+            (9, 8),
+            (17, 9),
+            (30, 16),
+            (285, 65),
+            (3, 0),
+            (0, 4),
+        ] {
+            let l = DMatrix::from_fn(n, n, |i, j| {
+                if i > j {
+                    rng.unit() - 0.5
+                } else if i == j {
+                    1.0 + rng.unit()
+                } else {
+                    0.0
+                }
+            });
+            let z0 = DMatrix::from_fn(m, n, |_, _| rng.unit() - 0.5);
+            let want = &z0 * l.transpose().try_inverse().unwrap();
+            // Padding rows and columns in both (`ld` larger than the block) stay untouched.
+            let (zld, ltld) = (m + 3, n + 2);
+            let mut z = alloc::vec![7.0; zld * (n + 1)];
+            let mut lt = alloc::vec![f64::NAN; ltld * n];
+            for j in 0..n {
+                for i in 0..m {
+                    z[i + j * zld] = z0[(i, j)];
+                }
+                for i in 0..=j {
+                    lt[i + j * ltld] = l[(j, i)];
+                }
+            }
+            let mut pack = alloc::vec![f64::NAN; 12 * n.max(1)];
+            solve_lower_t_right(m, n, &mut z, zld, &lt, ltld, &mut pack);
+            for j in 0..n + 1 {
+                for i in 0..zld {
+                    let got = z[i + j * zld];
+                    if i < m && j < n {
+                        let y = want[(i, j)];
+                        assert!(
+                            (got - y).abs() < 1e-11 * (1.0 + y.abs()),
+                            "{m}×{n}: {got} {y}"
+                        );
+                    } else {
+                        assert_eq!(got, 7.0, "{m}×{n} ({i}, {j})");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
