@@ -127,6 +127,7 @@ use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuate
 
 use super::dense::{
     Block, backward_solve, cholesky_in_place, forward_solve, gemm_acc, mirror_upper,
+    solve_lower_t_right,
 };
 use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
@@ -394,20 +395,17 @@ struct Work {
     rb: DVector<f64>,
     rows: usize,
     involved: Vec<bool>,
-    /// State indices (into `P`) of the involved columns.
-    idx: Vec<usize>,
-    /// `H₀` on the involved columns (R × c) and its transpose (c × R); the columns of `P`
-    /// at `c` (d × c); `Y = P_{:,c} H₀ᵀ` (d × R), its rows at `c` (c × R); `S` then its
-    /// Cholesky factor `L` (R × R), `L⁻ᵀ` (R × R); `Z = Y L⁻ᵀ` (d × R), `Zᵀ` (R × d); a
-    /// vector (R).
-    hc: DMatrix<f64>,
+    /// The sparsity of `H₀`: blocks of consecutive rows that are zero outside one range of
+    /// state columns (a feature's run of clones, a SLAM point's three columns, the pose
+    /// columns of the SLAM rows). Every non-zero of `H₀` lies in exactly one block.
+    blocks: Vec<RowBlock>,
+    /// `H₀ᵀ` on the blocks (d × R; only the blocks' entries are meaningful); `Y = P H₀ᵀ`
+    /// then `Z = Y L⁻ᵀ` in its place (d × R); `S` then its Cholesky factor `L` (R × R),
+    /// `Lᵀ` (R × R); `Zᵀ` (R × d); a vector (R).
     ht: DMatrix<f64>,
-    pc: DMatrix<f64>,
     y: DMatrix<f64>,
-    yc: DMatrix<f64>,
     s: DMatrix<f64>,
     lit: DMatrix<f64>,
-    z: DMatrix<f64>,
     zt: DMatrix<f64>,
     v: DVector<f64>,
     /// Per feature (up to W observations): cameras, slots, Jacobians, residuals, `T` (2W × 2W)
@@ -425,13 +423,40 @@ struct Work {
     /// 15 × 6W: `Φ P_IC`; 6 × d: the rows of a new clone.
     pic: DMatrix<f64>,
     aug: DMatrix<f64>,
-    /// 3 × d: `H_x1 P_{c,:}` of a SLAM feature's initialisation.
+    /// d × 3: `Bᵀ = (H_x1 P_{c,:})ᵀ` of a SLAM feature's initialisation.
     brow: DMatrix<f64>,
+    /// 6W × 3: `H_x1ᵀ` of a SLAM feature's initialisation (local clone columns).
+    gt: DMatrix<f64>,
     /// Panel scratch of the products (12 × 6W: an 8-row panel of A and 4 padded columns of B).
     pack: Vec<f64>,
 }
 
+/// Rows `r0..r1` of the batch `H₀` are zero outside state columns `a..b`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct RowBlock {
+    r0: usize,
+    r1: usize,
+    a: usize,
+    b: usize,
+}
+
 impl Work {
+    /// Records that rows `r0..r1` of the batch have their non-zeros in state columns `a..b`;
+    /// extends an earlier block of the same columns that ends at `r0` (the SLAM rows' pose
+    /// columns: one block for all of a frame's points).
+    fn push_block(&mut self, r0: usize, r1: usize, a: usize, b: usize) {
+        if let Some(blk) = self
+            .blocks
+            .iter_mut()
+            .rev()
+            .find(|x| x.r1 == r0 && x.a == a && x.b == b)
+        {
+            blk.r1 = r1;
+            return;
+        }
+        self.blocks.push(RowBlock { r0, r1, a, b });
+    }
+
     fn new(window: usize, slam: usize) -> Self {
         let c = 6 * window;
         let d = 15 + c + 3 * slam;
@@ -441,15 +466,14 @@ impl Work {
             rb: DVector::zeros(r),
             rows: 0,
             involved: alloc::vec![false; d],
-            idx: Vec::with_capacity(d),
-            hc: DMatrix::zeros(r, d),
+            // At most two blocks per row: a feature of m ≥ 2 observations has 2m − 3 rows
+            // and at most m runs of clones (two for m = 2: one row), a SLAM point two rows
+            // and two blocks.
+            blocks: Vec::with_capacity(2 * r),
             ht: DMatrix::zeros(d, r),
-            pc: DMatrix::zeros(d, d),
             y: DMatrix::zeros(d, r),
-            yc: DMatrix::zeros(d.max(r), r),
             s: DMatrix::zeros(r, r),
             lit: DMatrix::zeros(r, r),
-            z: DMatrix::zeros(d, r),
             zt: DMatrix::zeros(r, d),
             v: DVector::zeros(r),
             cams: Vec::with_capacity(window),
@@ -463,7 +487,8 @@ impl Work {
             hv: alloc::vec![0.0; 2 * window],
             pic: DMatrix::zeros(15, d - 15),
             aug: DMatrix::zeros(6, d),
-            brow: DMatrix::zeros(3, d),
+            brow: DMatrix::zeros(d, 3),
+            gt: DMatrix::zeros(6 * window, 3),
             pack: alloc::vec![0.0; 12 * d.max(r)],
         }
     }
@@ -787,7 +812,14 @@ impl Msckf {
             let ol = 15 + 6 * ws.slots[l];
             for k in 0..=l {
                 let ok = 15 + 6 * ws.slots[k];
-                let pkl: Matrix6<f64> = self.p.fixed_view::<6, 6>(ok, ol).into_owned();
+                // Column by column (a fixed-length copy; `fixed_view().into_owned()` went
+                // element by element and was a third of this function's time).
+                let mut pkl = Matrix6::<f64>::zeros();
+                let (ps, pd) = (self.p.as_slice(), self.p.nrows());
+                for b in 0..6 {
+                    let o = (ol + b) * pd + ok;
+                    pkl.as_mut_slice()[6 * b..6 * b + 6].copy_from_slice(&ps[o..o + 6]);
+                }
                 let tkl = ws.jx[k] * pkl * ws.jx[l].transpose();
                 for a in 0..2 {
                     for b in 0..2 {
@@ -911,6 +943,16 @@ impl Msckf {
                 ws.involved[s6 + b] = true;
             }
         }
+        // The rows' blocks: runs of consecutive clone slots (a track's clones are
+        // consecutive, so one run, or two where it wraps around the window).
+        let mut k0 = 0;
+        for k in 1..=m {
+            if k == m || ws.slots[k] != ws.slots[k - 1] + 1 {
+                let a = 15 + 6 * ws.slots[k0];
+                ws.push_block(r0, r0 + n0, a, 15 + 6 * ws.slots[k - 1] + 6);
+                k0 = k;
+            }
+        }
         for i in 0..n0 {
             ws.rb[r0 + i] = ws.hl[(3 + i, cols - 1)];
         }
@@ -970,24 +1012,40 @@ impl Msckf {
             return;
         };
         let d = self.p.nrows();
-        // B = H_x1 P_{c,:} (3 × d), from the columns of `P` at the feature's clones.
+        // B = H_x1 P_{c,:} (3 × d), as Bᵀ = P_{:,c} H_x1ᵀ (d × 3) from the columns of `P`
+        // at the feature's clones, one product per run of consecutive clone slots.
+        let gt = &mut ws.gt;
+        for k in 0..6 * m {
+            for i in 0..3 {
+                gt[(k, i)] = hl[(i, 3 + k)];
+            }
+        }
         let brow = &mut ws.brow;
         brow.fill(0.0);
-        for k in 0..m {
-            let o = 15 + 6 * ws.slots[k];
-            for b in 0..6 {
-                let g = Vector3::new(
-                    hl[(0, 3 + 6 * k + b)],
-                    hl[(1, 3 + 6 * k + b)],
-                    hl[(2, 3 + 6 * k + b)],
+        let mut k0 = 0;
+        for k in 1..=m {
+            if k == m || ws.slots[k] != ws.slots[k - 1] + 1 {
+                let gr = gt.nrows();
+                gemm_acc(
+                    d,
+                    3,
+                    6 * (k - k0),
+                    1.0,
+                    self.p.as_slice(),
+                    Block {
+                        offset: (15 + 6 * ws.slots[k0]) * d,
+                        ld: d,
+                    },
+                    gt.as_slice(),
+                    Block {
+                        offset: 6 * k0,
+                        ld: gr,
+                    },
+                    brow.as_mut_slice(),
+                    Block { offset: 0, ld: d },
+                    &mut ws.pack,
                 );
-                let col = self.p.column(o + b);
-                for j in 0..d {
-                    let pj = col[j];
-                    for i in 0..3 {
-                        brow[(i, j)] += g[i] * pj;
-                    }
-                }
+                k0 = k;
             }
         }
         // M = H_x1 P H_x1ᵀ + σ² I = B H_x1ᵀ (at the clone columns) + σ² I.
@@ -998,7 +1056,7 @@ impl Msckf {
             for b in 0..6 {
                 for i in 0..3 {
                     for q in 0..3 {
-                        mm[(i, q)] += brow[(i, o + b)] * hl[(q, 3 + 6 * k + b)];
+                        mm[(i, q)] += brow[(o + b, i)] * hl[(q, 3 + 6 * k + b)];
                     }
                 }
             }
@@ -1019,9 +1077,9 @@ impl Msckf {
         };
         let fo = self.slam_offset + 3 * s;
         // The evicted feature's columns are zero in `P` now.
-        brow.view_mut((0, fo), (3, 3)).fill(0.0);
+        brow.view_mut((fo, 0), (3, 3)).fill(0.0);
         for j in 0..d {
-            let v = -(a * Vector3::new(brow[(0, j)], brow[(1, j)], brow[(2, j)]));
+            let v = -(a * Vector3::new(brow[(j, 0)], brow[(j, 1)], brow[(j, 2)]));
             for i in 0..3 {
                 self.p[(fo + i, j)] = v[i];
                 self.p[(j, fo + i)] = v[i];
@@ -1108,6 +1166,10 @@ impl Msckf {
             ws.hb[(r0 + 1, c)] = h[(1, b)];
             ws.involved[c] = true;
         }
+        // The point's own columns, and the pose columns (0..9: δp, δv — zero — and δθ),
+        // shared with the frame's other points.
+        ws.push_block(r0, r0 + 2, fo, fo + 3);
+        ws.push_block(r0, r0 + 2, 0, 9);
         ws.rb[r0] = res[0];
         ws.rb[r0 + 1] = res[1];
         ws.rows += 2;
@@ -1120,152 +1182,131 @@ impl Msckf {
     }
 
     /// The EKF update with the batch's stacked projected rows `r₀ = H₀ δx + n₀`
-    /// (`n₀ ~ 𝒩(0, σ² I)`), on the involved clone columns `c` only (`H₀` is zero elsewhere):
-    /// `Y = P_{:,c} H₀ᵀ`, `S = H₀ Y_c + σ² I = L Lᵀ`, `Z = Y L⁻ᵀ`: `δx += Z L⁻¹ r₀`,
-    /// `P ← P − Z Zᵀ` (= `P − K S Kᵀ`, one rank-`rows` update). Clears the batch.
+    /// (`n₀ ~ 𝒩(0, σ² I)`), on the non-zero blocks of `H₀` only (`ws.blocks`: each row
+    /// touches one run of clones, or a SLAM point's and the pose's columns):
+    /// `Y = P H₀ᵀ = Σ_blocks P_{:,a..b} H₀[rows, a..b]ᵀ`, `S = H₀ Y + σ² I = L Lᵀ`,
+    /// `Z = Y L⁻ᵀ`: `δx += Z L⁻¹ r₀`, `P ← P − Z Zᵀ` (= `P − K S Kᵀ`, one rank-`rows`
+    /// update). Clears the batch.
     fn apply_rows(&mut self, ws: &mut Work) {
         let r = ws.rows;
         if r == 0 {
             return;
         }
-        ws.idx.clear();
-        for (j, inv) in ws.involved.iter_mut().enumerate() {
-            if *inv {
-                ws.idx.push(j);
-            }
+        let mut c = 0;
+        for inv in ws.involved.iter_mut() {
+            c += usize::from(*inv);
             *inv = false;
         }
-        let c = ws.idx.len();
         let d = self.p.nrows();
         self.stats.batches += 1;
         self.stats.columns += c as u64;
-        // H₀ on the involved columns, and its transpose; the columns of P at c.
-        for (a, &la) in ws.idx.iter().enumerate() {
-            ws.hc
-                .view_mut((0, a), (r, 1))
-                .copy_from(&ws.hb.view((0, la), (r, 1)));
-            ws.pc.column_mut(a).copy_from(&self.p.column(ws.idx[a]));
-        }
-        ws.ht
-            .view_mut((0, 0), (c, r))
-            .tr_copy_from(&ws.hc.view((0, 0), (r, c)));
         let at = |m: &DMatrix<f64>, i: usize, j: usize| Block {
             offset: i + j * m.nrows(),
             ld: m.nrows(),
         };
-        let (yb, pcb, htb) = (at(&ws.y, 0, 0), at(&ws.pc, 0, 0), at(&ws.ht, 0, 0));
-        ws.y.view_mut((0, 0), (d, r)).fill(0.0);
-        gemm_acc(
-            d,
-            r,
-            c,
-            1.0,
-            ws.pc.as_slice(),
-            pcb,
-            ws.ht.as_slice(),
-            htb,
-            ws.y.as_mut_slice(),
-            yb,
-            &mut ws.pack,
-        );
-        let (yrows, ycrows) = (ws.y.nrows(), ws.yc.nrows());
-        for i in 0..r {
-            let src = &ws.y.as_slice()[i * yrows..i * yrows + d];
-            let dst = &mut ws.yc.as_mut_slice()[i * ycrows..i * ycrows + c];
-            for (x, &ia) in dst.iter_mut().zip(&ws.idx) {
-                *x = src[ia];
+        // H₀ᵀ on the blocks.
+        let (hr, tr) = (ws.hb.nrows(), ws.ht.nrows());
+        for blk in &ws.blocks {
+            let (hb, ht) = (ws.hb.as_slice(), ws.ht.as_mut_slice());
+            for i in blk.r0..blk.r1 {
+                for j in blk.a..blk.b {
+                    ht[j + i * tr] = hb[i + j * hr];
+                }
             }
         }
-        // S = H₀ Y on the upper triangle by 8-row panels (as the downdate of `P`), mirrored:
-        // exactly symmetric, then the pixel noise on the diagonal.
-        ws.s.view_mut((0, 0), (r, r)).fill(0.0);
-        let sr = ws.s.nrows();
-        for i0 in (0..r).step_by(8) {
-            let sblk = at(&ws.s, i0, i0);
+        // Y = P H₀ᵀ, block by block: the block's rows of H₀ against the block's columns of P.
+        let pd = self.p.nrows();
+        ws.y.view_mut((0, 0), (d, r)).fill(0.0);
+        for blk in &ws.blocks {
+            let yblk = at(&ws.y, 0, blk.r0);
             gemm_acc(
-                (r - i0).min(8),
-                r - i0,
-                c,
+                d,
+                blk.r1 - blk.r0,
+                blk.b - blk.a,
                 1.0,
-                ws.hc.as_slice(),
-                at(&ws.hc, i0, 0),
-                ws.yc.as_slice(),
-                at(&ws.yc, 0, i0),
-                ws.s.as_mut_slice(),
-                sblk,
+                self.p.as_slice(),
+                Block {
+                    offset: blk.a * pd,
+                    ld: pd,
+                },
+                ws.ht.as_slice(),
+                at(&ws.ht, blk.a, blk.r0),
+                ws.y.as_mut_slice(),
+                yblk,
                 &mut ws.pack,
             );
+        }
+        // S = H₀ Y on the upper triangle (each block's rows by 8-row panels, from the
+        // panel's first row on), mirrored: exactly symmetric, then the pixel noise on the
+        // diagonal.
+        ws.s.view_mut((0, 0), (r, r)).fill(0.0);
+        let sr = ws.s.nrows();
+        for blk in &ws.blocks {
+            for i0 in (blk.r0..blk.r1).step_by(8) {
+                let sblk = at(&ws.s, i0, i0);
+                gemm_acc(
+                    (blk.r1 - i0).min(8),
+                    r - i0,
+                    blk.b - blk.a,
+                    1.0,
+                    ws.hb.as_slice(),
+                    at(&ws.hb, i0, blk.a),
+                    ws.y.as_slice(),
+                    at(&ws.y, blk.a, i0),
+                    ws.s.as_mut_slice(),
+                    sblk,
+                    &mut ws.pack,
+                );
+            }
         }
         mirror_upper(ws.s.as_mut_slice(), sr, r);
         let sig2 = self.params.ekf.pixel_sigma * self.params.ekf.pixel_sigma;
         for a in 0..r {
             ws.s[(a, a)] += sig2;
         }
-        // Clear the batch's rows for the next one.
-        ws.hb.view_mut((0, 0), (r, ws.hb.ncols())).fill(0.0);
+        // Clear the batch's blocks (every non-zero of H₀ is in one) for the next one.
+        for blk in ws.blocks.drain(..) {
+            ws.hb
+                .view_mut((blk.r0, blk.a), (blk.r1 - blk.r0, blk.b - blk.a))
+                .fill(0.0);
+        }
         ws.rows = 0;
         if !cholesky_in_place(&mut ws.s, r, 1e-14, false) {
             self.stats.features_dropped += 1;
             return;
         }
-        // L⁻¹ (lower) column by column, by forward substitution from row j (column j of
-        // L⁻¹ is zero above row j), in the scratch `yc` (no longer needed); then L⁻ᵀ.
-        let (yr, sr) = (ws.yc.nrows(), ws.s.nrows());
-        ws.yc.view_mut((0, 0), (r, r)).fill(0.0);
-        for j in 0..r {
-            let x = &mut ws.yc.as_mut_slice()[j * yr..j * yr + r];
-            x[j] = 1.0;
-            let l = ws.s.as_slice();
-            for q in j..r {
-                let v = x[q] / l[q * sr + q];
-                x[q] = v;
-                for (xi, li) in x[q + 1..r].iter_mut().zip(&l[q * sr + q + 1..q * sr + r]) {
-                    *xi -= li * v;
-                }
-            }
-        }
+        // Z = Y L⁻ᵀ in place of Y: the triangular solve Z Lᵀ = Y (no L⁻¹ formed).
         ws.lit
             .view_mut((0, 0), (r, r))
-            .tr_copy_from(&ws.yc.view((0, 0), (r, r)));
-        // Now `lit` holds (Lᵀ)⁻¹ = L⁻ᵀ column by column: Z = Y L⁻ᵀ.
-        // Four columns at a time: those of L⁻ᵀ are zero below row j + 3.
-        ws.z.view_mut((0, 0), (d, r)).fill(0.0);
-        for j in (0..r).step_by(4) {
-            let w = (r - j).min(4);
-            let (zb, litb) = (at(&ws.z, 0, j), at(&ws.lit, 0, j));
-            gemm_acc(
-                d,
-                w,
-                j + w,
-                1.0,
-                ws.y.as_slice(),
-                yb,
-                ws.lit.as_slice(),
-                litb,
-                ws.z.as_mut_slice(),
-                zb,
-                &mut ws.pack,
-            );
-        }
+            .tr_copy_from(&ws.s.view((0, 0), (r, r)));
+        let (yr, lr) = (ws.y.nrows(), ws.lit.nrows());
+        solve_lower_t_right(
+            d,
+            r,
+            ws.y.as_mut_slice(),
+            yr,
+            ws.lit.as_slice(),
+            lr,
+            &mut ws.pack,
+        );
         ws.v.rows_mut(0, r).copy_from(&ws.rb.rows(0, r));
         forward_solve(&ws.s, r, &mut ws.v.as_mut_slice()[..r]);
         self.dx
-            .gemv(1.0, &ws.z.view((0, 0), (d, r)), &ws.v.rows(0, r), 1.0);
+            .gemv(1.0, &ws.y.view((0, 0), (d, r)), &ws.v.rows(0, r), 1.0);
         ws.zt
             .view_mut((0, 0), (r, d))
-            .tr_copy_from(&ws.z.view((0, 0), (d, r)));
+            .tr_copy_from(&ws.y.view((0, 0), (d, r)));
         // P −= Z Zᵀ on the upper triangle, by panels of 8 rows from the diagonal on (half
         // of the product and an 8 × 8 corner per panel), then mirrored: `P` is left exactly
         // symmetric, so `inject` need not symmetrise it.
-        let pd = self.p.nrows();
         for i0 in (0..d).step_by(8) {
             gemm_acc(
                 (d - i0).min(8),
                 d - i0,
                 r,
                 -1.0,
-                ws.z.as_slice(),
-                at(&ws.z, i0, 0),
+                ws.y.as_slice(),
+                at(&ws.y, i0, 0),
                 ws.zt.as_slice(),
                 at(&ws.zt, 0, i0),
                 self.p.as_mut_slice(),
@@ -1734,6 +1775,9 @@ mod tests {
             }
             ws.rb[i] = res[i];
         }
+        for (a, b) in [(0, 9), (21, 27), (33, 39), (42, 45)] {
+            ws.push_block(0, r, a, b);
+        }
         ws.rows = r;
         f.apply_rows(&mut ws);
         let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
@@ -1751,6 +1795,85 @@ mod tests {
         assert_eq!(f.stats().batches, 1);
         assert_eq!(f.stats().columns, 12 + 6 + 3);
         assert_eq!(ws.rows, 0);
+        assert!(ws.hb.iter().all(|&x| x == 0.0) && !ws.involved.iter().any(|&i| i));
+    }
+
+    /// The update on a batch of many sparse blocks (a feature whose clones wrap around the
+    /// window, features of different row counts and clone runs, two SLAM points whose pose
+    /// columns merge into one block, blocks of more than one 8-row panel) is the textbook
+    /// Kalman update of the dense `H₀`.
+    #[test]
+    fn the_block_sparse_batch_is_the_kalman_update() {
+        let params = MsckfParams {
+            window: 6,
+            min_observations: 2,
+            slam_features: 4,
+            slam_min_observations: 3,
+            ..MsckfParams::default()
+        };
+        let mut f = Msckf::new(params, PinholeCamera::DVS240).unwrap();
+        let d = 15 + 36 + 12;
+        assert_eq!(f.p.nrows(), d);
+        let mut rng = crate::rng::SeededRng::new(17);
+        let a = DMatrix::from_fn(d, d, |_, _| rng.unit() - 0.5);
+        let p0 = &a * a.transpose() + DMatrix::identity(d, d) * 0.1;
+        f.p.copy_from(&p0);
+        let mut ws = core::mem::take(&mut f.work);
+        let (fo0, fo2) = (15 + 36, 15 + 36 + 6);
+        // (rows, column ranges) in the order the filter appends them.
+        type Group<'a> = (usize, usize, &'a [(usize, usize)]);
+        let groups: [Group; 6] = [
+            (0, 11, &[(39, 51), (15, 27)]), // clones 4, 5, 0, 1 (wrapped)
+            (11, 14, &[(21, 33)]),          // clones 1, 2
+            (14, 16, &[(fo0, fo0 + 3), (0, 9)]),
+            (16, 18, &[(fo2, fo2 + 3), (0, 9)]),
+            (18, 27, &[(21, 33)]), // clones 1, 2 again, not adjacent to rows 11..14
+            (27, 30, &[(15, 51)]), // every clone
+        ];
+        let r = 30;
+        let mut h = DMatrix::zeros(r, d);
+        for &(r0, r1, ranges) in &groups {
+            for &(a, b) in ranges {
+                for i in r0..r1 {
+                    for j in a..b {
+                        // The SLAM rows' δv columns stay zero, as in `slam_rows`.
+                        if !(a == 0 && (3..6).contains(&j)) {
+                            h[(i, j)] = rng.unit() - 0.5;
+                        }
+                    }
+                }
+                ws.push_block(r0, r1, a, b);
+            }
+        }
+        assert_eq!(ws.blocks.len(), 8);
+        assert!(ws.blocks.contains(&RowBlock {
+            r0: 14,
+            r1: 18,
+            a: 0,
+            b: 9
+        }));
+        let res = DVector::from_fn(r, |_, _| rng.unit() - 0.5);
+        for i in 0..r {
+            for j in 0..d {
+                ws.hb[(i, j)] = h[(i, j)];
+                ws.involved[j] |= h[(i, j)] != 0.0;
+            }
+            ws.rb[i] = res[i];
+        }
+        ws.rows = r;
+        f.apply_rows(&mut ws);
+        let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
+        let s = &h * &p0 * h.transpose() + DMatrix::identity(r, r) * sig2;
+        let k = &p0 * h.transpose() * s.try_inverse().unwrap();
+        let dx = &k * &res;
+        let p1 = &p0 - &k * &h * &p0;
+        let e = (&f.dx - &dx).amax();
+        assert!(e < 1e-10 * (1.0 + dx.amax()), "{e}");
+        let err = (&f.p - &p1).amax();
+        assert!(err < 1e-10 * p1.amax(), "{err}");
+        assert_eq!(f.p, f.p.transpose());
+        assert_eq!(ws.rows, 0);
+        assert!(ws.blocks.is_empty());
         assert!(ws.hb.iter().all(|&x| x == 0.0) && !ws.involved.iter().any(|&i| i));
     }
 
@@ -1813,6 +1936,8 @@ mod tests {
             }
             ws.rb[i] = res[i];
         }
+        ws.push_block(0, r, 0, 36);
+        ws.push_block(0, r, 39, d);
         ws.rows = r;
         f.apply_rows(&mut ws);
         let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
