@@ -399,6 +399,21 @@ struct Work {
     /// state columns (a feature's run of clones, a SLAM point's three columns, the pose
     /// columns of the SLAM rows). Every non-zero of `H₀` lies in exactly one block.
     blocks: Vec<RowBlock>,
+    /// The batch's features in factored form, `H₀ = Q⊥ᵀ H_x` (`H_x` block-diagonal: clone
+    /// `k`'s 2 × 6 Jacobian; `Q⊥ᵀ` three Householder reflections), for `H₀ P = Q⊥ᵀ (H_x P)`
+    /// at `O(m d)` instead of the `O(m² d)` of the dense rows: per feature its first row,
+    /// observation count and offsets into `fj`/`fslots` (clone Jacobians and slots) and
+    /// `fv` (reflection vectors, `2m` each, zero above their first row) with their scales.
+    factored: Vec<Factored>,
+    fj: Vec<SMatrix<f64, 2, 6>>,
+    fslots: Vec<usize>,
+    fv: Vec<f64>,
+    /// This feature's reflections (2W × 3, column `k` from row `k` on) and scales (`2/vᵀv`,
+    /// zero for a skipped one).
+    refl: DMatrix<f64>,
+    rscale: [f64; 3],
+    /// d × (2W + 1): `(H_x P)ᵀ` of one feature, reflected, and a column of scratch.
+    gx: DMatrix<f64>,
     /// `H₀ᵀ` on the blocks (d × R; only the blocks' entries are meaningful); `Y = P H₀ᵀ`
     /// then `Z = Y L⁻ᵀ` in its place (d × R); `S` then its Cholesky factor `L` (R × R),
     /// `Lᵀ` (R × R); `Zᵀ` (R × d); a vector (R).
@@ -431,6 +446,18 @@ struct Work {
     pack: Vec<f64>,
 }
 
+/// A feature's rows in the batch in factored form: rows `r0..r0 + 2m − 3`, `m`
+/// observations, clone Jacobians and slots from `fj[j0..]`/`fslots[j0..]`, reflection
+/// vectors from `fv[v0..]` (three of `2m`), their scales.
+#[derive(Clone, Copy, Debug)]
+struct Factored {
+    r0: usize,
+    m: usize,
+    j0: usize,
+    v0: usize,
+    scale: [f64; 3],
+}
+
 /// Rows `r0..r1` of the batch `H₀` are zero outside state columns `a..b`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct RowBlock {
@@ -438,6 +465,9 @@ struct RowBlock {
     r1: usize,
     a: usize,
     b: usize,
+    /// The rows are a feature's in `Work::factored` (their `H₀ P` is computed from the
+    /// factors, not from this block).
+    factored: bool,
 }
 
 impl Work {
@@ -449,12 +479,49 @@ impl Work {
             .blocks
             .iter_mut()
             .rev()
-            .find(|x| x.r1 == r0 && x.a == a && x.b == b)
+            .find(|x| x.r1 == r0 && x.a == a && x.b == b && !x.factored)
         {
             blk.r1 = r1;
             return;
         }
-        self.blocks.push(RowBlock { r0, r1, a, b });
+        self.blocks.push(RowBlock {
+            r0,
+            r1,
+            a,
+            b,
+            factored: false,
+        });
+    }
+
+    /// Records the feature whose `2m − 3` rows start at `r0` in factored form (from `jx`,
+    /// `slots`, `refl`, `rscale`) and marks its blocks (the last pushed, from `r0`) factored.
+    fn push_factored(&mut self, r0: usize, m: usize) {
+        let n = 2 * m;
+        let (j0, v0) = (self.fj.len(), self.fv.len());
+        self.fj.extend_from_slice(&self.jx[..m]);
+        self.fslots.extend_from_slice(&self.slots[..m]);
+        let rl = self.refl.nrows();
+        for k in 0..3 {
+            let col = &self.refl.as_slice()[k * rl..k * rl + n];
+            self.fv.extend(
+                col.iter()
+                    .enumerate()
+                    .map(|(i, &x)| if i < k { 0.0 } else { x }),
+            );
+        }
+        self.factored.push(Factored {
+            r0,
+            m,
+            j0,
+            v0,
+            scale: self.rscale,
+        });
+        for blk in self.blocks.iter_mut().rev() {
+            if blk.r0 != r0 {
+                break;
+            }
+            blk.factored = true;
+        }
     }
 
     fn new(window: usize, slam: usize) -> Self {
@@ -470,6 +537,14 @@ impl Work {
             // and at most m runs of clones (two for m = 2: one row), a SLAM point two rows
             // and two blocks.
             blocks: Vec::with_capacity(2 * r),
+            // A feature has at least one row and m ≤ 2m − 3 + 1 observations.
+            factored: Vec::with_capacity(r),
+            fj: Vec::with_capacity(2 * r),
+            fslots: Vec::with_capacity(2 * r),
+            fv: Vec::with_capacity(12 * r),
+            refl: DMatrix::zeros(2 * window, 3),
+            rscale: [0.0; 3],
+            gx: DMatrix::zeros(d, 2 * window + 1),
             ht: DMatrix::zeros(d, r),
             y: DMatrix::zeros(d, r),
             s: DMatrix::zeros(r, r),
@@ -895,6 +970,7 @@ impl Msckf {
             }
         }
         let hrows = hl.nrows();
+        ws.rscale = [0.0; 3];
         for k in 0..3 {
             let data = hl.as_mut_slice();
             let colk = &data[k * hrows + k..k * hrows + n];
@@ -912,6 +988,10 @@ impl Msckf {
                 continue;
             }
             let scale = 2.0 / vv;
+            // Kept for the batch's `H₀ P = Q⊥ᵀ (H_x P)` (`apply_rows`).
+            let rl = ws.refl.nrows();
+            ws.refl.as_mut_slice()[k * rl + k..k * rl + n].copy_from_slice(v);
+            ws.rscale[k] = scale;
             for j in k..cols {
                 let cj = &mut data[j * hrows + k..j * hrows + n];
                 let dot: f64 = cj.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
@@ -953,6 +1033,8 @@ impl Msckf {
                 k0 = k;
             }
         }
+        // Its factors `H₀ = Q⊥ᵀ H_x` (the clone Jacobians and the three reflections).
+        ws.push_factored(r0, m);
         for i in 0..n0 {
             ws.rb[r0 + i] = ws.hl[(3 + i, cols - 1)];
         }
@@ -1217,7 +1299,7 @@ impl Msckf {
         // Y = P H₀ᵀ, block by block: the block's rows of H₀ against the block's columns of P.
         let pd = self.p.nrows();
         ws.y.view_mut((0, 0), (d, r)).fill(0.0);
-        for blk in &ws.blocks {
+        for blk in ws.blocks.iter().filter(|b| !b.factored) {
             let yblk = at(&ws.y, 0, blk.r0);
             gemm_acc(
                 d,
@@ -1235,6 +1317,56 @@ impl Msckf {
                 yblk,
                 &mut ws.pack,
             );
+        }
+        // The features' Y columns from their factors: `(H_x P)ᵀ = P H_xᵀ` (column `2k + a`
+        // is `P_{:,clone k} J_k[a, :]ᵀ`), the three reflections from the right, then its
+        // columns 3.. are the feature's rows' `Y = P H₀ᵀ`.
+        let (gr, yr) = (ws.gx.nrows(), ws.y.nrows());
+        for ff in &ws.factored {
+            let n = 2 * ff.m;
+            let gx = ws.gx.as_mut_slice();
+            let ps = self.p.as_slice();
+            for k in 0..ff.m {
+                let o = 15 + 6 * ws.fslots[ff.j0 + k];
+                let jk = &ws.fj[ff.j0 + k];
+                for a in 0..2 {
+                    let g = &mut gx[(2 * k + a) * gr..(2 * k + a) * gr + d];
+                    g.fill(0.0);
+                    for b in 0..6 {
+                        let jab = jk[(a, b)];
+                        let pc = &ps[(o + b) * pd..(o + b) * pd + d];
+                        for (x, y) in g.iter_mut().zip(pc) {
+                            *x += jab * y;
+                        }
+                    }
+                }
+            }
+            for (q, &scale) in ff.scale.iter().enumerate() {
+                if scale == 0.0 {
+                    continue;
+                }
+                let v = &ws.fv[ff.v0 + q * n..ff.v0 + (q + 1) * n];
+                // w = G v, G ← G − scale · w vᵀ (columns q.. : v is zero above row q).
+                let (gq, wv) = gx.split_at_mut(n * gr);
+                let w = &mut wv[..d];
+                w.fill(0.0);
+                for (t, &vt) in v.iter().enumerate().skip(q) {
+                    for (x, y) in w.iter_mut().zip(&gq[t * gr..t * gr + d]) {
+                        *x += vt * y;
+                    }
+                }
+                for (t, &vt) in v.iter().enumerate().skip(q) {
+                    let f = scale * vt;
+                    for (x, y) in gq[t * gr..t * gr + d].iter_mut().zip(w.iter()) {
+                        *x -= f * y;
+                    }
+                }
+            }
+            let ys = ws.y.as_mut_slice();
+            for i in 0..n - 3 {
+                let src = &gx[(3 + i) * gr..(3 + i) * gr + d];
+                ys[(ff.r0 + i) * yr..(ff.r0 + i) * yr + d].copy_from_slice(src);
+            }
         }
         // S = H₀ Y on the upper triangle (each block's rows by 8-row panels, from the
         // panel's first row on), mirrored: exactly symmetric, then the pixel noise on the
@@ -1265,6 +1397,10 @@ impl Msckf {
             ws.s[(a, a)] += sig2;
         }
         // Clear the batch's blocks (every non-zero of H₀ is in one) for the next one.
+        ws.factored.clear();
+        ws.fj.clear();
+        ws.fslots.clear();
+        ws.fv.clear();
         for blk in ws.blocks.drain(..) {
             ws.hb
                 .view_mut((blk.r0, blk.a), (blk.r1 - blk.r0, blk.b - blk.a))
@@ -1850,7 +1986,8 @@ mod tests {
             r0: 14,
             r1: 18,
             a: 0,
-            b: 9
+            b: 9,
+            factored: false,
         }));
         let res = DVector::from_fn(r, |_, _| rng.unit() - 0.5);
         for i in 0..r {
@@ -1875,6 +2012,92 @@ mod tests {
         assert_eq!(ws.rows, 0);
         assert!(ws.blocks.is_empty());
         assert!(ws.hb.iter().all(|&x| x == 0.0) && !ws.involved.iter().any(|&i| i));
+    }
+
+    /// Features through the filter's own path (`feature_rows`: triangulation, gate, the
+    /// three reflections, a SLAM initialisation between them) and then the batched update,
+    /// whose `Y = P H₀ᵀ` comes from the factors `Q⊥ᵀ (H_x P)`: the result is the textbook
+    /// Kalman update with the dense rows `H₀` the batch holds and the `P` after the
+    /// initialisation. One feature's clones wrap around the window (two blocks).
+    #[test]
+    fn the_factored_feature_rows_give_the_kalman_update() {
+        let params = MsckfParams {
+            window: 6,
+            min_observations: 3,
+            slam_features: 1,
+            slam_min_observations: 6,
+            ..MsckfParams::default()
+        };
+        let cam = PinholeCamera::DVS240;
+        let focal = cam.focal();
+        let mut f = Msckf::new(params, cam).unwrap();
+        let d = f.p.nrows();
+        let mut rng = crate::rng::SeededRng::new(23);
+        let a = DMatrix::from_fn(d, d, |_, _| rng.normal() * 0.002);
+        let p0 = &a * a.transpose() + DMatrix::identity(d, d) * 1e-5;
+        f.p.copy_from(&p0);
+        f.frames = 1;
+        for serial in 4..10u64 {
+            let k = serial as f64;
+            f.clones[(serial % 6) as usize] = CloneSlot {
+                r: UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.02 * k, 0.01 * k))
+                    .to_rotation_matrix()
+                    .into_inner(),
+                p: Vector3::new(0.25 * k, 0.05 * k, 0.0),
+                serial,
+                active: true,
+            };
+        }
+        f.next_clone = 10;
+        let mut feature = |world: Vector3<f64>, serials: core::ops::Range<u64>, key| {
+            let obs = serials
+                .map(|serial| {
+                    let c = f.clones[(serial % 6) as usize];
+                    let xc = c.r.transpose() * (world - c.p);
+                    FeatureObs {
+                        clone: serial,
+                        uv: (
+                            xc.x / xc.z + 0.3 * rng.normal() / focal,
+                            xc.y / xc.z + 0.3 * rng.normal() / focal,
+                        ),
+                        rel_r: Matrix3::identity(),
+                        rel_p: Vector3::zeros(),
+                    }
+                })
+                .collect();
+            Feature {
+                key,
+                obs,
+                seen: 9,
+                world: world + Vector3::new(0.1, -0.1, 0.2),
+            }
+        };
+        // Slots 4, 5, 0, 1, 2, 3 (wrapped, and a SLAM initialisation), then slots 0, 1, 2.
+        let fa = feature(Vector3::new(2.0, 0.5, 4.0), 4..10, (1, 0));
+        let fb = feature(Vector3::new(2.5, -0.4, 5.0), 6..9, (2, 0));
+        let mut ws = core::mem::take(&mut f.work);
+        assert!(f.feature_rows(&fa, &mut ws));
+        assert!(f.feature_rows(&fb, &mut ws));
+        assert!(f.slam[0].active, "{:?}", f.stats());
+        assert_eq!(ws.factored.len(), 2);
+        assert_eq!(ws.blocks.len(), 3);
+        let r = ws.rows;
+        assert_eq!(r, 9 + 3);
+        let h = ws.hb.view((0, 0), (r, d)).into_owned();
+        let res = ws.rb.rows(0, r).into_owned();
+        let (p1, dx1) = (f.p.clone(), f.dx.clone());
+        f.apply_rows(&mut ws);
+        let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
+        let sm = &h * &p1 * h.transpose() + DMatrix::identity(r, r) * sig2;
+        let k = &p1 * h.transpose() * sm.try_inverse().unwrap();
+        let dx = dx1 + &k * &res;
+        let p2 = &p1 - &k * &h * &p1;
+        let e = (&f.dx - &dx).amax();
+        assert!(e < 1e-9 * (1.0 + dx.amax()), "{e}");
+        let err = (&f.p - &p2).amax();
+        assert!(err < 1e-9 * p2.amax(), "{err} of {}", p2.amax());
+        assert!(ws.factored.is_empty() && ws.fj.is_empty() && ws.fv.is_empty());
+        assert!(ws.hb.iter().all(|&x| x == 0.0));
     }
 
     /// Marginalising a SLAM feature drops its rows and columns and leaves every other entry
