@@ -246,17 +246,8 @@ pub(crate) fn mirror_upper(a: &mut [f64], ld: usize, n: usize) {
     for j0 in (0..n).step_by(T) {
         for i0 in (j0..n).step_by(T) {
             for j in j0..(j0 + T).min(n) {
-                let (lo, hi) = (i0.max(j + 1), (i0 + T).min(n));
-                if lo >= hi {
-                    continue;
-                }
-                // Column j's rows lo..hi (before column j + 1) from row j of columns lo..hi
-                // (from column j + 1 on, stride ld): iterators, no per-element bounds checks.
-                let (left, right) = a.split_at_mut((j + 1) * ld);
-                let dst = &mut left[j * ld + lo..j * ld + hi];
-                let src = right[(lo - j - 1) * ld + j..].iter().step_by(ld);
-                for (x, y) in dst.iter_mut().zip(src) {
-                    *x = *y;
+                for i in i0.max(j + 1)..(i0 + T).min(n) {
+                    a[i + j * ld] = a[j + i * ld];
                 }
             }
         }

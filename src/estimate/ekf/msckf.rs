@@ -1318,56 +1318,8 @@ impl Msckf {
                 &mut ws.pack,
             );
         }
-        // The features' Y columns from their factors: `(H_x P)ᵀ = P H_xᵀ` (column `2k + a`
-        // is `P_{:,clone k} J_k[a, :]ᵀ`), the three reflections from the right, then its
-        // columns 3.. are the feature's rows' `Y = P H₀ᵀ`.
-        let (gr, yr) = (ws.gx.nrows(), ws.y.nrows());
-        for ff in &ws.factored {
-            let n = 2 * ff.m;
-            let gx = ws.gx.as_mut_slice();
-            let ps = self.p.as_slice();
-            for k in 0..ff.m {
-                let o = 15 + 6 * ws.fslots[ff.j0 + k];
-                let jk = &ws.fj[ff.j0 + k];
-                for a in 0..2 {
-                    let g = &mut gx[(2 * k + a) * gr..(2 * k + a) * gr + d];
-                    g.fill(0.0);
-                    for b in 0..6 {
-                        let jab = jk[(a, b)];
-                        let pc = &ps[(o + b) * pd..(o + b) * pd + d];
-                        for (x, y) in g.iter_mut().zip(pc) {
-                            *x += jab * y;
-                        }
-                    }
-                }
-            }
-            for (q, &scale) in ff.scale.iter().enumerate() {
-                if scale == 0.0 {
-                    continue;
-                }
-                let v = &ws.fv[ff.v0 + q * n..ff.v0 + (q + 1) * n];
-                // w = G v, G ← G − scale · w vᵀ (columns q.. : v is zero above row q).
-                let (gq, wv) = gx.split_at_mut(n * gr);
-                let w = &mut wv[..d];
-                w.fill(0.0);
-                for (t, &vt) in v.iter().enumerate().skip(q) {
-                    for (x, y) in w.iter_mut().zip(&gq[t * gr..t * gr + d]) {
-                        *x += vt * y;
-                    }
-                }
-                for (t, &vt) in v.iter().enumerate().skip(q) {
-                    let f = scale * vt;
-                    for (x, y) in gq[t * gr..t * gr + d].iter_mut().zip(w.iter()) {
-                        *x -= f * y;
-                    }
-                }
-            }
-            let ys = ws.y.as_mut_slice();
-            for i in 0..n - 3 {
-                let src = &gx[(3 + i) * gr..(3 + i) * gr + d];
-                ys[(ff.r0 + i) * yr..(ff.r0 + i) * yr + d].copy_from_slice(src);
-            }
-        }
+        // The features' Y columns from their factors.
+        factored_y(ws, self.p.as_slice(), pd, d);
         // S = H₀ Y on the upper triangle (each block's rows by 8-row panels, from the
         // panel's first row on), mirrored: exactly symmetric, then the pixel noise on the
         // diagonal.
@@ -1541,6 +1493,93 @@ impl Msckf {
                 self.p[(i, j)] = m;
                 self.p[(j, i)] = m;
             }
+        }
+    }
+}
+
+/// The Y columns (`Y = P H₀ᵀ`) of the batch's factored features (`Work::factored`), from
+/// `P` (`p`, leading dimension `pd`, `d` rows): `(H_x P)ᵀ = P H_xᵀ` (column `2k + a` is
+/// `P_{:,clone k} J_k[a, :]ᵀ`), the three reflections from the right, then its columns 3..
+/// are the feature's rows of `Y`. With AVX2 (checked at run time) the same code compiled for
+/// four lanes (separate multiplies and adds, not contracted into fused ones: bit-identical).
+fn factored_y(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
+            // supports the feature, checked just above at run time.
+            unsafe { factored_y_avx2(ws, p, pd, d) };
+            return;
+        }
+    }
+    factored_y_plain(ws, p, pd, d);
+}
+
+/// [`factored_y`] compiled for AVX2.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+fn factored_y_avx2(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
+    factored_y_plain(ws, p, pd, d);
+}
+
+/// [`factored_y`] for any CPU.
+#[inline(always)]
+fn factored_y_plain(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
+    let (gr, yr) = (ws.gx.nrows(), ws.y.nrows());
+    let gx = ws.gx.as_mut_slice();
+    let ys = ws.y.as_mut_slice();
+    for ff in &ws.factored {
+        let n = 2 * ff.m;
+        for k in 0..ff.m {
+            let o = 15 + 6 * ws.fslots[ff.j0 + k];
+            let jk = &ws.fj[ff.j0 + k];
+            for a in 0..2 {
+                let g = &mut gx[(2 * k + a) * gr..(2 * k + a) * gr + d];
+                for b in 0..6 {
+                    let jab = jk[(a, b)];
+                    let pc = &p[(o + b) * pd..(o + b) * pd + d];
+                    if b == 0 {
+                        for (x, y) in g.iter_mut().zip(pc) {
+                            *x = jab * y;
+                        }
+                    } else {
+                        for (x, y) in g.iter_mut().zip(pc) {
+                            *x += jab * y;
+                        }
+                    }
+                }
+            }
+        }
+        for (q, &scale) in ff.scale.iter().enumerate() {
+            if scale == 0.0 {
+                continue;
+            }
+            let v = &ws.fv[ff.v0 + q * n..ff.v0 + (q + 1) * n];
+            // w = G v, G ← G − scale · w vᵀ (columns q..: v is zero above row q).
+            let (gq, wv) = gx.split_at_mut(n * gr);
+            let w = &mut wv[..d];
+            for (t, &vt) in v.iter().enumerate().skip(q) {
+                let col = &gq[t * gr..t * gr + d];
+                if t == q {
+                    for (x, y) in w.iter_mut().zip(col) {
+                        *x = vt * y;
+                    }
+                } else {
+                    for (x, y) in w.iter_mut().zip(col) {
+                        *x += vt * y;
+                    }
+                }
+            }
+            for (t, &vt) in v.iter().enumerate().skip(q) {
+                let f = scale * vt;
+                for (x, y) in gq[t * gr..t * gr + d].iter_mut().zip(w.iter()) {
+                    *x -= f * y;
+                }
+            }
+        }
+        for i in 0..n - 3 {
+            let src = &gx[(3 + i) * gr..(3 + i) * gr + d];
+            ys[(ff.r0 + i) * yr..(ff.r0 + i) * yr + d].copy_from_slice(src);
         }
     }
 }
@@ -2083,6 +2122,12 @@ mod tests {
         assert_eq!(ws.blocks.len(), 3);
         let r = ws.rows;
         assert_eq!(r, 9 + 3);
+        // Both builds of the factored product agree bit for bit.
+        let mut w2 = ws.clone();
+        factored_y(&mut ws, f.p.as_slice(), d, d);
+        factored_y_plain(&mut w2, f.p.as_slice(), d, d);
+        assert_eq!(ws.y.view((0, 0), (d, r)), w2.y.view((0, 0), (d, r)));
+        assert!(ws.y.view((0, 0), (d, r)).amax() > 0.0);
         let h = ws.hb.view((0, 0), (r, d)).into_owned();
         let res = ws.rb.rows(0, r).into_owned();
         let (p1, dx1) = (f.p.clone(), f.dx.clone());
