@@ -117,8 +117,12 @@
 //! [`dense`](super::dense), since nalgebra's product of dynamic matrices allocates): an
 //! update allocates nothing (`tests/alloc_free.rs`). The IMU's
 //! transition is applied to the cross-covariance of the 15-state with the clones once per
-//! update (`P_IC ← (Φ_k ⋯ Φ_1) P_IC`, the points included), not per IMU sample. The cost of a
-//! batch is `O(d · c · rows + d² · rows)` (`c` the touched columns): with `L = 30`, `d` is 285
+//! update (`P_IC ← (Φ_k ⋯ Φ_1) P_IC`, the points included), not per IMU sample. The batch
+//! keeps the sparsity of `H₀` (blocks of rows over one range of columns: a feature's run of
+//! clones, a SLAM point's three columns, the SLAM rows' pose columns), and a feature's
+//! `H₀ P` comes from its factors `Q⊥ᵀ (H_x P)` (`H_x` block-diagonal, `Q⊥ᵀ` its three
+//! Householder reflections): `O(m d)` per feature of `m` observations instead of `O(m² d)`.
+//! What remains is `O(d² · rows)`, the downdate `P − Z Zᵀ`: with `L = 30`, `d` is 285
 //! instead of 195, and the SLAM rows add up to `2L` rows per update frame.
 
 use alloc::vec::Vec;
