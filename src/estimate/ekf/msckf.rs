@@ -2129,6 +2129,30 @@ mod tests {
     /// The batched update on the touched columns (two clones, the pose and a SLAM feature),
     /// with the products of `dense`, is the textbook Kalman update
     /// `K = P Hᵀ (H P Hᵀ + σ² I)⁻¹`, `δx = K r`, `P − K H P`.
+    /// Asserts that `f`'s correction and covariance are the textbook Kalman update of the
+    /// prior `(dx0, p0)` with rows `h`, residuals `res` and the pixel noise of `params`, to
+    /// `tol` relative.
+    fn assert_textbook_update(
+        f: &Msckf,
+        p0: &DMatrix<f64>,
+        dx0: &DVector<f64>,
+        h: &DMatrix<f64>,
+        res: &DVector<f64>,
+        params: &MsckfParams,
+        tol: f64,
+    ) {
+        let r = h.nrows();
+        let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
+        let s = h * p0 * h.transpose() + DMatrix::identity(r, r) * sig2;
+        let k = p0 * h.transpose() * s.try_inverse().unwrap();
+        let dx = dx0 + &k * res;
+        let p1 = p0 - &k * h * p0;
+        let e = (&f.dx - &dx).amax();
+        assert!(e < tol * (1.0 + dx.amax()), "{e}");
+        let err = (&f.p - &p1).amax();
+        assert!(err < tol * p1.amax(), "{err} of {}", p1.amax());
+    }
+
     #[test]
     fn the_batched_update_is_the_kalman_update() {
         let params = MsckfParams {
@@ -2167,18 +2191,7 @@ mod tests {
         }
         ws.rows = r;
         f.apply_rows(&mut ws);
-        let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
-        let s = &h * &p0 * h.transpose() + DMatrix::identity(r, r) * sig2;
-        let k = &p0 * h.transpose() * s.try_inverse().unwrap();
-        let dx = &k * &res;
-        let p1 = &p0 - &k * &h * &p0;
-        assert!(
-            (&f.dx - &dx).amax() < 1e-10 * (1.0 + dx.amax()),
-            "{}",
-            (&f.dx - &dx).amax()
-        );
-        let err = (&f.p - &p1).amax();
-        assert!(err < 1e-10 * p1.amax(), "{err}");
+        assert_textbook_update(&f, &p0, &DVector::zeros(d), &h, &res, &params, 1e-10);
         assert_eq!(f.stats().batches, 1);
         assert_eq!(f.stats().columns, 12 + 6 + 3);
         assert_eq!(ws.rows, 0);
@@ -2250,15 +2263,7 @@ mod tests {
         }
         ws.rows = r;
         f.apply_rows(&mut ws);
-        let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
-        let s = &h * &p0 * h.transpose() + DMatrix::identity(r, r) * sig2;
-        let k = &p0 * h.transpose() * s.try_inverse().unwrap();
-        let dx = &k * &res;
-        let p1 = &p0 - &k * &h * &p0;
-        let e = (&f.dx - &dx).amax();
-        assert!(e < 1e-10 * (1.0 + dx.amax()), "{e}");
-        let err = (&f.p - &p1).amax();
-        assert!(err < 1e-10 * p1.amax(), "{err}");
+        assert_textbook_update(&f, &p0, &DVector::zeros(d), &h, &res, &params, 1e-10);
         assert_eq!(f.p, f.p.transpose());
         assert_eq!(ws.rows, 0);
         assert!(ws.blocks.is_empty());
@@ -2344,15 +2349,7 @@ mod tests {
         let res = ws.rb.rows(0, r).into_owned();
         let (p1, dx1) = (f.p.clone(), f.dx.clone());
         f.apply_rows(&mut ws);
-        let sig2 = params.ekf.pixel_sigma * params.ekf.pixel_sigma;
-        let sm = &h * &p1 * h.transpose() + DMatrix::identity(r, r) * sig2;
-        let k = &p1 * h.transpose() * sm.try_inverse().unwrap();
-        let dx = dx1 + &k * &res;
-        let p2 = &p1 - &k * &h * &p1;
-        let e = (&f.dx - &dx).amax();
-        assert!(e < 1e-9 * (1.0 + dx.amax()), "{e}");
-        let err = (&f.p - &p2).amax();
-        assert!(err < 1e-9 * p2.amax(), "{err} of {}", p2.amax());
+        assert_textbook_update(&f, &p1, &dx1, &h, &res, &params, 1e-9);
         assert!(ws.factored.is_empty() && ws.fj.is_empty() && ws.fv.is_empty());
         assert!(ws.hb.iter().all(|&x| x == 0.0));
     }
