@@ -207,7 +207,11 @@ fn run(
             updates = out.len() as u64;
         }
         Kind::Msckf => {
-            let mut p = msckf_from_env(MsckfParams::default());
+            let mut p = msckf_from_env(if from_events {
+                MsckfParams::for_event_tracks()
+            } else {
+                MsckfParams::default()
+            });
             if let Ok(v) = std::env::var("VIO_MSCKF_WINDOW") {
                 p.window = v.parse().expect("VIO_MSCKF_WINDOW");
             }
@@ -533,6 +537,10 @@ fn main() {
             other => panic!("unknown argument {other}"),
         }
         i += 1;
+    }
+    if from_events {
+        // The event front end's tracks: the MSCKF's pixel noise of `for_event_tracks`.
+        slam.msckf_base = msckf_from_env(MsckfParams::for_event_tracks());
     }
     println!(
         "flights: seeds {:?}, {duration} s each, warehouse seed 0, PF maps {:?}, {}",

@@ -23,6 +23,7 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use evstream::estimate::camera::PinholeCamera;
+use evstream::estimate::ekf::msckf::MsckfParams;
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
 use evstream::estimate::imu::{NavState, level_from_accel};
@@ -192,8 +193,10 @@ pub(crate) fn run(
     let inputs = merge_inputs(&imu, &tracks);
     let mut vio = VioParams::default();
     if from_events {
-        // Track stitching for the tracker's short tracks (see `MapParams::for_event_tracks`).
+        // Track stitching for the tracker's short tracks (see `MapParams::for_event_tracks`),
+        // and the shared MSCKF's pixel noise for them (`MsckfParams::for_event_tracks`).
         vio.map = MapParams::for_event_tracks();
+        pf.slam.msckf_base = MsckfParams::for_event_tracks();
     }
     let mut out: Vec<PoseEstimate> = Vec::with_capacity(inputs.len() / 50 + 16);
     let started = std::time::Instant::now();

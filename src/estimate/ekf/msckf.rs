@@ -287,6 +287,22 @@ impl Default for MsckfParams {
 }
 
 impl MsckfParams {
+    /// The parameters for tracks from the event front end (FA-Harris corners → paper 002's
+    /// tracker, `estimate::events`): the default with the ESKF's 1 px pixel noise instead of
+    /// 0.7 px. The corners of the event tracker sit on the pixel grid of the surface of active
+    /// events and jitter more than the simulator's feature-level tracks (0.5 px), so the
+    /// smaller noise chosen on those over-weights them. Chosen on the tuning flights
+    /// 1001–1010 (30 s, `VIO_MSCKF_PX=σ cargo run --release --example vio_eval --
+    /// --from-events --tuning --only 64,msckf`, position RMSE mean ± sd, PF N = 64 /
+    /// MSCKF-EKF): 0.7 px 29.25 ± 13.55 / 30.80 ± 9.52 cm, **1 px 20.75 ± 7.69 / 25.53 ±
+    /// 10.54**, 1.5 px 25.95 ± 13.47 / 30.45 ± 11.74, 2 px 33.91 ± 33.35 / 35.41 ± 34.99.
+    pub fn for_event_tracks() -> Self {
+        MsckfParams {
+            ekf: EkfParams::default(),
+            ..MsckfParams::default()
+        }
+    }
+
     /// Checks the documented ranges.
     pub fn validate(&self) -> Result<(), ParamError> {
         self.ekf.validate()?;
@@ -1983,6 +1999,20 @@ mod tests {
             proptest::prop_assume!(corr[0].hypot(corr[1]) > 0.01);
             proptest::prop_assert!(lost.abs().max() > 1e-4, "{lost}");
         }
+    }
+
+    /// The event-track preset changes the pixel noise only (to the ESKF's), and validates.
+    #[test]
+    fn the_event_track_preset_is_the_default_with_the_eskf_pixel_noise() {
+        let events = MsckfParams::for_event_tracks();
+        events.validate().unwrap();
+        assert_eq!(events.ekf, EkfParams::default());
+        assert!(MsckfParams::default().ekf.pixel_sigma < events.ekf.pixel_sigma);
+        let back = MsckfParams {
+            ekf: MsckfParams::default().ekf,
+            ..events
+        };
+        assert_eq!(back, MsckfParams::default());
     }
 
     #[test]
