@@ -6,7 +6,7 @@
 //! record (≈ 250 bytes); this module copies the parts the likelihood reads into one array per
 //! component, once per step, so that the per-particle loop runs over contiguous columns and
 //! compiles to vector instructions (four observations per AVX2 instruction on CPUs that have
-//! it, chosen at run time; two with the baseline SSE2).
+//! it, chosen at run time; the plain build for any other CPU).
 //!
 //! What is computed is exactly [`MatchedObservation::camera_point`] and the kernel exponent of
 //! [`kde`](super::kde) per observation, then [`log_mean_exp`]: only the rounding differs (fused
