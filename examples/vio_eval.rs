@@ -172,9 +172,7 @@ fn run(
         vio.map.handover =
             TimeDelta::from_micros((v.parse::<f64>().expect("VIO_MAP_HANDOVER_MS") * 1e3) as i64);
     }
-    if let Ok(v) = std::env::var("VIO_MAP_GATE_PX") {
-        vio.map.association_gate_px = v.parse().expect("VIO_MAP_GATE_PX");
-    }
+    env_set("VIO_MAP_GATE_PX", &mut vio.map.association_gate_px);
     let mut out: Vec<PoseEstimate> = Vec::with_capacity(4096);
     let started;
     let updates;
@@ -212,12 +210,8 @@ fn run(
             } else {
                 MsckfParams::default()
             });
-            if let Ok(v) = std::env::var("VIO_MSCKF_WINDOW") {
-                p.window = v.parse().expect("VIO_MSCKF_WINDOW");
-            }
-            if let Ok(v) = std::env::var("VIO_MSCKF_EVERY") {
-                p.clone_every = v.parse().expect("VIO_MSCKF_EVERY");
-            }
+            env_set("VIO_MSCKF_WINDOW", &mut p.window);
+            env_set("VIO_MSCKF_EVERY", &mut p.clone_every);
             let s = msckf_stage(p, vio, cam, init, t0).unwrap();
             let stats;
             (started, updates, stats) =
@@ -260,6 +254,17 @@ fn run(
     }
 }
 
+/// Sets `*target` from the environment variable `name` when it is set (a tuning knob; a value
+/// that does not parse stops the run with the variable's name).
+fn env_set<T: std::str::FromStr>(name: &str, target: &mut T)
+where
+    T::Err: std::fmt::Debug,
+{
+    if let Ok(v) = std::env::var(name) {
+        *target = v.parse().expect(name);
+    }
+}
+
 /// The tuning knobs of an MSCKF (the MSCKF-EKF and the PF's shared part), from environment
 /// variables (tuning flights only): VIO_MSCKF_MATURE, VIO_MSCKF_SLAM, VIO_MSCKF_SLAM_MINOBS,
 /// VIO_MSCKF_SLAM_NOFEJ, VIO_MSCKF_SLAM_RSIGMA, VIO_MSCKF_SLAM_MISSES, VIO_MSCKF_PX (pixel
@@ -270,39 +275,19 @@ fn msckf_from_env(mut p: MsckfParams) -> MsckfParams {
     if var("VIO_MSCKF_MATURE").is_some() {
         p.use_mature = true;
     }
-    if let Some(v) = var("VIO_MSCKF_SLAM") {
-        p.slam_features = v.parse().expect("VIO_MSCKF_SLAM");
-    }
-    if let Some(v) = var("VIO_MSCKF_SLAM_MINOBS") {
-        p.slam_min_observations = v.parse().expect("VIO_MSCKF_SLAM_MINOBS");
-    }
+    env_set("VIO_MSCKF_SLAM", &mut p.slam_features);
+    env_set("VIO_MSCKF_SLAM_MINOBS", &mut p.slam_min_observations);
     if var("VIO_MSCKF_SLAM_NOFEJ").is_some() {
         p.slam_first_estimates = false;
     }
-    if let Some(v) = var("VIO_MSCKF_SLAM_RSIGMA") {
-        p.slam_max_relative_sigma = v.parse().expect("VIO_MSCKF_SLAM_RSIGMA");
-    }
-    if let Some(v) = var("VIO_MSCKF_SLAM_MISSES") {
-        p.slam_max_misses = v.parse().expect("VIO_MSCKF_SLAM_MISSES");
-    }
-    if let Some(v) = var("VIO_MSCKF_PX") {
-        p.ekf.pixel_sigma = v.parse().expect("VIO_MSCKF_PX");
-    }
-    if let Some(v) = var("VIO_MSCKF_GATE") {
-        p.gate_probability = v.parse().expect("VIO_MSCKF_GATE");
-    }
-    if let Some(v) = var("VIO_MSCKF_TRI_PX") {
-        p.triangulation_px = v.parse().expect("VIO_MSCKF_TRI_PX");
-    }
-    if let Some(v) = var("VIO_MSCKF_KEEP") {
-        p.slam_keepers = v.parse().expect("VIO_MSCKF_KEEP");
-    }
-    if let Some(v) = var("VIO_MSCKF_KEEP_UPDATES") {
-        p.slam_keep_min_updates = v.parse().expect("VIO_MSCKF_KEEP_UPDATES");
-    }
-    if let Some(v) = var("VIO_MSCKF_KEEP_FRAMES") {
-        p.slam_keep_frames = v.parse().expect("VIO_MSCKF_KEEP_FRAMES");
-    }
+    env_set("VIO_MSCKF_SLAM_RSIGMA", &mut p.slam_max_relative_sigma);
+    env_set("VIO_MSCKF_SLAM_MISSES", &mut p.slam_max_misses);
+    env_set("VIO_MSCKF_PX", &mut p.ekf.pixel_sigma);
+    env_set("VIO_MSCKF_GATE", &mut p.gate_probability);
+    env_set("VIO_MSCKF_TRI_PX", &mut p.triangulation_px);
+    env_set("VIO_MSCKF_KEEP", &mut p.slam_keepers);
+    env_set("VIO_MSCKF_KEEP_UPDATES", &mut p.slam_keep_min_updates);
+    env_set("VIO_MSCKF_KEEP_FRAMES", &mut p.slam_keep_frames);
     if let Some(v) = var("VIO_MSCKF_IMU_FEJ") {
         p.imu_first_estimates = v != "0";
     }
@@ -443,31 +428,22 @@ fn main() {
     // Tuning overrides (used on the tuning flights only): VIO_SLAM_PX, VIO_SLAM_WRS, VIO_SLAM_TEMP,
     // VIO_SLAM_ANCHOR; VIO_MSCKF_WINDOW, VIO_MSCKF_EVERY, VIO_MSCKF_MATURE,
     // VIO_MSCKF_SLAM_RSIGMA (the MSCKF's).
-    if let Ok(v) = std::env::var("VIO_SLAM_PX") {
-        slam.pixel_sigma = v.parse().expect("VIO_SLAM_PX");
-    }
-    if let Ok(v) = std::env::var("VIO_SLAM_ANCHOR") {
-        slam.anchor_sigma = v.parse().expect("VIO_SLAM_ANCHOR");
-    }
+    env_set("VIO_SLAM_PX", &mut slam.pixel_sigma);
+    env_set("VIO_SLAM_ANCHOR", &mut slam.anchor_sigma);
     // The PF's shared MSCKF part: VIO_SLAM_MSCKF=0 (off: the FastSLAM 2.0 pose step),
     // VIO_SLAM_WINDOW, VIO_SLAM_EVERY, VIO_SLAM_NOWEIGH (no weighting by the landmarks).
     if let Ok(v) = std::env::var("VIO_SLAM_MSCKF") {
         slam.msckf = v != "0";
     }
-    if let Ok(v) = std::env::var("VIO_SLAM_WINDOW") {
-        slam.msckf_window = v.parse().expect("VIO_SLAM_WINDOW");
-    }
-    if let Ok(v) = std::env::var("VIO_SLAM_EVERY") {
-        slam.msckf_every = v.parse().expect("VIO_SLAM_EVERY");
-    }
+    env_set("VIO_SLAM_WINDOW", &mut slam.msckf_window);
+    env_set("VIO_SLAM_EVERY", &mut slam.msckf_every);
     // SLAM features in the MSCKF state (both the PF's shared part and the MSCKF-EKF):
     // VIO_MSCKF_SLAM=L (0: off), VIO_MSCKF_SLAM_MINOBS.
-    if let Ok(v) = std::env::var("VIO_MSCKF_SLAM") {
-        slam.msckf_slam_features = v.parse().expect("VIO_MSCKF_SLAM");
-    }
-    if let Ok(v) = std::env::var("VIO_MSCKF_SLAM_MINOBS") {
-        slam.msckf_slam_min_observations = v.parse().expect("VIO_MSCKF_SLAM_MINOBS");
-    }
+    env_set("VIO_MSCKF_SLAM", &mut slam.msckf_slam_features);
+    env_set(
+        "VIO_MSCKF_SLAM_MINOBS",
+        &mut slam.msckf_slam_min_observations,
+    );
     if let Ok(v) = std::env::var("VIO_SLAM_ROUGHEN") {
         let r: Vec<f64> = v
             .split(',')
@@ -481,12 +457,8 @@ fn main() {
     if std::env::var("VIO_SLAM_NOMARGINAL").is_ok() {
         slam.marginal_weight = false;
     }
-    if let Ok(v) = std::env::var("VIO_SLAM_TEMP") {
-        slam.temperature = v.parse().expect("VIO_SLAM_TEMP");
-    }
-    if let Ok(v) = std::env::var("VIO_SLAM_WRS") {
-        slam.weigh_relative_sigma = v.parse().expect("VIO_SLAM_WRS");
-    }
+    env_set("VIO_SLAM_TEMP", &mut slam.temperature);
+    env_set("VIO_SLAM_WRS", &mut slam.weigh_relative_sigma);
     let mut from_events = false;
     let mut front = EventTrackerParams::default();
     let mut i = 0;
