@@ -1801,8 +1801,8 @@ impl VioFilter for Msckf {
         if !(dt > 0.0 && dt.is_finite()) {
             return;
         }
-        let start = self.prior.take().unwrap_or(self.x);
         let a = if self.params.imu_first_estimates {
+            let start = self.prior.take().unwrap_or(self.x);
             let mut end = self.x;
             end.propagate(accel, gyro, dt, &self.g_w);
             fej_transition(&start, &end, dt, &self.g_w)
@@ -2183,6 +2183,15 @@ mod tests {
         assert!(err < tol * p1.amax(), "{err} of {}", p1.amax());
     }
 
+    /// Asserts that `apply_rows` left the batch empty: no rows, blocks or factored features,
+    /// the row buffer zeroed and no column marked involved.
+    fn assert_batch_cleared(ws: &Work) {
+        assert_eq!(ws.rows, 0);
+        assert!(ws.blocks.is_empty());
+        assert!(ws.factored.is_empty() && ws.fj.is_empty() && ws.fv.is_empty());
+        assert!(ws.hb.iter().all(|&x| x == 0.0) && !ws.involved.iter().any(|&i| i));
+    }
+
     #[test]
     fn the_batched_update_is_the_kalman_update() {
         let params = MsckfParams {
@@ -2224,8 +2233,7 @@ mod tests {
         assert_textbook_update(&f, &p0, &DVector::zeros(d), &h, &res, &params, 1e-10);
         assert_eq!(f.stats().batches, 1);
         assert_eq!(f.stats().columns, 12 + 6 + 3);
-        assert_eq!(ws.rows, 0);
-        assert!(ws.hb.iter().all(|&x| x == 0.0) && !ws.involved.iter().any(|&i| i));
+        assert_batch_cleared(&ws);
     }
 
     /// The update on a batch of many sparse blocks (a feature whose clones wrap around the
@@ -2295,9 +2303,7 @@ mod tests {
         f.apply_rows(&mut ws);
         assert_textbook_update(&f, &p0, &DVector::zeros(d), &h, &res, &params, 1e-10);
         assert_eq!(f.p, f.p.transpose());
-        assert_eq!(ws.rows, 0);
-        assert!(ws.blocks.is_empty());
-        assert!(ws.hb.iter().all(|&x| x == 0.0) && !ws.involved.iter().any(|&i| i));
+        assert_batch_cleared(&ws);
     }
 
     /// Features through the filter's own path (`feature_rows`: triangulation, gate, the
@@ -2380,8 +2386,7 @@ mod tests {
         let (p1, dx1) = (f.p.clone(), f.dx.clone());
         f.apply_rows(&mut ws);
         assert_textbook_update(&f, &p1, &dx1, &h, &res, &params, 1e-9);
-        assert!(ws.factored.is_empty() && ws.fj.is_empty() && ws.fv.is_empty());
-        assert!(ws.hb.iter().all(|&x| x == 0.0));
+        assert_batch_cleared(&ws);
     }
 
     /// Marginalising a SLAM feature drops its rows and columns and leaves every other entry
