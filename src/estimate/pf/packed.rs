@@ -21,10 +21,10 @@ use super::log_sum_exp::log_mean_exp;
 use crate::estimate::vio::MatchedObservation;
 
 /// Depth below which a landmark counts as behind the camera (m).
-pub(super) const MIN_DEPTH: f64 = 0.05;
+const MIN_DEPTH: f64 = 0.05;
 
 /// Squared normalised residual charged for a landmark behind the camera.
-pub(super) const BEHIND_R2: f64 = 1e6;
+const BEHIND_R2: f64 = 1e6;
 
 /// A step's observations, one column per component, with their kernel coefficients.
 #[derive(Clone, Debug)]
