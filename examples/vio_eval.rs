@@ -268,8 +268,8 @@ where
 /// The tuning knobs of an MSCKF (the MSCKF-EKF and the PF's shared part), from environment
 /// variables (tuning flights only): VIO_MSCKF_MATURE, VIO_MSCKF_SLAM, VIO_MSCKF_SLAM_MINOBS,
 /// VIO_MSCKF_SLAM_NOFEJ, VIO_MSCKF_SLAM_RSIGMA, VIO_MSCKF_SLAM_MISSES, VIO_MSCKF_PX (pixel
-/// noise), VIO_MSCKF_GATE (gate probability), VIO_MSCKF_TRI_PX, VIO_MSCKF_KEEP, VIO_MSCKF_KEEP_UPDATES,
-/// VIO_MSCKF_KEEP_FRAMES, VIO_MSCKF_IMU_FEJ (0/1).
+/// noise), VIO_MSCKF_GATE (gate probability), VIO_MSCKF_TRI_PX, VIO_MSCKF_OUTLIER_PX (`inf`:
+/// off), VIO_MSCKF_KEEP, VIO_MSCKF_KEEP_UPDATES, VIO_MSCKF_KEEP_FRAMES, VIO_MSCKF_IMU_FEJ (0/1).
 fn msckf_from_env(mut p: MsckfParams) -> MsckfParams {
     let var = |k: &str| std::env::var(k).ok();
     if var("VIO_MSCKF_MATURE").is_some() {
@@ -285,6 +285,7 @@ fn msckf_from_env(mut p: MsckfParams) -> MsckfParams {
     env_set("VIO_MSCKF_PX", &mut p.ekf.pixel_sigma);
     env_set("VIO_MSCKF_GATE", &mut p.gate_probability);
     env_set("VIO_MSCKF_TRI_PX", &mut p.triangulation_px);
+    env_set("VIO_MSCKF_OUTLIER_PX", &mut p.feature_outlier_px);
     env_set("VIO_MSCKF_KEEP", &mut p.slam_keepers);
     env_set("VIO_MSCKF_KEEP_UPDATES", &mut p.slam_keep_min_updates);
     env_set("VIO_MSCKF_KEEP_FRAMES", &mut p.slam_keep_frames);
@@ -349,7 +350,7 @@ fn trace(
     );
     if let Some(s) = stats {
         println!(
-            "trace {seed:>4} {:<12} slam init {} updates {} revisits {} gated {} marginalised {}; features {} gated {} dropped {}",
+            "trace {seed:>4} {:<12} slam init {} updates {} revisits {} gated {} marginalised {}; features {} gated {} dropped {}, {} outlier observations removed",
             kind.label(),
             s.slam_initialised,
             s.slam_updates,
@@ -358,7 +359,8 @@ fn trace(
             s.slam_marginalised,
             s.features,
             s.features_gated,
-            s.features_dropped
+            s.features_dropped,
+            s.outliers_removed
         );
     }
 }

@@ -34,8 +34,11 @@
 //! seen at a clone frame (lost, or its landmark matured and is now used directly), when it has
 //! been seen in `window` clones, or before its oldest clone's slot is reused: it is
 //! triangulated by Gauss–Newton in anchored inverse depth over its cameras (initialised from the
-//! first bearing and the shared map's depth), rejected if behind a camera, outside
-//! `[min_depth, max_depth]` or with an RMS reprojection error above `triangulation_px`;
+//! first bearing and the shared map's depth). Its observations that the triangulated point
+//! does not explain — a reprojection error above `feature_outlier_px` on either axis, a jump of
+//! the tracker — are removed first, the worst one at a time with a new triangulation after
+//! each ([`MsckfParams::feature_outlier_px`]); the feature is then rejected if behind a camera,
+//! outside `[min_depth, max_depth]` or with an RMS reprojection error above `triangulation_px`;
 //! otherwise its stacked residual `r = H_x δx + H_f δX + n` is projected on the left null space
 //! of `H_f` (three Householder reflections), which removes the point: `r₀ = H₀ δx + n₀`,
 //! `n₀ ~ 𝒩(0, σ² I)`, `2m − 3` rows for `m` observations. The feature is gated by
@@ -196,6 +199,22 @@ pub struct MsckfParams {
     pub max_depth: f64,
     /// Largest RMS reprojection error of a triangulated feature, pixels. Default 3.
     pub triangulation_px: f64,
+    /// Before a feature is used, an observation whose reprojection error from the point
+    /// triangulated over all of them exceeds this on either axis (pixels) is removed — the
+    /// worst one first, the point triangulated again after each removal, at most
+    /// [`MAX_OUTLIER_REMOVALS`] per feature and never below `min_observations`. Without it, one
+    /// tracker jump in a track decides the fate of the whole track: the feature's χ² test
+    /// rejects every observation of it, or, if the test passes, the jump bends the update.
+    /// With the simulator's tracks (1 % of updates jump by up to ± 10 px) that was about one
+    /// feature in six (seed 1001: 201 of 1 216 features gated, 3 of 1 274 with it).
+    /// `f64::INFINITY` switches it off. Default 4 px (about 6 σ of the 0.7 px noise), chosen
+    /// on the tuning flights 1001–1010 (30 s, MSCKF-EKF position RMSE mean ± sd,
+    /// `VIO_MSCKF_OUTLIER_PX=x cargo run --release --example vio_eval -- --tuning --only
+    /// msckf`): off 6.91 ± 2.23 cm, 2 px 6.74 ± 1.74, 3 px 6.77 ± 1.95, **4 px 6.55 ± 1.86**,
+    /// 5 px 6.63 ± 2.01 (the PF N = 64 with its shared part at 4 px: 6.63 ± 2.38, off
+    /// 7.43 ± 2.97). The flight-to-flight spread is larger than these differences; what is
+    /// consistent is the gated count.
+    pub feature_outlier_px: f64,
     /// Also use the shared map's mature landmarks as the ESKF does (fixed points at the map's
     /// estimate with its covariance). Default `false`: their errors are correlated with the
     /// poses that built them, which no state holds, and they made the filter overconfident —
@@ -272,6 +291,7 @@ impl Default for MsckfParams {
             min_depth: 0.2,
             max_depth: 40.0,
             triangulation_px: 3.0,
+            feature_outlier_px: 4.0,
             use_mature: false,
             slam_features: 30,
             slam_min_observations: 10,
@@ -333,6 +353,13 @@ impl MsckfParams {
         if !(self.triangulation_px > 0.0 && self.triangulation_px.is_finite()) {
             return err("triangulation_px", self.triangulation_px, "> 0");
         }
+        if !(self.feature_outlier_px > 0.0) {
+            return err(
+                "feature_outlier_px",
+                self.feature_outlier_px,
+                "> 0 (or infinite: off)",
+            );
+        }
         if self.slam_features > 128 {
             return err("slam_features", self.slam_features as f64, "in 0..=128");
         }
@@ -380,6 +407,9 @@ pub struct MsckfStats {
     pub features_gated: u64,
     /// Features dropped: too few observations or a failed triangulation.
     pub features_dropped: u64,
+    /// Feature observations removed as outliers before the feature was used
+    /// ([`MsckfParams::feature_outlier_px`]).
+    pub outliers_removed: u64,
     /// Batched feature updates (at most one per frame, plus one before a clone slot with
     /// pending features is reused).
     pub batches: u64,
@@ -402,6 +432,10 @@ pub struct MsckfStats {
     /// re-identified by the shared map), as opposed to the updates of a continuing track.
     pub slam_revisits: u64,
 }
+
+/// Observations removed from one feature as outliers at most
+/// ([`MsckfParams::feature_outlier_px`]).
+pub const MAX_OUTLIER_REMOVALS: usize = 3;
 
 /// A SLAM observation after this many measurement frames without one (1 s at the
 /// simulator's 100 Hz frames) counts as a revisit ([`MsckfStats::slam_revisits`]).
@@ -850,12 +884,26 @@ impl Msckf {
         (c.active && c.serial == serial).then_some((slot, c))
     }
 
-    /// Gauss–Newton in anchored inverse depth; the point in the world, or `None`.
+    /// The point triangulated over `cams` (see [`Msckf::triangulate_point`]) if its RMS
+    /// reprojection error is at most `triangulation_px`.
     fn triangulate(
         &self,
         cams: &[(Matrix3<f64>, Vector3<f64>)],
         f: &Feature,
     ) -> Option<Vector3<f64>> {
+        self.triangulate_point(cams, f)
+            .filter(|&(_, rms_px)| rms_px <= self.params.triangulation_px)
+            .map(|(x, _)| x)
+    }
+
+    /// Gauss–Newton in anchored inverse depth: the point in the world and its RMS
+    /// reprojection error (pixels), or `None` if it is behind a camera or outside
+    /// `[min_depth, max_depth]`.
+    fn triangulate_point(
+        &self,
+        cams: &[(Matrix3<f64>, Vector3<f64>)],
+        f: &Feature,
+    ) -> Option<(Vector3<f64>, f64)> {
         let (ra, pa) = cams[0];
         let uv0 = f.obs[0].uv;
         let depth0 = (ra.transpose() * (f.world - pa)).z;
@@ -899,14 +947,49 @@ impl Msckf {
         let depth = 1.0 / x.z;
         let focal = self.camera.focal();
         let rms_px = libm::sqrt(sq / cams.len() as f64) * focal;
-        if !(x.z > 0.0
-            && depth >= self.params.min_depth
-            && depth <= self.params.max_depth
-            && rms_px <= self.params.triangulation_px)
-        {
+        if !(x.z > 0.0 && depth >= self.params.min_depth && depth <= self.params.max_depth) {
             return None;
         }
-        Some(pa + ra * Vector3::new(x.x, x.y, 1.0) * depth)
+        Some((pa + ra * Vector3::new(x.x, x.y, 1.0) * depth, rms_px))
+    }
+
+    /// Removes the observations of `f` that its triangulated point does not explain (see
+    /// [`MsckfParams::feature_outlier_px`]). Allocation-free (`Vec::remove` shifts in place).
+    fn remove_outliers(&mut self, f: &mut Feature, ws: &mut Work) {
+        let limit = self.params.feature_outlier_px;
+        if !limit.is_finite() {
+            return;
+        }
+        let focal = self.camera.focal();
+        for _ in 0..MAX_OUTLIER_REMOVALS {
+            if f.obs.len() <= self.params.min_observations {
+                return;
+            }
+            ws.cams.clear();
+            for o in &f.obs {
+                let Some((_, c)) = self.clone_of(o.clone) else {
+                    return;
+                };
+                ws.cams.push((c.r * o.rel_r, c.p + c.r * o.rel_p));
+            }
+            let Some((world, _)) = self.triangulate_point(&ws.cams, f) else {
+                return;
+            };
+            let mut worst = (limit, None);
+            for (k, ((r, p), o)) in ws.cams.iter().zip(&f.obs).enumerate() {
+                let xc = r.transpose() * (world - p);
+                let (du, dv) = (o.uv.0 - xc.x / xc.z, o.uv.1 - xc.y / xc.z);
+                let e = du.abs().max(dv.abs()) * focal;
+                if e > worst.0 {
+                    worst = (e, Some(k));
+                }
+            }
+            let Some(k) = worst.1 else {
+                return;
+            };
+            f.obs.remove(k);
+            self.stats.outliers_removed += 1;
+        }
     }
 
     /// Uses the pending features (one batched update) and recycles their observation lists.
@@ -918,6 +1001,7 @@ impl Msckf {
         let mut ws = core::mem::take(&mut self.work);
         let mut pending = core::mem::take(&mut self.pending);
         for mut f in pending.drain(..) {
+            self.remove_outliers(&mut f, &mut ws);
             self.feature_rows(&f, &mut ws);
             f.obs.clear();
             self.spare.push(core::mem::take(&mut f.obs));
@@ -2389,6 +2473,76 @@ mod tests {
         assert_batch_cleared(&ws);
     }
 
+    /// One tracker jump in a track: with `feature_outlier_px` the jump (and only it) is removed
+    /// and the rest of the track is used; without it the χ² test rejects the whole track.
+    #[test]
+    fn an_outlier_observation_is_removed_and_the_rest_of_the_track_used() {
+        let run = |outlier_px: f64| {
+            let params = MsckfParams {
+                window: 8,
+                slam_features: 0,
+                feature_outlier_px: outlier_px,
+                ..MsckfParams::default()
+            };
+            let cam = PinholeCamera::DVS240;
+            let focal = cam.focal();
+            let mut f = Msckf::new(params, cam).unwrap();
+            let d = f.p.nrows();
+            f.p.copy_from(&(DMatrix::identity(d, d) * 1e-6));
+            f.frames = 1;
+            for serial in 0..8u64 {
+                let k = serial as f64;
+                f.clones[serial as usize] = CloneSlot {
+                    r: UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.02 * k, 0.0))
+                        .to_rotation_matrix()
+                        .into_inner(),
+                    p: Vector3::new(0.1 * k, 0.0, 0.0),
+                    serial,
+                    active: true,
+                };
+            }
+            f.next_clone = 8;
+            let world = Vector3::new(0.5, 0.2, 4.0);
+            let mut rng = crate::rng::SeededRng::new(5);
+            let obs: Vec<FeatureObs> = (0..8u64)
+                .map(|serial| {
+                    let c = f.clones[serial as usize];
+                    let xc = c.r.transpose() * (world - c.p);
+                    // Observation 5 jumps by 9 px.
+                    let jump = if serial == 5 { 9.0 } else { 0.0 };
+                    FeatureObs {
+                        clone: serial,
+                        uv: (
+                            xc.x / xc.z + (0.3 * rng.normal() + jump) / focal,
+                            xc.y / xc.z + 0.3 * rng.normal() / focal,
+                        ),
+                        rel_r: Matrix3::identity(),
+                        rel_p: Vector3::zeros(),
+                    }
+                })
+                .collect();
+            let mut feature = Feature {
+                key: (1, 0),
+                obs,
+                seen: 7,
+                world: world + Vector3::new(0.05, 0.0, 0.3),
+            };
+            let mut ws = core::mem::take(&mut f.work);
+            f.remove_outliers(&mut feature, &mut ws);
+            let used = f.feature_rows(&feature, &mut ws);
+            let clones: Vec<u64> = feature.obs.iter().map(|o| o.clone).collect();
+            (used, clones, f.stats())
+        };
+        let (used, clones, stats) = run(4.0);
+        assert!(used, "{stats:?}");
+        assert_eq!(clones, [0, 1, 2, 3, 4, 6, 7]);
+        assert_eq!((stats.outliers_removed, stats.features_gated), (1, 0));
+        let (used, clones, stats) = run(f64::INFINITY);
+        assert!(!used);
+        assert_eq!(clones.len(), 8);
+        assert_eq!((stats.outliers_removed, stats.features_gated), (0, 1));
+    }
+
     /// Marginalising a SLAM feature drops its rows and columns and leaves every other entry
     /// of `P` as it was (the marginal of a Gaussian); a later update is then the update of
     /// the reduced state.
@@ -2725,6 +2879,14 @@ mod tests {
             },
             MsckfParams {
                 gate_probability: 1.0,
+                ..MsckfParams::default()
+            },
+            MsckfParams {
+                feature_outlier_px: 0.0,
+                ..MsckfParams::default()
+            },
+            MsckfParams {
+                feature_outlier_px: f64::NAN,
                 ..MsckfParams::default()
             },
             MsckfParams {
