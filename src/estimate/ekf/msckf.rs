@@ -353,7 +353,7 @@ impl MsckfParams {
         if !(self.triangulation_px > 0.0 && self.triangulation_px.is_finite()) {
             return err("triangulation_px", self.triangulation_px, "> 0");
         }
-        if !(self.feature_outlier_px > 0.0) {
+        if self.feature_outlier_px.is_nan() || self.feature_outlier_px <= 0.0 {
             return err(
                 "feature_outlier_px",
                 self.feature_outlier_px,
