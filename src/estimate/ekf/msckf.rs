@@ -212,8 +212,9 @@ pub struct MsckfParams {
     /// `VIO_MSCKF_OUTLIER_PX=x cargo run --release --example vio_eval -- --tuning --only
     /// msckf`): off 6.91 ± 2.23 cm, 2 px 6.74 ± 1.74, 3 px 6.77 ± 1.95, **4 px 6.55 ± 1.86**,
     /// 5 px 6.63 ± 2.01 (the PF N = 64 with its shared part at 4 px: 6.63 ± 2.38, off
-    /// 7.43 ± 2.97). The flight-to-flight spread is larger than these differences; what is
-    /// consistent is the gated count.
+    /// 7.43 ± 2.97). The flight-to-flight spread is larger than these differences, and on the
+    /// evaluation seeds the MSCKF-EKF went from 7.31 to 7.54 cm (the PF N = 64 from 7.69 to
+    /// 7.47); what is consistent is the gated count, and that is why it is the default.
     pub feature_outlier_px: f64,
     /// Also use the shared map's mature landmarks as the ESKF does (fixed points at the map's
     /// estimate with its covariance). Default `false`: their errors are correlated with the
