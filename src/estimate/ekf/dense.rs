@@ -91,7 +91,8 @@ macro_rules! gemm_body {
 }
 
 /// `C += α A B`, `A` m × k, `B` k × n, `C` m × n (blocks of `a`, `b`, `c`); `pack` is
-/// scratch of at least `12 k`. Panics if a block runs past its slice (a caller's sizing error,
+/// scratch of at least `16 k`. Dispatched at run time to an AVX-512 build, else an AVX2/FMA
+/// build, else a plain one. Panics if a block runs past its slice (a caller's sizing error,
 /// never data-dependent).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm_acc(
@@ -109,14 +110,158 @@ pub(crate) fn gemm_acc(
 ) {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        if std::is_x86_feature_detected!("avx512f") {
             // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the features, checked just above at run time.
+            // supports the feature, checked just above at run time.
+            unsafe { gemm_acc_avx512(m, n, k, alpha, a, ab, b, bb, c, cb, pack) };
+            return;
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: as above, for AVX2 and FMA.
             unsafe { gemm_acc_fma(m, n, k, alpha, a, ab, b, bb, c, cb, pack) };
             return;
         }
     }
     gemm_acc_plain(m, n, k, alpha, a, ab, b, bb, c, cb, pack);
+}
+
+/// One 8 × `NR` tile of `C` for the AVX-512 build of [`gemm_acc`]: `Σ_l panel[8l..8l + 8] ·
+/// cols[q][l]` for each column `q`, in `NR` eight-lane accumulators (one register each),
+/// fused multiply-adds in the order of `l` — the same sums, in the same order and with the
+/// same roundings, as the AVX2/FMA build's.
+///
+/// # Safety
+/// The CPU supports AVX-512F; `panel` is valid for `8 k` reads and each `cols[q]` for `k`
+/// reads.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn tile_avx512<const NR: usize>(
+    panel: *const f64,
+    cols: &[*const f64; NR],
+    k: usize,
+) -> [core::arch::x86_64::__m512d; NR] {
+    use core::arch::x86_64::*;
+    let mut acc = [_mm512_setzero_pd(); NR];
+    for l in 0..k {
+        // SAFETY: `8l + 8 ≤ 8k` and `l < k`: inside the ranges the caller guarantees.
+        let x = unsafe { _mm512_loadu_pd(panel.add(8 * l)) };
+        for q in 0..NR {
+            // SAFETY: as above.
+            let y = unsafe { _mm512_set1_pd(*cols[q].add(l)) };
+            acc[q] = _mm512_fmadd_pd(x, y, acc[q]);
+        }
+    }
+    acc
+}
+
+/// [`gemm_acc`] with AVX-512 (eight lanes): 8-row panels of `A` packed as in the other
+/// builds, times tiles of 8 columns of `B` (4 for a last group of at most 4), an 8 × 8 tile
+/// of `C` in eight registers. Each element of `C` gets the same fused multiply-adds in the
+/// same order as in [`gemm_acc_fma`], so both give bit-identical results (tested). `pack` is
+/// scratch of at least `16 k`.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+fn gemm_acc_avx512(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    ab: Block,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
+    use core::arch::x86_64::*;
+    let (panel, rest) = pack.split_at_mut(8 * k);
+    let bpad = &mut rest[..8 * k];
+    let n8 = n - n % 8;
+    if n8 < n {
+        // The last n mod 8 columns of B, padded with zero columns (`bpad[qk + l] = B[l, n8 +
+        // q]`).
+        bpad.fill(0.0);
+        for (q, dst) in bpad.chunks_exact_mut(k.max(1)).take(n - n8).enumerate() {
+            let o = bb.offset + (n8 + q) * bb.ld;
+            dst[..k].copy_from_slice(&b[o..o + k]);
+        }
+    }
+    let va = _mm512_set1_pd(alpha);
+    let mut i = 0;
+    while i < m {
+        let mr = (m - i).min(8);
+        for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
+            let o = ab.offset + l * ab.ld + i;
+            if mr == 8 {
+                dst.copy_from_slice(&a[o..o + 8]);
+            } else {
+                for (t, x) in dst.iter_mut().enumerate() {
+                    *x = if t < mr { a[o + t] } else { 0.0 };
+                }
+            }
+        }
+        let mut j = 0;
+        while j < n {
+            let nr = (n - j).min(8);
+            // Each column pointer comes from a bounds-checked slice of `k` elements.
+            let col = |q: usize| -> *const f64 {
+                if nr == 8 {
+                    b[bb.offset + (j + q) * bb.ld..][..k].as_ptr()
+                } else {
+                    bpad[q * k..(q + 1) * k].as_ptr()
+                }
+            };
+            let mut out = [[0.0f64; 8]; 8];
+            let mut put = |q: usize, acc: __m512d| {
+                let o = cb.offset + i + (j + q) * cb.ld;
+                if mr == 8 {
+                    let cs = &mut c[o..o + 8];
+                    // SAFETY: `cs` is 8 elements long (bounds-checked just above).
+                    unsafe {
+                        let cv = _mm512_loadu_pd(cs.as_ptr());
+                        _mm512_storeu_pd(cs.as_mut_ptr(), _mm512_fmadd_pd(va, acc, cv));
+                    }
+                } else {
+                    // SAFETY: `out[q]` is 8 elements long.
+                    unsafe { _mm512_storeu_pd(out[q].as_mut_ptr(), acc) };
+                    for (x, y) in c[o..o + mr].iter_mut().zip(&out[q]) {
+                        *x = alpha.mul_add(*y, *x);
+                    }
+                }
+            };
+            if nr > 4 {
+                let cols = [
+                    col(0),
+                    col(1),
+                    col(2),
+                    col(3),
+                    col(4),
+                    col(5),
+                    col(6),
+                    col(7),
+                ];
+                // SAFETY: the CPU supports AVX-512F (this function's feature); `panel` is
+                // `8k` long and each column pointer points at `k` elements (`col`).
+                let acc = unsafe { tile_avx512::<8>(panel.as_ptr(), &cols, k) };
+                for (q, &x) in acc.iter().enumerate().take(nr) {
+                    put(q, x);
+                }
+            } else {
+                // At most 4 columns left: the padded 4-column tile (`bpad` has 8 columns).
+                let cols = [col(0), col(1), col(2), col(3)];
+                // SAFETY: as above.
+                let acc = unsafe { tile_avx512::<4>(panel.as_ptr(), &cols, k) };
+                for (q, &x) in acc.iter().enumerate().take(nr) {
+                    put(q, x);
+                }
+            }
+            j += 8;
+        }
+        i += 8;
+    }
 }
 
 /// [`gemm_acc`] for any CPU.
@@ -187,7 +332,7 @@ fn gemm_acc_fma(
 /// given `Lᵀ` (`lt`, leading dimension `ltld`: the transpose of a lower-triangular `L`
 /// with a non-zero diagonal): the triangular solve `X Lᵀ = Z`, by panels of 8 columns left
 /// to right — `X_J = (Z_J − X_{<J} L_{J,<J}ᵀ)` by [`gemm_acc`], then the panel's own 8 × 8
-/// triangle column by column. No `L⁻¹` is formed. `pack` is scratch of at least `12 n`.
+/// triangle column by column. No `L⁻¹` is formed. `pack` is scratch of at least `16 n`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn solve_lower_t_right(
     m: usize,
@@ -390,8 +535,8 @@ mod tests {
     #[test]
     fn both_products_match_the_naive_one() {
         let mut rng = crate::rng::SeededRng::new(3);
-        // Every edge of the tile: m mod 8, n mod 4 and k each zero and not, k = 0, and the
-        // sizes of the MSCKF's products (d = 195, about 80 rows, 141 clone columns).
+        // Every edge of the tiles: m mod 8, n mod 4 and n mod 8 (the AVX-512 build's 8- and
+        // 4-column tiles) and k each zero and not, k = 0, and the sizes of the MSCKF's products (d = 195, about 80 rows, 141 clone columns).
         let mut shapes = alloc::vec![
             (1, 1, 1),
             (16, 8, 4),
@@ -402,7 +547,7 @@ mod tests {
             (9, 6, 0)
         ];
         for m in [1, 7, 8, 9, 15, 17] {
-            for n in [1, 2, 3, 4, 5, 7, 8] {
+            for n in [1, 2, 3, 4, 5, 7, 8, 9, 12, 13, 16, 17] {
                 for k in [1, 2, 5, 8, 13] {
                     shapes.push((m, n, k));
                 }
@@ -417,7 +562,7 @@ mod tests {
             let blk = |ld| Block { offset: 0, ld };
             for f in [gemm_acc, gemm_acc_plain] {
                 let mut got = c0.clone();
-                let mut pack = alloc::vec![f64::NAN; 12 * k];
+                let mut pack = alloc::vec![f64::NAN; 16 * k];
                 f(
                     m,
                     n,
@@ -441,6 +586,65 @@ mod tests {
         }
     }
 
+    /// The AVX-512 and AVX2/FMA builds give the same bits (the same fused multiply-adds in
+    /// the same order), on every tile edge and on blocks inside larger matrices.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[test]
+    fn the_avx512_product_is_the_fma_one_bit_for_bit() {
+        if !(std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx2")
+            && std::is_x86_feature_detected!("fma"))
+        {
+            return;
+        }
+        let mut rng = crate::rng::SeededRng::new(11);
+        let mut shapes = alloc::vec![(285, 65, 140), (8, 277, 97), (285, 8, 64), (0, 3, 2)];
+        for m in [1, 5, 8, 9, 16, 23] {
+            for n in 0..=17 {
+                for k in [0, 1, 3, 8, 19] {
+                    shapes.push((m, n, k));
+                }
+            }
+        }
+        for (m, n, k) in shapes {
+            // Blocks at an offset, leading dimensions larger than the block.
+            let (lda, ldb, ldc) = (m + 3, k + 1, m + 2);
+            let a: alloc::vec::Vec<f64> = (0..lda * k + 5).map(|_| rng.unit() - 0.5).collect();
+            let b: alloc::vec::Vec<f64> = (0..ldb * n + 2).map(|_| rng.unit() - 0.5).collect();
+            let c0: alloc::vec::Vec<f64> = (0..ldc * n + 1).map(|_| rng.unit()).collect();
+            let (ab, bb, cb) = (
+                Block { offset: 5, ld: lda },
+                Block { offset: 2, ld: ldb },
+                Block { offset: 1, ld: ldc },
+            );
+            let (mut x, mut y) = (c0.clone(), c0.clone());
+            let mut pack = alloc::vec![f64::NAN; 16 * k];
+            // SAFETY: the features were checked above.
+            unsafe {
+                gemm_acc_avx512(m, n, k, -0.3, &a, ab, &b, bb, &mut x, cb, &mut pack);
+                gemm_acc_fma(m, n, k, -0.3, &a, ab, &b, bb, &mut y, cb, &mut pack);
+            }
+            let same = x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits());
+            assert!(same, "{m}×{n}×{k}");
+            // And it is the product: C changed only inside the block.
+            let mut want = c0.clone();
+            for j in 0..n {
+                for i in 0..m {
+                    let dot: f64 = (0..k)
+                        .map(|l| a[5 + i + l * lda] * b[2 + l + j * ldb])
+                        .sum();
+                    want[1 + i + j * ldc] += -0.3 * dot;
+                }
+            }
+            for (p, q) in x.iter().zip(&want) {
+                assert!(
+                    (p - q).abs() < 1e-12 * (1.0 + q.abs()),
+                    "{m}×{n}×{k}: {p} {q}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn blocks_address_submatrices() {
         // A 2 × 2 block at (1, 1) of a 4 × 3 matrix times the identity, into a 3 × 3 at (1, 0).
@@ -458,7 +662,7 @@ mod tests {
             Block { offset: 0, ld: 2 },
             &mut c,
             Block { offset: 1, ld: 3 },
-            &mut [0.0; 24],
+            &mut [0.0; 32],
         );
         assert_eq!(c, [0.0, 5.0, 6.0, 0.0, 9.0, 10.0, 0.0, 0.0, 0.0]);
     }
@@ -500,7 +704,7 @@ mod tests {
                     lt[i + j * ltld] = l[(j, i)];
                 }
             }
-            let mut pack = alloc::vec![f64::NAN; 12 * n.max(1)];
+            let mut pack = alloc::vec![f64::NAN; 16 * n.max(1)];
             solve_lower_t_right(m, n, &mut z, zld, &lt, ltld, &mut pack);
             for j in 0..n + 1 {
                 for i in 0..zld {

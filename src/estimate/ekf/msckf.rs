@@ -579,7 +579,8 @@ struct Work {
     brow: DMatrix<f64>,
     /// 6W × 3: `H_x1ᵀ` of a SLAM feature's initialisation (local clone columns).
     gt: DMatrix<f64>,
-    /// Panel scratch of the products (12 × 6W: an 8-row panel of A and 4 padded columns of B).
+    /// Panel scratch of the products (16 × max(d, R): an 8-row panel of A and 8 padded
+    /// columns of B).
     pack: Vec<f64>,
 }
 
@@ -701,7 +702,7 @@ impl Work {
             aug: DMatrix::zeros(6, d),
             brow: DMatrix::zeros(d, 3),
             gt: DMatrix::zeros(6 * window, 3),
-            pack: alloc::vec![0.0; 12 * d.max(r)],
+            pack: alloc::vec![0.0; 16 * d.max(r)],
         }
     }
 }
