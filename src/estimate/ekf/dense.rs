@@ -130,13 +130,16 @@ pub(crate) fn gemm_acc(
 /// fused multiply-adds in the order of `l` — the same sums, in the same order and with the
 /// same roundings, as the AVX2/FMA build's.
 ///
+/// Element `l` of column `q` is `cols[q][BS l]` (`BS = 1`: a column of `B`; `BS = 8`: a
+/// column of a packed panel, [`pack_panels`]).
+///
 /// # Safety
-/// The CPU supports AVX-512F; `panel` is valid for `8 k` reads and each `cols[q]` for `k`
-/// reads.
+/// The CPU supports AVX-512F; `panel` is valid for `8 k` reads and each `cols[q]` for
+/// `BS (k − 1) + 1` reads.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 #[target_feature(enable = "avx512f")]
 #[inline]
-unsafe fn tile_avx512<const NR: usize>(
+unsafe fn tile_avx512<const NR: usize, const BS: usize>(
     panel: *const f64,
     cols: &[*const f64; NR],
     k: usize,
@@ -147,8 +150,8 @@ unsafe fn tile_avx512<const NR: usize>(
         // SAFETY: `8l + 8 ≤ 8k` and `l < k`: inside the ranges the caller guarantees.
         let x = unsafe { _mm512_loadu_pd(panel.add(8 * l)) };
         for q in 0..NR {
-            // SAFETY: as above.
-            let y = unsafe { _mm512_set1_pd(*cols[q].add(l)) };
+            // SAFETY: as above (`BS l` below the `BS (k − 1) + 1` elements guaranteed).
+            let y = unsafe { _mm512_set1_pd(*cols[q].add(BS * l)) };
             acc[q] = _mm512_fmadd_pd(x, y, acc[q]);
         }
     }
@@ -245,7 +248,7 @@ fn gemm_acc_avx512(
                 ];
                 // SAFETY: the CPU supports AVX-512F (this function's feature); `panel` is
                 // `8k` long and each column pointer points at `k` elements (`col`).
-                let acc = unsafe { tile_avx512::<8>(panel.as_ptr(), &cols, k) };
+                let acc = unsafe { tile_avx512::<8, 1>(panel.as_ptr(), &cols, k) };
                 for (q, &x) in acc.iter().enumerate().take(nr) {
                     put(q, x);
                 }
@@ -253,7 +256,7 @@ fn gemm_acc_avx512(
                 // At most 4 columns left: the padded 4-column tile (`bpad` has 8 columns).
                 let cols = [col(0), col(1), col(2), col(3)];
                 // SAFETY: as above.
-                let acc = unsafe { tile_avx512::<4>(panel.as_ptr(), &cols, k) };
+                let acc = unsafe { tile_avx512::<4, 1>(panel.as_ptr(), &cols, k) };
                 for (q, &x) in acc.iter().enumerate().take(nr) {
                     put(q, x);
                 }
@@ -326,6 +329,181 @@ fn gemm_acc_fma(
         pack,
         |x: f64, y: f64, z: f64| x.mul_add(y, z)
     );
+}
+
+/// Packs the leading `d × k` block of `y` (leading dimension `yld`) into panels of 8 rows
+/// for [`downdate_sym`]: panel `p` (rows `8p..8p + 8`, the last padded with zero rows) at
+/// `out[8kp..]`, element `(8p + t, l)` at `out[8kp + 8l + t]`. `out` holds at least
+/// `8 k ⌈d/8⌉`.
+pub(crate) fn pack_panels(y: &[f64], yld: usize, d: usize, k: usize, out: &mut [f64]) {
+    for (p, panel) in out[..8 * k * d.div_ceil(8)]
+        .chunks_exact_mut(8 * k.max(1))
+        .enumerate()
+    {
+        let i0 = 8 * p;
+        let mr = (d - i0).min(8);
+        for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
+            let o = i0 + l * yld;
+            if mr == 8 {
+                dst.copy_from_slice(&y[o..o + 8]);
+            } else {
+                for (t, x) in dst.iter_mut().enumerate() {
+                    *x = if t < mr { y[o + t] } else { 0.0 };
+                }
+            }
+        }
+    }
+}
+
+/// The symmetric downdate `P ← P − Y Yᵀ` of the leading `d × d` block of `p` (leading
+/// dimension `pd`), `Y` d × k given packed by [`pack_panels`] (`yp`): the upper triangle by
+/// 8 × 8 tiles from the diagonal on, each tile's new values also written to its mirror
+/// image below the diagonal in the same pass — `P` is left exactly symmetric, its lower
+/// triangle a copy of the upper (what a product on the upper triangle followed by
+/// [`mirror_upper`] gives, without the second pass over `P`). Element `(i, j)`, `i ≤ j`,
+/// is `P_ij − Σ_l Y_il Y_jl` summed in the order of `l` by fused multiply-adds, exactly as
+/// [`gemm_acc`] with `α = −1` computes it (AVX-512 or AVX2/FMA build, dispatched at run
+/// time; a plain build otherwise).
+pub(crate) fn downdate_sym(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
+            // supports the feature, checked just above at run time.
+            unsafe { downdate_sym_avx512(p, pd, d, yp, k) };
+            return;
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: as above, for AVX2 and FMA.
+            unsafe { downdate_sym_fma(p, pd, d, yp, k) };
+            return;
+        }
+    }
+    downdate_sym_plain(p, pd, d, yp, k);
+}
+
+/// Writes one 8 × 8 tile of [`downdate_sym`]: rows `i0..i0 + mr`, columns `j0..j0 + nr`,
+/// `P ← P − acc` (`acc[q][t]` for element `(i0 + t, j0 + q)`, by `madd(−1, acc, P)`), then
+/// the mirror image of the tile's upper-triangle part.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn put_sym_tile(
+    p: &mut [f64],
+    pd: usize,
+    (i0, mr): (usize, usize),
+    (j0, nr): (usize, usize),
+    acc: &[[f64; 8]; 8],
+    madd: impl Fn(f64, f64, f64) -> f64,
+) {
+    let mut new = [[0.0f64; 8]; 8];
+    for q in 0..nr {
+        let o = i0 + (j0 + q) * pd;
+        for (t, x) in p[o..o + mr].iter_mut().enumerate() {
+            *x = madd(-1.0, acc[q][t], *x);
+            new[q][t] = *x;
+        }
+    }
+    // `(j0 + q, i0 + t) ← (i0 + t, j0 + q)` where `i0 + t < j0 + q`.
+    for t in 0..mr {
+        let o = j0 + (i0 + t) * pd;
+        for q in 0..nr {
+            if i0 + t < j0 + q {
+                p[o + q] = new[q][t];
+            }
+        }
+    }
+}
+
+macro_rules! downdate_body {
+    ($p:expr, $pd:expr, $d:expr, $yp:expr, $k:expr, $madd:expr) => {{
+        let (p, pd, d, yp, k): (&mut [f64], usize, usize, &[f64], usize) = ($p, $pd, $d, $yp, $k);
+        let madd = $madd;
+        let panels = d.div_ceil(8);
+        let panel = |q: usize| &yp[8 * k * q..8 * k * (q + 1)];
+        for pi in 0..panels {
+            let (i0, a) = (8 * pi, panel(pi));
+            for pj in pi..panels {
+                let (j0, b) = (8 * pj, panel(pj));
+                // Two 8 × 4 halves of the tile: eight four-lane accumulators each.
+                let mut acc = [[0.0f64; 8]; 8];
+                for half in 0..2 {
+                    let (mut c0, mut c1, mut c2, mut c3) =
+                        ([0.0f64; 8], [0.0; 8], [0.0; 8], [0.0; 8]);
+                    for (col, row) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
+                        let (x0, x1, x2, x3) = (
+                            row[4 * half],
+                            row[4 * half + 1],
+                            row[4 * half + 2],
+                            row[4 * half + 3],
+                        );
+                        for t in 0..8 {
+                            c0[t] = madd(col[t], x0, c0[t]);
+                            c1[t] = madd(col[t], x1, c1[t]);
+                            c2[t] = madd(col[t], x2, c2[t]);
+                            c3[t] = madd(col[t], x3, c3[t]);
+                        }
+                    }
+                    acc[4 * half..4 * half + 4].copy_from_slice(&[c0, c1, c2, c3]);
+                }
+                put_sym_tile(
+                    p,
+                    pd,
+                    (i0, (d - i0).min(8)),
+                    (j0, (d - j0).min(8)),
+                    &acc,
+                    madd,
+                );
+            }
+        }
+    }};
+}
+
+/// [`downdate_sym`] for any CPU.
+pub(crate) fn downdate_sym_plain(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+    downdate_body!(p, pd, d, yp, k, |x: f64, y: f64, z: f64| x * y + z);
+}
+
+/// [`downdate_sym`] compiled for AVX2 and FMA.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2,fma")]
+fn downdate_sym_fma(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+    downdate_body!(p, pd, d, yp, k, |x: f64, y: f64, z: f64| x.mul_add(y, z));
+}
+
+/// [`downdate_sym`] with AVX-512: each tile in eight eight-lane accumulators
+/// ([`tile_avx512`] on two packed panels, the second read by columns of stride 8).
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx512f")]
+fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+    use core::arch::x86_64::*;
+    let panels = d.div_ceil(8);
+    let panel = |q: usize| &yp[8 * k * q..8 * k * (q + 1)];
+    for pi in 0..panels {
+        let (i0, a) = (8 * pi, panel(pi));
+        for pj in pi..panels {
+            let (j0, b) = (8 * pj, panel(pj));
+            // Column q of the tile's B is `b[q + 8l]`: `b` is `8k` long, so each pointer
+            // `b[q..]` has at least `8 (k − 1) + 1` elements (k ≥ 1; for k = 0 none is read).
+            let bp = b.as_ptr();
+            let cols: [*const f64; 8] = core::array::from_fn(|q| bp.wrapping_add(q));
+            // SAFETY: the CPU supports AVX-512F (this function's feature); `a` is `8k` long
+            // and each column pointer is valid for `8 (k − 1) + 1` reads (above).
+            let acc = unsafe { tile_avx512::<8, 8>(a.as_ptr(), &cols, k) };
+            let mut out = [[0.0f64; 8]; 8];
+            for (o, x) in out.iter_mut().zip(acc) {
+                // SAFETY: `o` is 8 elements long.
+                unsafe { _mm512_storeu_pd(o.as_mut_ptr(), x) };
+            }
+            put_sym_tile(
+                p,
+                pd,
+                (i0, (d - i0).min(8)),
+                (j0, (d - j0).min(8)),
+                &out,
+                |x: f64, y: f64, z: f64| x.mul_add(y, z),
+            );
+        }
+    }
 }
 
 /// `Z ← Z L⁻ᵀ` in place for the leading `m × n` block of `z` (leading dimension `zld`),
@@ -641,6 +819,174 @@ mod tests {
                     (p - q).abs() < 1e-12 * (1.0 + q.abs()),
                     "{m}×{n}×{k}: {p} {q}"
                 );
+            }
+        }
+    }
+
+    /// The old downdate: `gemm_acc` on the upper triangle by 8-row panels, then mirrored.
+    fn downdate_by_products(
+        gemm: impl Fn(
+            usize,
+            usize,
+            usize,
+            f64,
+            &[f64],
+            Block,
+            &[f64],
+            Block,
+            &mut [f64],
+            Block,
+            &mut [f64],
+        ),
+        p: &mut [f64],
+        pd: usize,
+        d: usize,
+        y: &[f64],
+        k: usize,
+    ) {
+        let yt = DMatrix::from_column_slice(d, k, y).transpose();
+        let mut pack = alloc::vec![f64::NAN; 16 * k];
+        for i0 in (0..d).step_by(8) {
+            gemm(
+                (d - i0).min(8),
+                d - i0,
+                k,
+                -1.0,
+                y,
+                Block { offset: i0, ld: d },
+                yt.as_slice(),
+                Block {
+                    offset: i0 * k,
+                    ld: k,
+                },
+                p,
+                Block {
+                    offset: i0 + i0 * pd,
+                    ld: pd,
+                },
+                &mut pack,
+            );
+        }
+        mirror_upper(p, pd, d);
+    }
+
+    #[test]
+    fn the_symmetric_downdate_is_the_product_on_the_upper_triangle_mirrored() {
+        let mut rng = crate::rng::SeededRng::new(13);
+        for (d, k) in [
+            (1, 1),
+            (5, 3),
+            (8, 8),
+            (9, 1),
+            (16, 7),
+            (17, 12),
+            (23, 30),
+            (285, 65),
+            (4, 0),
+            (0, 3),
+        ] {
+            let pd = d + 3;
+            let y: alloc::vec::Vec<f64> = (0..d * k).map(|_| rng.unit() - 0.5).collect();
+            // An asymmetric P with padding rows: the lower triangle must become the upper's
+            // copy, the padding stay.
+            let p0: alloc::vec::Vec<f64> = (0..pd * d + 2).map(|_| rng.unit()).collect();
+            let mut yp = alloc::vec![f64::NAN; 8 * k * usize::div_ceil(d, 8)];
+            pack_panels(&y, d, d, k, &mut yp);
+            let mut builds: alloc::vec::Vec<(
+                &str,
+                fn(&mut [f64], usize, usize, &[f64], usize),
+                fn(
+                    usize,
+                    usize,
+                    usize,
+                    f64,
+                    &[f64],
+                    Block,
+                    &[f64],
+                    Block,
+                    &mut [f64],
+                    Block,
+                    &mut [f64],
+                ),
+            )> = alloc::vec![
+                ("dispatched", downdate_sym, gemm_acc),
+                ("plain", downdate_sym_plain, gemm_acc_plain)
+            ];
+            #[cfg(all(feature = "std", target_arch = "x86_64"))]
+            {
+                fn fma_d(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+                    // SAFETY: only pushed when the CPU has AVX2 and FMA (checked below).
+                    unsafe { downdate_sym_fma(p, pd, d, yp, k) }
+                }
+                #[allow(clippy::too_many_arguments)]
+                fn fma_g(
+                    m: usize,
+                    n: usize,
+                    k: usize,
+                    al: f64,
+                    a: &[f64],
+                    ab: Block,
+                    b: &[f64],
+                    bb: Block,
+                    c: &mut [f64],
+                    cb: Block,
+                    pk: &mut [f64],
+                ) {
+                    // SAFETY: as above.
+                    unsafe { gemm_acc_fma(m, n, k, al, a, ab, b, bb, c, cb, pk) }
+                }
+                fn avx512_d(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+                    // SAFETY: only pushed when the CPU has AVX-512F (checked below).
+                    unsafe { downdate_sym_avx512(p, pd, d, yp, k) }
+                }
+                #[allow(clippy::too_many_arguments)]
+                fn avx512_g(
+                    m: usize,
+                    n: usize,
+                    k: usize,
+                    al: f64,
+                    a: &[f64],
+                    ab: Block,
+                    b: &[f64],
+                    bb: Block,
+                    c: &mut [f64],
+                    cb: Block,
+                    pk: &mut [f64],
+                ) {
+                    // SAFETY: as above.
+                    unsafe { gemm_acc_avx512(m, n, k, al, a, ab, b, bb, c, cb, pk) }
+                }
+                if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                    builds.push(("fma", fma_d, fma_g));
+                }
+                if std::is_x86_feature_detected!("avx512f") {
+                    builds.push(("avx512", avx512_d, avx512_g));
+                }
+            }
+            for (name, down, gemm) in builds {
+                let mut got = p0.clone();
+                down(&mut got, pd, d, &yp, k);
+                let mut want = p0.clone();
+                downdate_by_products(gemm, &mut want, pd, d, &y, k);
+                let same = got
+                    .iter()
+                    .zip(&want)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{name} {d}×{k}");
+                for j in 0..d {
+                    for i in 0..pd {
+                        let g = got[i + j * pd];
+                        if i >= d {
+                            assert_eq!(g, p0[i + j * pd], "{name} padding ({i}, {j})");
+                            continue;
+                        }
+                        let (a, b) = (i.min(j), i.max(j));
+                        let dot: f64 = (0..k).map(|l| y[a + l * d] * y[b + l * d]).sum();
+                        let w = p0[a + b * pd] - dot;
+                        assert!((g - w).abs() < 1e-12 * (1.0 + w.abs()), "{name} {d}×{k}");
+                    }
+                }
+                assert_eq!(got[pd * d..], p0[pd * d..], "{name}");
             }
         }
     }

@@ -156,8 +156,8 @@ use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuaternion, Vector3};
 
 use super::dense::{
-    Block, backward_solve, cholesky_in_place, forward_solve, gemm_acc, mirror_upper,
-    solve_lower_t_right,
+    Block, backward_solve, cholesky_in_place, downdate_sym, forward_solve, gemm_acc, mirror_upper,
+    pack_panels, solve_lower_t_right,
 };
 use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
@@ -553,12 +553,13 @@ struct Work {
     gx: DMatrix<f64>,
     /// `H₀ᵀ` on the blocks (d × R; only the blocks' entries are meaningful); `Y = P H₀ᵀ`
     /// then `Z = Y L⁻ᵀ` in its place (d × R); `S` then its Cholesky factor `L` (R × R),
-    /// `Lᵀ` (R × R); `Zᵀ` (R × d); a vector (R).
+    /// `Lᵀ` (R × R); Z packed in 8-row panels (`8 R ⌈d/8⌉`, `dense::pack_panels`); a vector
+    /// (R).
     ht: DMatrix<f64>,
     y: DMatrix<f64>,
     s: DMatrix<f64>,
     lit: DMatrix<f64>,
-    zt: DMatrix<f64>,
+    zp: Vec<f64>,
     v: DVector<f64>,
     /// Per feature (up to W observations): cameras, slots, Jacobians, residuals, `T` (2W × 2W)
     /// and its right-hand sides `[r | H_f]` (2W × 4), `[H_f | H_x | r]` (2W × (6W + 4)) and a
@@ -687,7 +688,7 @@ impl Work {
             y: DMatrix::zeros(d, r),
             s: DMatrix::zeros(r, r),
             lit: DMatrix::zeros(r, r),
-            zt: DMatrix::zeros(r, d),
+            zp: alloc::vec![0.0; 8 * r * d.div_ceil(8)],
             v: DVector::zeros(r),
             cams: Vec::with_capacity(window),
             slots: Vec::with_capacity(window),
@@ -1605,31 +1606,12 @@ impl Msckf {
         forward_solve(&ws.s, r, &mut ws.v.as_mut_slice()[..r]);
         self.dx
             .gemv(1.0, &ws.y.view((0, 0), (d, r)), &ws.v.rows(0, r), 1.0);
-        ws.zt
-            .view_mut((0, 0), (r, d))
-            .tr_copy_from(&ws.y.view((0, 0), (d, r)));
-        // P −= Z Zᵀ on the upper triangle, by panels of 8 rows from the diagonal on (half
-        // of the product and an 8 × 8 corner per panel), then mirrored: `P` is left exactly
-        // symmetric, so `inject` need not symmetrise it.
-        for i0 in (0..d).step_by(8) {
-            gemm_acc(
-                (d - i0).min(8),
-                d - i0,
-                r,
-                -1.0,
-                ws.y.as_slice(),
-                at(&ws.y, i0, 0),
-                ws.zt.as_slice(),
-                at(&ws.zt, 0, i0),
-                self.p.as_mut_slice(),
-                Block {
-                    offset: i0 + i0 * pd,
-                    ld: pd,
-                },
-                &mut ws.pack,
-            );
-        }
-        mirror_upper(self.p.as_mut_slice(), pd, d);
+        // P −= Z Zᵀ on the upper triangle, by 8 × 8 tiles from the diagonal on (half of the
+        // product and an 8 × 8 corner per panel), each tile mirrored as it is written: `P`
+        // is left exactly symmetric, so `inject` need not symmetrise it. Z is packed once
+        // into 8-row panels, the layout both sides of a tile read.
+        pack_panels(ws.y.as_slice(), yr, d, r, &mut ws.zp);
+        downdate_sym(self.p.as_mut_slice(), pd, d, &ws.zp, r);
     }
 
     fn update_mature(&mut self, o: &MatchedObservation) {
