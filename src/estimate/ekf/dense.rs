@@ -110,6 +110,7 @@ pub(crate) fn gemm_acc(
 ) {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
+        #[cfg(evstream_avx512)]
         if std::is_x86_feature_detected!("avx512f") {
             // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
             // supports the feature, checked just above at run time.
@@ -136,7 +137,8 @@ pub(crate) fn gemm_acc(
 /// # Safety
 /// The CPU supports AVX-512F; `panel` is valid for `8 k` reads and each `cols[q]` for
 /// `BS (k − 1) + 1` reads.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
 #[inline]
 unsafe fn tile_avx512<const NR: usize, const BS: usize>(
@@ -163,7 +165,8 @@ unsafe fn tile_avx512<const NR: usize, const BS: usize>(
 /// of `C` in eight registers. Each element of `C` gets the same fused multiply-adds in the
 /// same order as in [`gemm_acc_fma`], so both give bit-identical results (tested). `pack` is
 /// scratch of at least `16 k`.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
 #[allow(clippy::too_many_arguments)]
 fn gemm_acc_avx512(
@@ -367,6 +370,7 @@ pub(crate) fn pack_panels(y: &[f64], yld: usize, d: usize, k: usize, out: &mut [
 pub(crate) fn downdate_sym(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
+        #[cfg(evstream_avx512)]
         if std::is_x86_feature_detected!("avx512f") {
             // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
             // supports the feature, checked just above at run time.
@@ -395,20 +399,21 @@ fn put_sym_tile(
     acc: &[[f64; 8]; 8],
     madd: impl Fn(f64, f64, f64) -> f64,
 ) {
-    let mut new = [[0.0f64; 8]; 8];
-    for q in 0..nr {
+    // The new values, transposed: `newt[t][q]` for element `(i0 + t, j0 + q)`.
+    let mut newt = [[0.0f64; 8]; 8];
+    for (q, accq) in acc.iter().enumerate().take(nr) {
         let o = i0 + (j0 + q) * pd;
         for (t, x) in p[o..o + mr].iter_mut().enumerate() {
-            *x = madd(-1.0, acc[q][t], *x);
-            new[q][t] = *x;
+            *x = madd(-1.0, accq[t], *x);
+            newt[t][q] = *x;
         }
     }
     // `(j0 + q, i0 + t) ← (i0 + t, j0 + q)` where `i0 + t < j0 + q`.
-    for t in 0..mr {
+    for (t, row) in newt.iter().enumerate().take(mr) {
         let o = j0 + (i0 + t) * pd;
-        for q in 0..nr {
+        for (q, x) in p[o..o + nr].iter_mut().enumerate() {
             if i0 + t < j0 + q {
-                p[o + q] = new[q][t];
+                *x = row[q];
             }
         }
     }
@@ -472,7 +477,8 @@ fn downdate_sym_fma(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
 
 /// [`downdate_sym`] with AVX-512: each tile in eight eight-lane accumulators
 /// ([`tile_avx512`] on two packed panels, the second read by columns of stride 8).
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
 fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
     use core::arch::x86_64::*;
@@ -766,7 +772,7 @@ mod tests {
 
     /// The AVX-512 and AVX2/FMA builds give the same bits (the same fused multiply-adds in
     /// the same order), on every tile edge and on blocks inside larger matrices.
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
     #[test]
     fn the_avx512_product_is_the_fma_one_bit_for_bit() {
         if !(std::is_x86_feature_detected!("avx512f")
@@ -822,6 +828,12 @@ mod tests {
             }
         }
     }
+
+    /// A build of [`downdate_sym`].
+    type DowndateFn = fn(&mut [f64], usize, usize, &[f64], usize);
+    /// A build of [`gemm_acc`].
+    type GemmFn =
+        fn(usize, usize, usize, f64, &[f64], Block, &[f64], Block, &mut [f64], Block, &mut [f64]);
 
     /// The old downdate: `gemm_acc` on the upper triangle by 8-row panels, then mirrored.
     fn downdate_by_products(
@@ -892,23 +904,7 @@ mod tests {
             let p0: alloc::vec::Vec<f64> = (0..pd * d + 2).map(|_| rng.unit()).collect();
             let mut yp = alloc::vec![f64::NAN; 8 * k * usize::div_ceil(d, 8)];
             pack_panels(&y, d, d, k, &mut yp);
-            let mut builds: alloc::vec::Vec<(
-                &str,
-                fn(&mut [f64], usize, usize, &[f64], usize),
-                fn(
-                    usize,
-                    usize,
-                    usize,
-                    f64,
-                    &[f64],
-                    Block,
-                    &[f64],
-                    Block,
-                    &mut [f64],
-                    Block,
-                    &mut [f64],
-                ),
-            )> = alloc::vec![
+            let mut builds: alloc::vec::Vec<(&str, DowndateFn, GemmFn)> = alloc::vec![
                 ("dispatched", downdate_sym, gemm_acc),
                 ("plain", downdate_sym_plain, gemm_acc_plain)
             ];
@@ -935,10 +931,12 @@ mod tests {
                     // SAFETY: as above.
                     unsafe { gemm_acc_fma(m, n, k, al, a, ab, b, bb, c, cb, pk) }
                 }
+                #[cfg(evstream_avx512)]
                 fn avx512_d(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
                     // SAFETY: only pushed when the CPU has AVX-512F (checked below).
                     unsafe { downdate_sym_avx512(p, pd, d, yp, k) }
                 }
+                #[cfg(evstream_avx512)]
                 #[allow(clippy::too_many_arguments)]
                 fn avx512_g(
                     m: usize,
@@ -959,6 +957,7 @@ mod tests {
                 if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
                     builds.push(("fma", fma_d, fma_g));
                 }
+                #[cfg(evstream_avx512)]
                 if std::is_x86_feature_detected!("avx512f") {
                     builds.push(("avx512", avx512_d, avx512_g));
                 }
