@@ -16,11 +16,10 @@ pub(crate) struct Block {
 }
 
 macro_rules! gemm_body {
-    ($m:expr, $n:expr, $k:expr, $alpha:expr, $a:expr, $ab:expr, $b:expr, $bb:expr, $c:expr,
+    ($m:expr, $n:expr, $k:expr, $alpha:expr, $lhs:expr, $b:expr, $bb:expr, $c:expr,
      $cb:expr, $pack:expr, $madd:expr) => {{
         let (m, n, k, alpha) = ($m, $n, $k, $alpha);
-        let (a, ab, b, bb, c, cb): (&[f64], Block, &[f64], Block, &mut [f64], Block) =
-            ($a, $ab, $b, $bb, $c, $cb);
+        let (lhs, b, bb, c, cb): (Lhs, &[f64], Block, &mut [f64], Block) = ($lhs, $b, $bb, $c, $cb);
         let madd = $madd;
         // Panels of 8 rows of A, packed contiguously (`panel[8l + t] = A[i + t, l]`, in L1),
         // times tiles of 4 columns of B: an 8 × 4 tile of C in eight four-lane accumulators.
@@ -28,7 +27,7 @@ macro_rules! gemm_body {
         // zero rows, the last n mod 4 columns of B are copied into `bpad` (`bpad[lk + l] =
         // B[l, n4 + q]`) padded with zero columns, and only the tile's rows and columns inside
         // C are written.
-        let (panel, rest) = $pack.split_at_mut(8 * k);
+        let (panel_buf, rest) = $pack.split_at_mut(8 * k);
         let bpad = &mut rest[..4 * k];
         let n4 = n - n % 4;
         if n4 < n {
@@ -41,17 +40,23 @@ macro_rules! gemm_body {
         let mut i = 0;
         while i < m {
             let mr = (m - i).min(8);
-            for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
-                let o = ab.offset + l * ab.ld + i;
-                if mr == 8 {
-                    // A fixed-length copy: inlined, not a call to `memmove`.
-                    dst.copy_from_slice(&a[o..o + 8]);
-                } else {
-                    for (t, x) in dst.iter_mut().enumerate() {
-                        *x = if t < mr { a[o + t] } else { 0.0 };
+            let panel: &[f64] = match lhs {
+                Lhs::Panels(ap, stride) => &ap[stride * (i / 8)..][..8 * k],
+                Lhs::Block(a, ab) => {
+                    for (l, dst) in panel_buf.chunks_exact_mut(8).enumerate() {
+                        let o = ab.offset + l * ab.ld + i;
+                        if mr == 8 {
+                            // A fixed-length copy: inlined, not a call to `memmove`.
+                            dst.copy_from_slice(&a[o..o + 8]);
+                        } else {
+                            for (t, x) in dst.iter_mut().enumerate() {
+                                *x = if t < mr { a[o + t] } else { 0.0 };
+                            }
+                        }
                     }
+                    &*panel_buf
                 }
-            }
+            };
             let mut j = 0;
             while j < n {
                 let nr = (n - j).min(4);
@@ -90,6 +95,49 @@ macro_rules! gemm_body {
     }};
 }
 
+/// The left factor `A` of a product: a block of a column-major slice (packed by the product,
+/// one 8-row panel at a time), or already packed in 8-row panels:
+/// panel `p` (rows `8p..8p + 8`, zero-padded) at `ap[stride · p..]`, element `(8p + t, l)` at
+/// `ap[stride · p + 8l + t]`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Lhs<'a> {
+    Block(&'a [f64], Block),
+    Panels(&'a [f64], usize),
+}
+
+/// [`gemm_acc`] with `A` given as [`Lhs`] (the same sums, in the same order, whichever way
+/// `A` comes: bit-identical results).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_acc_lhs(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    lhs: Lhs,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        #[cfg(evstream_avx512)]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
+            // supports the feature, checked just above at run time.
+            unsafe { gemm_lhs_avx512(m, n, k, alpha, lhs, b, bb, c, cb, pack) };
+            return;
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: as above, for AVX2 and FMA.
+            unsafe { gemm_lhs_fma(m, n, k, alpha, lhs, b, bb, c, cb, pack) };
+            return;
+        }
+    }
+    gemm_lhs_plain(m, n, k, alpha, lhs, b, bb, c, cb, pack);
+}
+
 /// `C += α A B`, `A` m × k, `B` k × n, `C` m × n (blocks of `a`, `b`, `c`); `pack` is
 /// scratch of at least `16 k`. Dispatched at run time to an AVX-512 build, else an AVX2/FMA
 /// build, else a plain one. Panics if a block runs past its slice (a caller's sizing error,
@@ -108,22 +156,7 @@ pub(crate) fn gemm_acc(
     cb: Block,
     pack: &mut [f64],
 ) {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        #[cfg(evstream_avx512)]
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the feature, checked just above at run time.
-            unsafe { gemm_acc_avx512(m, n, k, alpha, a, ab, b, bb, c, cb, pack) };
-            return;
-        }
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: as above, for AVX2 and FMA.
-            unsafe { gemm_acc_fma(m, n, k, alpha, a, ab, b, bb, c, cb, pack) };
-            return;
-        }
-    }
-    gemm_acc_plain(m, n, k, alpha, a, ab, b, bb, c, cb, pack);
+    gemm_acc_lhs(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack);
 }
 
 /// One 8 × `NR` tile of `C` for the AVX-512 build of [`gemm_acc`]: `Σ_l panel[8l..8l + 8] ·
@@ -132,7 +165,7 @@ pub(crate) fn gemm_acc(
 /// same roundings, as the AVX2/FMA build's.
 ///
 /// Element `l` of column `q` is `cols[q][BS l]` (`BS = 1`: a column of `B`; `BS = 8`: a
-/// column of a packed panel, [`pack_panels`]).
+/// column of a packed panel, [`Lhs::Panels`]).
 ///
 /// # Safety
 /// The CPU supports AVX-512F; `panel` is valid for `8 k` reads and each `cols[q]` for
@@ -160,16 +193,13 @@ unsafe fn tile_avx512<const NR: usize, const BS: usize>(
     acc
 }
 
-/// [`gemm_acc`] with AVX-512 (eight lanes): 8-row panels of `A` packed as in the other
-/// builds, times tiles of 8 columns of `B` (4 for a last group of at most 4), an 8 × 8 tile
-/// of `C` in eight registers. Each element of `C` gets the same fused multiply-adds in the
-/// same order as in [`gemm_acc_fma`], so both give bit-identical results (tested). `pack` is
-/// scratch of at least `16 k`.
-#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
-#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
-#[target_feature(enable = "avx512f")]
+/// [`gemm_acc`] with AVX-512 ([`gemm_acc_lhs`]' AVX-512 build on a block).
+///
+/// # Safety
+/// The CPU supports AVX-512F.
+#[cfg(all(test, feature = "std", target_arch = "x86_64", evstream_avx512))]
 #[allow(clippy::too_many_arguments)]
-fn gemm_acc_avx512(
+unsafe fn gemm_acc_avx512(
     m: usize,
     n: usize,
     k: usize,
@@ -182,8 +212,33 @@ fn gemm_acc_avx512(
     cb: Block,
     pack: &mut [f64],
 ) {
+    // SAFETY: the caller guarantees the feature.
+    unsafe { gemm_lhs_avx512(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack) };
+}
+
+/// [`gemm_acc_lhs`] with AVX-512 (eight lanes): 8-row panels of `A` packed as in the other
+/// builds, times tiles of 8 columns of `B` (4 for a last group of at most 4), an 8 × 8 tile
+/// of `C` in eight registers. Each element of `C` gets the same fused multiply-adds in the
+/// same order as in [`gemm_acc_fma`], so both give bit-identical results (tested). `pack` is
+/// scratch of at least `16 k`.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+fn gemm_lhs_avx512(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    lhs: Lhs,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
     use core::arch::x86_64::*;
-    let (panel, rest) = pack.split_at_mut(8 * k);
+    let (panel_buf, rest) = pack.split_at_mut(8 * k);
     let bpad = &mut rest[..8 * k];
     let n8 = n - n % 8;
     if n8 < n {
@@ -199,16 +254,22 @@ fn gemm_acc_avx512(
     let mut i = 0;
     while i < m {
         let mr = (m - i).min(8);
-        for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
-            let o = ab.offset + l * ab.ld + i;
-            if mr == 8 {
-                dst.copy_from_slice(&a[o..o + 8]);
-            } else {
-                for (t, x) in dst.iter_mut().enumerate() {
-                    *x = if t < mr { a[o + t] } else { 0.0 };
+        let panel: &[f64] = match lhs {
+            Lhs::Panels(ap, stride) => &ap[stride * (i / 8)..][..8 * k],
+            Lhs::Block(a, ab) => {
+                for (l, dst) in panel_buf.chunks_exact_mut(8).enumerate() {
+                    let o = ab.offset + l * ab.ld + i;
+                    if mr == 8 {
+                        dst.copy_from_slice(&a[o..o + 8]);
+                    } else {
+                        for (t, x) in dst.iter_mut().enumerate() {
+                            *x = if t < mr { a[o + t] } else { 0.0 };
+                        }
+                    }
                 }
+                &*panel_buf
             }
-        }
+        };
         let mut j = 0;
         while j < n {
             let nr = (n - j).min(8);
@@ -271,6 +332,7 @@ fn gemm_acc_avx512(
 }
 
 /// [`gemm_acc`] for any CPU.
+#[cfg(test)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm_acc_plain(
     m: usize,
@@ -285,13 +347,30 @@ pub(crate) fn gemm_acc_plain(
     cb: Block,
     pack: &mut [f64],
 ) {
+    gemm_lhs_plain(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack);
+}
+
+/// [`gemm_acc_lhs`] for any CPU.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn gemm_lhs_plain(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    lhs: Lhs,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
     gemm_body!(
         m,
         n,
         k,
         alpha,
-        a,
-        ab,
+        lhs,
         b,
         bb,
         c,
@@ -302,10 +381,12 @@ pub(crate) fn gemm_acc_plain(
 }
 
 /// [`gemm_acc`] compiled for AVX2 and FMA (fused multiply-adds, four lanes).
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2,fma")]
+///
+/// # Safety
+/// The CPU supports AVX2 and FMA.
+#[cfg(all(test, feature = "std", target_arch = "x86_64"))]
 #[allow(clippy::too_many_arguments)]
-fn gemm_acc_fma(
+unsafe fn gemm_acc_fma(
     m: usize,
     n: usize,
     k: usize,
@@ -318,13 +399,32 @@ fn gemm_acc_fma(
     cb: Block,
     pack: &mut [f64],
 ) {
+    // SAFETY: the caller guarantees the features.
+    unsafe { gemm_lhs_fma(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack) };
+}
+
+/// [`gemm_acc_lhs`] compiled for AVX2 and FMA.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn gemm_lhs_fma(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    lhs: Lhs,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
     gemm_body!(
         m,
         n,
         k,
         alpha,
-        a,
-        ab,
+        lhs,
         b,
         bb,
         c,
@@ -334,32 +434,9 @@ fn gemm_acc_fma(
     );
 }
 
-/// Packs the leading `d × k` block of `y` (leading dimension `yld`) into panels of 8 rows
-/// for [`downdate_sym`]: panel `p` (rows `8p..8p + 8`, the last padded with zero rows) at
-/// `out[8kp..]`, element `(8p + t, l)` at `out[8kp + 8l + t]`. `out` holds at least
-/// `8 k ⌈d/8⌉`.
-pub(crate) fn pack_panels(y: &[f64], yld: usize, d: usize, k: usize, out: &mut [f64]) {
-    for (p, panel) in out[..8 * k * d.div_ceil(8)]
-        .chunks_exact_mut(8 * k.max(1))
-        .enumerate()
-    {
-        let i0 = 8 * p;
-        let mr = (d - i0).min(8);
-        for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
-            let o = i0 + l * yld;
-            if mr == 8 {
-                dst.copy_from_slice(&y[o..o + 8]);
-            } else {
-                for (t, x) in dst.iter_mut().enumerate() {
-                    *x = if t < mr { y[o + t] } else { 0.0 };
-                }
-            }
-        }
-    }
-}
-
 /// The symmetric downdate `P ← P − Y Yᵀ` of the leading `d × d` block of `p` (leading
-/// dimension `pd`), `Y` d × k given packed by [`pack_panels`] (`yp`): the upper triangle by
+/// dimension `pd`), `Y` d × k given packed in 8-row panels (`yp`, [`Lhs::Panels`]' layout with stride `8k`, as
+/// [`solve_lower_t_right`] leaves it): the upper triangle by
 /// 8 × 8 tiles from the diagonal on, each tile's new values also written to its mirror
 /// image below the diagonal in the same pass — `P` is left exactly symmetric, its lower
 /// triangle a copy of the upper (what a product on the upper triangle followed by
@@ -515,8 +592,11 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
 /// `Z ← Z L⁻ᵀ` in place for the leading `m × n` block of `z` (leading dimension `zld`),
 /// given `Lᵀ` (`lt`, leading dimension `ltld`: the transpose of a lower-triangular `L`
 /// with a non-zero diagonal): the triangular solve `X Lᵀ = Z`, by panels of 8 columns left
-/// to right — `X_J = (Z_J − X_{<J} L_{J,<J}ᵀ)` by [`gemm_acc`], then the panel's own 8 × 8
-/// triangle column by column. No `L⁻¹` is formed. `pack` is scratch of at least `16 n`.
+/// to right — `X_J = (Z_J − X_{<J} L_{J,<J}ᵀ)` by [`gemm_acc_lhs`], then the panel's own 8 × 8
+/// triangle column by column. No `L⁻¹` is formed. The solved columns are also written to
+/// `zp` in [`Lhs::Panels`]' layout (stride `8n`, at least `8 n ⌈m/8⌉`), as they are finished: the
+/// products read `X_{<J}` from there (packed once, not once per panel), and `zp` leaves
+/// holding `X` packed. `pack` is scratch of at least `16 n`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn solve_lower_t_right(
     m: usize,
@@ -525,19 +605,19 @@ pub(crate) fn solve_lower_t_right(
     zld: usize,
     lt: &[f64],
     ltld: usize,
+    zp: &mut [f64],
     pack: &mut [f64],
 ) {
     const W: usize = 8;
     for j0 in (0..n).step_by(W) {
         let w = (n - j0).min(W);
-        let (left, right) = z.split_at_mut(j0 * zld);
-        gemm_acc(
+        let right = &mut z[j0 * zld..];
+        gemm_acc_lhs(
             m,
             w,
             j0,
             -1.0,
-            left,
-            Block { offset: 0, ld: zld },
+            Lhs::Panels(zp, 8 * n),
             lt,
             Block {
                 offset: j0 * ltld,
@@ -561,6 +641,25 @@ pub(crate) fn solve_lower_t_right(
             let inv = 1.0 / col[j0 + q];
             for x in xq.iter_mut() {
                 *x *= inv;
+            }
+        }
+        // The panel's columns, packed: `zp[8np + 8l + t] = X[8p + t, l]`.
+        for (p, dst) in zp[..8 * n * m.div_ceil(8)]
+            .chunks_exact_mut(8 * n)
+            .enumerate()
+        {
+            let i0 = 8 * p;
+            let mr = (m - i0).min(8);
+            for l in j0..j0 + w {
+                let src = &right[(l - j0) * zld + i0..];
+                let d8 = &mut dst[8 * l..8 * l + 8];
+                if mr == 8 {
+                    d8.copy_from_slice(&src[..8]);
+                } else {
+                    for (t, x) in d8.iter_mut().enumerate() {
+                        *x = if t < mr { src[t] } else { 0.0 };
+                    }
+                }
             }
         }
     }
@@ -627,17 +726,43 @@ pub(crate) fn cholesky_plain(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool
         for i in 0..j {
             data[j * rows + i] = 0.0;
         }
-        for k in 0..j {
-            let ljk = data[k * rows + j];
-            if ljk == 0.0 {
-                continue;
+        // Column j −= L[j, k] · column k (rows j..n), for k < j in order: four columns k at
+        // a time with column j's element held in a register (the same subtractions in the
+        // same order, so the same bits), one at a time where one of the four `L[j, k]` is
+        // zero (skipped) and for the last j mod 4.
+        let (left, right) = data.split_at_mut(j * rows);
+        let cj = &mut right[j..n];
+        let mut k = 0;
+        while k < j {
+            let col = |q: usize| &left[(k + q) * rows + j..(k + q) * rows + n];
+            if k + 4 <= j {
+                let l = [0, 1, 2, 3].map(|q| left[(k + q) * rows + j]);
+                if l.iter().all(|&x| x != 0.0) {
+                    for ((((x, y0), y1), y2), y3) in cj
+                        .iter_mut()
+                        .zip(col(0))
+                        .zip(col(1))
+                        .zip(col(2))
+                        .zip(col(3))
+                    {
+                        let mut v = *x;
+                        v -= l[0] * y0;
+                        v -= l[1] * y1;
+                        v -= l[2] * y2;
+                        v -= l[3] * y3;
+                        *x = v;
+                    }
+                    k += 4;
+                    continue;
+                }
             }
-            let (left, right) = data.split_at_mut(j * rows);
-            let ck = &left[k * rows + j..k * rows + n];
-            let cj = &mut right[j..n];
-            for (x, y) in cj.iter_mut().zip(ck) {
-                *x -= ljk * y;
+            let ljk = left[k * rows + j];
+            if ljk != 0.0 {
+                for (x, y) in cj.iter_mut().zip(col(0)) {
+                    *x -= ljk * y;
+                }
             }
+            k += 1;
         }
         let d = data[j * rows + j];
         if d.is_nan() || d <= floor {
@@ -825,6 +950,30 @@ mod tests {
                     (p - q).abs() < 1e-12 * (1.0 + q.abs()),
                     "{m}×{n}×{k}: {p} {q}"
                 );
+            }
+        }
+    }
+
+    /// Packs the leading `d × k` block of `y` (leading dimension `yld`) into panels of 8 rows
+    /// (the layout of [`Lhs::Panels`], what [`solve_lower_t_right`] leaves in `zp`): panel `p` (rows `8p..8p + 8`, the last padded with zero rows) at
+    /// `out[8kp..]`, element `(8p + t, l)` at `out[8kp + 8l + t]`. `out` holds at least
+    /// `8 k ⌈d/8⌉`.
+    fn pack_panels(y: &[f64], yld: usize, d: usize, k: usize, out: &mut [f64]) {
+        for (p, panel) in out[..8 * k * d.div_ceil(8)]
+            .chunks_exact_mut(8 * k.max(1))
+            .enumerate()
+        {
+            let i0 = 8 * p;
+            let mr = (d - i0).min(8);
+            for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
+                let o = i0 + l * yld;
+                if mr == 8 {
+                    dst.copy_from_slice(&y[o..o + 8]);
+                } else {
+                    for (t, x) in dst.iter_mut().enumerate() {
+                        *x = if t < mr { y[o + t] } else { 0.0 };
+                    }
+                }
             }
         }
     }
@@ -1050,7 +1199,16 @@ mod tests {
                 }
             }
             let mut pack = alloc::vec![f64::NAN; 16 * n.max(1)];
-            solve_lower_t_right(m, n, &mut z, zld, &lt, ltld, &mut pack);
+            let mut zp = alloc::vec![f64::NAN; 8 * n * usize::div_ceil(m, 8) + 3];
+            solve_lower_t_right(m, n, &mut z, zld, &lt, ltld, &mut zp, &mut pack);
+            // `zp` holds the solution packed, bit for bit; past its size it is untouched.
+            let mut want_zp = alloc::vec![f64::NAN; 8 * n * usize::div_ceil(m, 8) + 3];
+            pack_panels(&z, zld, m, n, &mut want_zp);
+            let same = zp
+                .iter()
+                .zip(&want_zp)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{m}×{n}: packed");
             for j in 0..n + 1 {
                 for i in 0..zld {
                     let got = z[i + j * zld];
@@ -1083,6 +1241,93 @@ mod tests {
                     };
                     assert_eq!(a[i + j * ld], want, "{n} {ld} ({i}, {j})");
                 }
+            }
+        }
+    }
+
+    /// The column-by-column factorisation before the four-column update (one `L[j, k]` at a
+    /// time).
+    fn cholesky_one_column_at_a_time(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
+        let mut max_diag = 0.0f64;
+        for j in 0..n {
+            max_diag = max_diag.max(a[(j, j)]);
+        }
+        if !(max_diag > 0.0 && max_diag.is_finite()) {
+            return psd && max_diag == 0.0;
+        }
+        let floor = tol * max_diag;
+        let rows = a.nrows();
+        let data = a.as_mut_slice();
+        for j in 0..n {
+            for i in 0..j {
+                data[j * rows + i] = 0.0;
+            }
+            for k in 0..j {
+                let ljk = data[k * rows + j];
+                if ljk == 0.0 {
+                    continue;
+                }
+                let (left, right) = data.split_at_mut(j * rows);
+                let ck = &left[k * rows + j..k * rows + n];
+                for (x, y) in right[j..n].iter_mut().zip(ck) {
+                    *x -= ljk * y;
+                }
+            }
+            let d = data[j * rows + j];
+            if d.is_nan() || d <= floor {
+                if !psd || d.is_nan() {
+                    return false;
+                }
+                for x in &mut data[j * rows + j..j * rows + n] {
+                    *x = 0.0;
+                }
+                continue;
+            }
+            let s = libm::sqrt(d);
+            let inv = 1.0 / s;
+            data[j * rows + j] = s;
+            for x in &mut data[j * rows + j + 1..j * rows + n] {
+                *x *= inv;
+            }
+        }
+        true
+    }
+
+    #[test]
+    fn the_four_column_cholesky_is_the_one_column_one_bit_for_bit() {
+        let mut rng = crate::rng::SeededRng::new(17);
+        // Definite (n across the 4-column groups, a leading dimension above n), and
+        // semi-definite of rank n − 3: zero columns of L, so zero `L[j, k]` inside groups.
+        for (n, rank, pad) in [
+            (1, 1, 0),
+            (4, 4, 1),
+            (5, 5, 0),
+            (9, 9, 2),
+            (30, 30, 3),
+            (80, 80, 0),
+            (12, 9, 1),
+            (41, 38, 0),
+        ] {
+            let g = DMatrix::from_fn(n, rank, |_, _| rng.unit() - 0.5);
+            let mut a = DMatrix::from_element(n + pad, n + pad, 3.0);
+            a.view_mut((0, 0), (n, n)).copy_from(&(&g * g.transpose()));
+            if rank == n {
+                for i in 0..n {
+                    a[(i, i)] += 0.1;
+                }
+            }
+            let (mut x, mut y) = (a.clone(), a.clone());
+            let ok_x = cholesky_in_place(&mut x, n, 1e-12, true);
+            let ok_y = cholesky_one_column_at_a_time(&mut y, n, 1e-12, true);
+            assert_eq!(ok_x, ok_y, "{n} {rank}");
+            let same = x
+                .iter()
+                .zip(y.iter())
+                .all(|(p, q)| p.to_bits() == q.to_bits());
+            assert!(same, "{n} {rank}");
+            if rank < n {
+                let zero_cols = (0..n).filter(|&j| x[(j, j)] == 0.0).count();
+                assert!(zero_cols > 0, "{n} {rank}: no zero column exercised");
             }
         }
     }

@@ -157,7 +157,7 @@ use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuate
 
 use super::dense::{
     Block, backward_solve, cholesky_in_place, downdate_sym, forward_solve, gemm_acc, mirror_upper,
-    pack_panels, solve_lower_t_right,
+    solve_lower_t_right,
 };
 use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
@@ -553,7 +553,7 @@ struct Work {
     gx: DMatrix<f64>,
     /// `H₀ᵀ` on the blocks (d × R; only the blocks' entries are meaningful); `Y = P H₀ᵀ`
     /// then `Z = Y L⁻ᵀ` in its place (d × R); `S` then its Cholesky factor `L` (R × R),
-    /// `Lᵀ` (R × R); Z packed in 8-row panels (`8 R ⌈d/8⌉`, `dense::pack_panels`); a vector
+    /// `Lᵀ` (R × R); Z packed in 8-row panels (`8 R ⌈d/8⌉`, `dense::Lhs::Panels`); a vector
     /// (R).
     ht: DMatrix<f64>,
     y: DMatrix<f64>,
@@ -1600,6 +1600,7 @@ impl Msckf {
             yr,
             ws.lit.as_slice(),
             lr,
+            &mut ws.zp,
             &mut ws.pack,
         );
         ws.v.rows_mut(0, r).copy_from(&ws.rb.rows(0, r));
@@ -1608,9 +1609,8 @@ impl Msckf {
             .gemv(1.0, &ws.y.view((0, 0), (d, r)), &ws.v.rows(0, r), 1.0);
         // P −= Z Zᵀ on the upper triangle, by 8 × 8 tiles from the diagonal on (half of the
         // product and an 8 × 8 corner per panel), each tile mirrored as it is written: `P`
-        // is left exactly symmetric, so `inject` need not symmetrise it. Z is packed once
-        // into 8-row panels, the layout both sides of a tile read.
-        pack_panels(ws.y.as_slice(), yr, d, r, &mut ws.zp);
+        // is left exactly symmetric, so `inject` need not symmetrise it. Z comes packed in
+        // 8-row panels from the solve, the layout both sides of a tile read.
         downdate_sym(self.p.as_mut_slice(), pd, d, &ws.zp, r);
     }
 
