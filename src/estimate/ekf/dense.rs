@@ -561,32 +561,92 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
     use core::arch::x86_64::*;
     let panels = d.div_ceil(8);
     let panel = |q: usize| &yp[8 * k * q..8 * k * (q + 1)];
-    for pi in 0..panels {
-        let (i0, a) = (8 * pi, panel(pi));
+    let put = |p: &mut [f64], pi: usize, pj: usize, acc: [__m512d; 8]| {
+        let mut out = [[0.0f64; 8]; 8];
+        for (o, x) in out.iter_mut().zip(acc) {
+            // SAFETY: `o` is 8 elements long.
+            unsafe { _mm512_storeu_pd(o.as_mut_ptr(), x) };
+        }
+        let (i0, j0) = (8 * pi, 8 * pj);
+        put_sym_tile(
+            p,
+            pd,
+            (i0, (d - i0).min(8)),
+            (j0, (d - j0).min(8)),
+            &out,
+            |x: f64, y: f64, z: f64| x.mul_add(y, z),
+        );
+    };
+    let mut pi = 0;
+    while pi < panels {
+        // Two row panels at a time where there are two: a 16 × 8 tile in sixteen registers,
+        // each broadcast of B used twice (the tile below the diagonal at `pj = pi` is
+        // computed and dropped).
+        let two = pi + 1 < panels;
+        let (a0, a1) = (panel(pi), panel(if two { pi + 1 } else { pi }));
         for pj in pi..panels {
-            let (j0, b) = (8 * pj, panel(pj));
             // Column q of the tile's B is `b[q + 8l]`: `b` is `8k` long, so each pointer
             // `b[q..]` has at least `8 (k − 1) + 1` elements (k ≥ 1; for k = 0 none is read).
-            let bp = b.as_ptr();
+            let bp = panel(pj).as_ptr();
             let cols: [*const f64; 8] = core::array::from_fn(|q| bp.wrapping_add(q));
-            // SAFETY: the CPU supports AVX-512F (this function's feature); `a` is `8k` long
-            // and each column pointer is valid for `8 (k − 1) + 1` reads (above).
-            let acc = unsafe { tile_avx512::<8, 8>(a.as_ptr(), &cols, k) };
-            let mut out = [[0.0f64; 8]; 8];
-            for (o, x) in out.iter_mut().zip(acc) {
-                // SAFETY: `o` is 8 elements long.
-                unsafe { _mm512_storeu_pd(o.as_mut_ptr(), x) };
+            if two {
+                // SAFETY: the CPU supports AVX-512F (this function's feature); `a0`, `a1`
+                // are `8k` long and each column pointer is valid for `8 (k − 1) + 1` reads.
+                let (acc0, acc1) = unsafe { tile2_avx512(a0.as_ptr(), a1.as_ptr(), &cols, k) };
+                put(p, pi, pj, acc0);
+                if pj > pi {
+                    put(p, pi + 1, pj, acc1);
+                }
+            } else {
+                // SAFETY: as above.
+                let acc = unsafe { tile_avx512::<8, 8>(a0.as_ptr(), &cols, k) };
+                put(p, pi, pj, acc);
             }
-            put_sym_tile(
-                p,
-                pd,
-                (i0, (d - i0).min(8)),
-                (j0, (d - j0).min(8)),
-                &out,
-                |x: f64, y: f64, z: f64| x.mul_add(y, z),
-            );
+        }
+        pi += if two { 2 } else { 1 };
+    }
+}
+
+/// Two 8 × 8 tiles of [`downdate_sym_avx512`] sharing their `B` (columns of stride 8): rows
+/// of panel `a0` and of panel `a1`, each element's fused multiply-adds in the order of `l`
+/// as in [`tile_avx512`].
+///
+/// # Safety
+/// The CPU supports AVX-512F; `a0` and `a1` are valid for `8 k` reads and each `cols[q]`
+/// for `8 (k − 1) + 1` reads.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn tile2_avx512(
+    a0: *const f64,
+    a1: *const f64,
+    cols: &[*const f64; 8],
+    k: usize,
+) -> (
+    [core::arch::x86_64::__m512d; 8],
+    [core::arch::x86_64::__m512d; 8],
+) {
+    use core::arch::x86_64::*;
+    let mut acc0 = [_mm512_setzero_pd(); 8];
+    let mut acc1 = [_mm512_setzero_pd(); 8];
+    for l in 0..k {
+        // SAFETY: `8l + 8 ≤ 8k` and `8l ≤ 8 (k − 1)`: inside the ranges the caller
+        // guarantees.
+        let (x0, x1) = unsafe {
+            (
+                _mm512_loadu_pd(a0.add(8 * l)),
+                _mm512_loadu_pd(a1.add(8 * l)),
+            )
+        };
+        for q in 0..8 {
+            // SAFETY: as above.
+            let y = unsafe { _mm512_set1_pd(*cols[q].add(8 * l)) };
+            acc0[q] = _mm512_fmadd_pd(x0, y, acc0[q]);
+            acc1[q] = _mm512_fmadd_pd(x1, y, acc1[q]);
         }
     }
+    (acc0, acc1)
 }
 
 /// `Z ← Z L⁻ᵀ` in place for the leading `m × n` block of `z` (leading dimension `zld`),
