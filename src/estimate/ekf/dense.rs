@@ -562,6 +562,12 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
     let panels = d.div_ceil(8);
     let panel = |q: usize| &yp[8 * k * q..8 * k * (q + 1)];
     let put = |p: &mut [f64], pi: usize, pj: usize, acc: [__m512d; 8]| {
+        if pj > pi && 8 * pj + 8 <= d {
+            // A full tile off the diagonal: written and mirrored in registers.
+            // SAFETY: the CPU supports AVX-512F (this function's feature).
+            unsafe { put_full_tile_avx512(p, pd, 8 * pi, 8 * pj, &acc) };
+            return;
+        }
         let mut out = [[0.0f64; 8]; 8];
         for (o, x) in out.iter_mut().zip(acc) {
             // SAFETY: `o` is 8 elements long.
@@ -604,6 +610,84 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
             }
         }
         pi += if two { 2 } else { 1 };
+    }
+}
+
+/// A full 8 × 8 tile of [`downdate_sym_avx512`] above the diagonal (rows `i0..i0 + 8`,
+/// columns `j0..j0 + 8`, `i0 + 8 ≤ j0`): `P ← P − acc` column by column (`fmadd(−1, acc, P)`,
+/// the bits of [`put_sym_tile`]), then the new tile transposed in registers (two rounds of
+/// two-source permutes) and stored as its mirror image, rows `j0..j0 + 8` of columns
+/// `i0..i0 + 8`.
+///
+/// # Safety
+/// The CPU supports AVX-512F.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn put_full_tile_avx512(
+    p: &mut [f64],
+    pd: usize,
+    i0: usize,
+    j0: usize,
+    acc: &[core::arch::x86_64::__m512d; 8],
+) {
+    use core::arch::x86_64::*;
+    let neg = _mm512_set1_pd(-1.0);
+    let mut r = [_mm512_setzero_pd(); 8];
+    for (q, (x, a)) in r.iter_mut().zip(acc).enumerate() {
+        let o = i0 + (j0 + q) * pd;
+        let cs = &mut p[o..o + 8];
+        // SAFETY: `cs` is 8 elements long (bounds-checked just above).
+        unsafe {
+            *x = _mm512_fmadd_pd(neg, *a, _mm512_loadu_pd(cs.as_ptr()));
+            _mm512_storeu_pd(cs.as_mut_ptr(), *x);
+        }
+    }
+    // r[q][t] → row t: [r0[t], …, r7[t]].
+    let idx = |v: [i64; 8]| {
+        // SAFETY: `v` is 8 elements long.
+        unsafe { _mm512_loadu_epi64(v.as_ptr()) }
+    };
+    let (lo, hi) = (
+        idx([0, 1, 8, 9, 4, 5, 12, 13]),
+        idx([2, 3, 10, 11, 6, 7, 14, 15]),
+    );
+    let (fl, fh) = (
+        idx([0, 1, 2, 3, 8, 9, 10, 11]),
+        idx([4, 5, 6, 7, 12, 13, 14, 15]),
+    );
+    let t: [__m512d; 8] = core::array::from_fn(|q| {
+        let (a, b) = (r[q & !1], r[q | 1]);
+        if q % 2 == 0 {
+            _mm512_unpacklo_pd(a, b)
+        } else {
+            _mm512_unpackhi_pd(a, b)
+        }
+    });
+    // t[0] = (r0, r1) even t, t[1] = odd t, t[2], t[3] the same for (r2, r3), …
+    let u = [
+        _mm512_permutex2var_pd(t[0], lo, t[2]), // t = 0, 4 of r0..r3
+        _mm512_permutex2var_pd(t[1], lo, t[3]), // t = 1, 5
+        _mm512_permutex2var_pd(t[0], hi, t[2]), // t = 2, 6
+        _mm512_permutex2var_pd(t[1], hi, t[3]), // t = 3, 7
+    ];
+    let v = [
+        _mm512_permutex2var_pd(t[4], lo, t[6]),
+        _mm512_permutex2var_pd(t[5], lo, t[7]),
+        _mm512_permutex2var_pd(t[4], hi, t[6]),
+        _mm512_permutex2var_pd(t[5], hi, t[7]),
+    ];
+    for tt in 0..8 {
+        let row = if tt < 4 {
+            _mm512_permutex2var_pd(u[tt], fl, v[tt])
+        } else {
+            _mm512_permutex2var_pd(u[tt - 4], fh, v[tt - 4])
+        };
+        let o = j0 + (i0 + tt) * pd;
+        let cs = &mut p[o..o + 8];
+        // SAFETY: `cs` is 8 elements long (bounds-checked just above).
+        unsafe { _mm512_storeu_pd(cs.as_mut_ptr(), row) };
     }
 }
 
