@@ -16,11 +16,10 @@ pub(crate) struct Block {
 }
 
 macro_rules! gemm_body {
-    ($m:expr, $n:expr, $k:expr, $alpha:expr, $a:expr, $ab:expr, $b:expr, $bb:expr, $c:expr,
+    ($m:expr, $n:expr, $k:expr, $alpha:expr, $lhs:expr, $b:expr, $bb:expr, $c:expr,
      $cb:expr, $pack:expr, $madd:expr) => {{
         let (m, n, k, alpha) = ($m, $n, $k, $alpha);
-        let (a, ab, b, bb, c, cb): (&[f64], Block, &[f64], Block, &mut [f64], Block) =
-            ($a, $ab, $b, $bb, $c, $cb);
+        let (lhs, b, bb, c, cb): (Lhs, &[f64], Block, &mut [f64], Block) = ($lhs, $b, $bb, $c, $cb);
         let madd = $madd;
         // Panels of 8 rows of A, packed contiguously (`panel[8l + t] = A[i + t, l]`, in L1),
         // times tiles of 4 columns of B: an 8 × 4 tile of C in eight four-lane accumulators.
@@ -28,7 +27,7 @@ macro_rules! gemm_body {
         // zero rows, the last n mod 4 columns of B are copied into `bpad` (`bpad[lk + l] =
         // B[l, n4 + q]`) padded with zero columns, and only the tile's rows and columns inside
         // C are written.
-        let (panel, rest) = $pack.split_at_mut(8 * k);
+        let (panel_buf, rest) = $pack.split_at_mut(8 * k);
         let bpad = &mut rest[..4 * k];
         let n4 = n - n % 4;
         if n4 < n {
@@ -41,17 +40,23 @@ macro_rules! gemm_body {
         let mut i = 0;
         while i < m {
             let mr = (m - i).min(8);
-            for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
-                let o = ab.offset + l * ab.ld + i;
-                if mr == 8 {
-                    // A fixed-length copy: inlined, not a call to `memmove`.
-                    dst.copy_from_slice(&a[o..o + 8]);
-                } else {
-                    for (t, x) in dst.iter_mut().enumerate() {
-                        *x = if t < mr { a[o + t] } else { 0.0 };
+            let panel: &[f64] = match lhs {
+                Lhs::Panels(ap, stride) => &ap[stride * (i / 8)..][..8 * k],
+                Lhs::Block(a, ab) => {
+                    for (l, dst) in panel_buf.chunks_exact_mut(8).enumerate() {
+                        let o = ab.offset + l * ab.ld + i;
+                        if mr == 8 {
+                            // A fixed-length copy: inlined, not a call to `memmove`.
+                            dst.copy_from_slice(&a[o..o + 8]);
+                        } else {
+                            for (t, x) in dst.iter_mut().enumerate() {
+                                *x = if t < mr { a[o + t] } else { 0.0 };
+                            }
+                        }
                     }
+                    &*panel_buf
                 }
-            }
+            };
             let mut j = 0;
             while j < n {
                 let nr = (n - j).min(4);
@@ -90,8 +95,52 @@ macro_rules! gemm_body {
     }};
 }
 
+/// The left factor `A` of a product: a block of a column-major slice (packed by the product,
+/// one 8-row panel at a time), or already packed in 8-row panels:
+/// panel `p` (rows `8p..8p + 8`, zero-padded) at `ap[stride · p..]`, element `(8p + t, l)` at
+/// `ap[stride · p + 8l + t]`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Lhs<'a> {
+    Block(&'a [f64], Block),
+    Panels(&'a [f64], usize),
+}
+
+/// [`gemm_acc`] with `A` given as [`Lhs`] (the same sums, in the same order, whichever way
+/// `A` comes: bit-identical results).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_acc_lhs(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    lhs: Lhs,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        #[cfg(evstream_avx512)]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
+            // supports the feature, checked just above at run time.
+            unsafe { gemm_lhs_avx512(m, n, k, alpha, lhs, b, bb, c, cb, pack) };
+            return;
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: as above, for AVX2 and FMA.
+            unsafe { gemm_lhs_fma(m, n, k, alpha, lhs, b, bb, c, cb, pack) };
+            return;
+        }
+    }
+    gemm_lhs_plain(m, n, k, alpha, lhs, b, bb, c, cb, pack);
+}
+
 /// `C += α A B`, `A` m × k, `B` k × n, `C` m × n (blocks of `a`, `b`, `c`); `pack` is
-/// scratch of at least `12 k`. Panics if a block runs past its slice (a caller's sizing error,
+/// scratch of at least `16 k`. Dispatched at run time to an AVX-512 build, else an AVX2/FMA
+/// build, else a plain one. Panics if a block runs past its slice (a caller's sizing error,
 /// never data-dependent).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm_acc(
@@ -107,19 +156,183 @@ pub(crate) fn gemm_acc(
     cb: Block,
     pack: &mut [f64],
 ) {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the features, checked just above at run time.
-            unsafe { gemm_acc_fma(m, n, k, alpha, a, ab, b, bb, c, cb, pack) };
-            return;
+    gemm_acc_lhs(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack);
+}
+
+/// One 8 × `NR` tile of `C` for the AVX-512 build of [`gemm_acc`]: `Σ_l panel[8l..8l + 8] ·
+/// cols[q][l]` for each column `q`, in `NR` eight-lane accumulators (one register each),
+/// fused multiply-adds in the order of `l` — the same sums, in the same order and with the
+/// same roundings, as the AVX2/FMA build's.
+///
+/// Element `l` of column `q` is `cols[q][BS l]` (`BS = 1`: a column of `B`; `BS = 8`: a
+/// column of a packed panel, [`Lhs::Panels`]).
+///
+/// # Safety
+/// The CPU supports AVX-512F; `panel` is valid for `8 k` reads and each `cols[q]` for
+/// `BS (k − 1) + 1` reads.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn tile_avx512<const NR: usize, const BS: usize>(
+    panel: *const f64,
+    cols: &[*const f64; NR],
+    k: usize,
+) -> [core::arch::x86_64::__m512d; NR] {
+    use core::arch::x86_64::*;
+    let mut acc = [_mm512_setzero_pd(); NR];
+    for l in 0..k {
+        // SAFETY: `8l + 8 ≤ 8k` and `l < k`: inside the ranges the caller guarantees.
+        let x = unsafe { _mm512_loadu_pd(panel.add(8 * l)) };
+        for q in 0..NR {
+            // SAFETY: as above (`BS l` below the `BS (k − 1) + 1` elements guaranteed).
+            let y = unsafe { _mm512_set1_pd(*cols[q].add(BS * l)) };
+            acc[q] = _mm512_fmadd_pd(x, y, acc[q]);
         }
     }
-    gemm_acc_plain(m, n, k, alpha, a, ab, b, bb, c, cb, pack);
+    acc
+}
+
+/// [`gemm_acc`] with AVX-512 ([`gemm_acc_lhs`]' AVX-512 build on a block).
+///
+/// # Safety
+/// The CPU supports AVX-512F.
+#[cfg(all(test, feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::too_many_arguments)]
+unsafe fn gemm_acc_avx512(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    ab: Block,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
+    // SAFETY: the caller guarantees the feature.
+    unsafe { gemm_lhs_avx512(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack) };
+}
+
+/// [`gemm_acc_lhs`] with AVX-512 (eight lanes): 8-row panels of `A` packed as in the other
+/// builds, times tiles of 8 columns of `B` (4 for a last group of at most 4), an 8 × 8 tile
+/// of `C` in eight registers. Each element of `C` gets the same fused multiply-adds in the
+/// same order as in [`gemm_acc_fma`], so both give bit-identical results (tested). `pack` is
+/// scratch of at least `16 k`.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+fn gemm_lhs_avx512(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    lhs: Lhs,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
+    use core::arch::x86_64::*;
+    let (panel_buf, rest) = pack.split_at_mut(8 * k);
+    let bpad = &mut rest[..8 * k];
+    let n8 = n - n % 8;
+    if n8 < n {
+        // The last n mod 8 columns of B, padded with zero columns (`bpad[qk + l] = B[l, n8 +
+        // q]`).
+        bpad.fill(0.0);
+        for (q, dst) in bpad.chunks_exact_mut(k.max(1)).take(n - n8).enumerate() {
+            let o = bb.offset + (n8 + q) * bb.ld;
+            dst[..k].copy_from_slice(&b[o..o + k]);
+        }
+    }
+    let va = _mm512_set1_pd(alpha);
+    let mut i = 0;
+    while i < m {
+        let mr = (m - i).min(8);
+        let panel: &[f64] = match lhs {
+            Lhs::Panels(ap, stride) => &ap[stride * (i / 8)..][..8 * k],
+            Lhs::Block(a, ab) => {
+                for (l, dst) in panel_buf.chunks_exact_mut(8).enumerate() {
+                    let o = ab.offset + l * ab.ld + i;
+                    if mr == 8 {
+                        dst.copy_from_slice(&a[o..o + 8]);
+                    } else {
+                        for (t, x) in dst.iter_mut().enumerate() {
+                            *x = if t < mr { a[o + t] } else { 0.0 };
+                        }
+                    }
+                }
+                &*panel_buf
+            }
+        };
+        let mut j = 0;
+        while j < n {
+            let nr = (n - j).min(8);
+            // Each column pointer comes from a bounds-checked slice of `k` elements.
+            let col = |q: usize| -> *const f64 {
+                if nr == 8 {
+                    b[bb.offset + (j + q) * bb.ld..][..k].as_ptr()
+                } else {
+                    bpad[q * k..(q + 1) * k].as_ptr()
+                }
+            };
+            let mut out = [[0.0f64; 8]; 8];
+            let mut put = |q: usize, acc: __m512d| {
+                let o = cb.offset + i + (j + q) * cb.ld;
+                if mr == 8 {
+                    let cs = &mut c[o..o + 8];
+                    // SAFETY: `cs` is 8 elements long (bounds-checked just above).
+                    unsafe {
+                        let cv = _mm512_loadu_pd(cs.as_ptr());
+                        _mm512_storeu_pd(cs.as_mut_ptr(), _mm512_fmadd_pd(va, acc, cv));
+                    }
+                } else {
+                    // SAFETY: `out[q]` is 8 elements long.
+                    unsafe { _mm512_storeu_pd(out[q].as_mut_ptr(), acc) };
+                    for (x, y) in c[o..o + mr].iter_mut().zip(&out[q]) {
+                        *x = alpha.mul_add(*y, *x);
+                    }
+                }
+            };
+            if nr > 4 {
+                let cols = [
+                    col(0),
+                    col(1),
+                    col(2),
+                    col(3),
+                    col(4),
+                    col(5),
+                    col(6),
+                    col(7),
+                ];
+                // SAFETY: the CPU supports AVX-512F (this function's feature); `panel` is
+                // `8k` long and each column pointer points at `k` elements (`col`).
+                let acc = unsafe { tile_avx512::<8, 1>(panel.as_ptr(), &cols, k) };
+                for (q, &x) in acc.iter().enumerate().take(nr) {
+                    put(q, x);
+                }
+            } else {
+                // At most 4 columns left: the padded 4-column tile (`bpad` has 8 columns).
+                let cols = [col(0), col(1), col(2), col(3)];
+                // SAFETY: as above.
+                let acc = unsafe { tile_avx512::<4, 1>(panel.as_ptr(), &cols, k) };
+                for (q, &x) in acc.iter().enumerate().take(nr) {
+                    put(q, x);
+                }
+            }
+            j += 8;
+        }
+        i += 8;
+    }
 }
 
 /// [`gemm_acc`] for any CPU.
+#[cfg(test)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm_acc_plain(
     m: usize,
@@ -134,13 +347,30 @@ pub(crate) fn gemm_acc_plain(
     cb: Block,
     pack: &mut [f64],
 ) {
+    gemm_lhs_plain(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack);
+}
+
+/// [`gemm_acc_lhs`] for any CPU.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn gemm_lhs_plain(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    lhs: Lhs,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
     gemm_body!(
         m,
         n,
         k,
         alpha,
-        a,
-        ab,
+        lhs,
         b,
         bb,
         c,
@@ -151,10 +381,12 @@ pub(crate) fn gemm_acc_plain(
 }
 
 /// [`gemm_acc`] compiled for AVX2 and FMA (fused multiply-adds, four lanes).
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2,fma")]
+///
+/// # Safety
+/// The CPU supports AVX2 and FMA.
+#[cfg(all(test, feature = "std", target_arch = "x86_64"))]
 #[allow(clippy::too_many_arguments)]
-fn gemm_acc_fma(
+unsafe fn gemm_acc_fma(
     m: usize,
     n: usize,
     k: usize,
@@ -167,13 +399,32 @@ fn gemm_acc_fma(
     cb: Block,
     pack: &mut [f64],
 ) {
+    // SAFETY: the caller guarantees the features.
+    unsafe { gemm_lhs_fma(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack) };
+}
+
+/// [`gemm_acc_lhs`] compiled for AVX2 and FMA.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn gemm_lhs_fma(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f64,
+    lhs: Lhs,
+    b: &[f64],
+    bb: Block,
+    c: &mut [f64],
+    cb: Block,
+    pack: &mut [f64],
+) {
     gemm_body!(
         m,
         n,
         k,
         alpha,
-        a,
-        ab,
+        lhs,
         b,
         bb,
         c,
@@ -183,11 +434,313 @@ fn gemm_acc_fma(
     );
 }
 
+/// The symmetric downdate `P ← P − Y Yᵀ` of the leading `d × d` block of `p` (leading
+/// dimension `pd`), `Y` d × k given packed in 8-row panels (`yp`, [`Lhs::Panels`]' layout with stride `8k`, as
+/// [`solve_lower_t_right`] leaves it): the upper triangle by
+/// 8 × 8 tiles from the diagonal on, each tile's new values also written to its mirror
+/// image below the diagonal in the same pass — `P` is left exactly symmetric, its lower
+/// triangle a copy of the upper (what a product on the upper triangle followed by
+/// [`mirror_upper`] gives, without the second pass over `P`). Element `(i, j)`, `i ≤ j`,
+/// is `P_ij − Σ_l Y_il Y_jl` summed in the order of `l` by fused multiply-adds, exactly as
+/// [`gemm_acc`] with `α = −1` computes it (AVX-512 or AVX2/FMA build, dispatched at run
+/// time; a plain build otherwise).
+pub(crate) fn downdate_sym(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        #[cfg(evstream_avx512)]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
+            // supports the feature, checked just above at run time.
+            unsafe { downdate_sym_avx512(p, pd, d, yp, k) };
+            return;
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: as above, for AVX2 and FMA.
+            unsafe { downdate_sym_fma(p, pd, d, yp, k) };
+            return;
+        }
+    }
+    downdate_sym_plain(p, pd, d, yp, k);
+}
+
+/// Writes one 8 × 8 tile of [`downdate_sym`]: rows `i0..i0 + mr`, columns `j0..j0 + nr`,
+/// `P ← P − acc` (`acc[q][t]` for element `(i0 + t, j0 + q)`, by `madd(−1, acc, P)`), then
+/// the mirror image of the tile's upper-triangle part.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn put_sym_tile(
+    p: &mut [f64],
+    pd: usize,
+    (i0, mr): (usize, usize),
+    (j0, nr): (usize, usize),
+    acc: &[[f64; 8]; 8],
+    madd: impl Fn(f64, f64, f64) -> f64,
+) {
+    // The new values, transposed: `newt[t][q]` for element `(i0 + t, j0 + q)`.
+    let mut newt = [[0.0f64; 8]; 8];
+    for (q, accq) in acc.iter().enumerate().take(nr) {
+        let o = i0 + (j0 + q) * pd;
+        for (t, x) in p[o..o + mr].iter_mut().enumerate() {
+            *x = madd(-1.0, accq[t], *x);
+            newt[t][q] = *x;
+        }
+    }
+    // `(j0 + q, i0 + t) ← (i0 + t, j0 + q)` where `i0 + t < j0 + q`.
+    for (t, row) in newt.iter().enumerate().take(mr) {
+        let o = j0 + (i0 + t) * pd;
+        for (q, x) in p[o..o + nr].iter_mut().enumerate() {
+            if i0 + t < j0 + q {
+                *x = row[q];
+            }
+        }
+    }
+}
+
+macro_rules! downdate_body {
+    ($p:expr, $pd:expr, $d:expr, $yp:expr, $k:expr, $madd:expr) => {{
+        let (p, pd, d, yp, k): (&mut [f64], usize, usize, &[f64], usize) = ($p, $pd, $d, $yp, $k);
+        let madd = $madd;
+        let panels = d.div_ceil(8);
+        let panel = |q: usize| &yp[8 * k * q..8 * k * (q + 1)];
+        for pi in 0..panels {
+            let (i0, a) = (8 * pi, panel(pi));
+            for pj in pi..panels {
+                let (j0, b) = (8 * pj, panel(pj));
+                // Two 8 × 4 halves of the tile: eight four-lane accumulators each.
+                let mut acc = [[0.0f64; 8]; 8];
+                for half in 0..2 {
+                    let (mut c0, mut c1, mut c2, mut c3) =
+                        ([0.0f64; 8], [0.0; 8], [0.0; 8], [0.0; 8]);
+                    for (col, row) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
+                        let (x0, x1, x2, x3) = (
+                            row[4 * half],
+                            row[4 * half + 1],
+                            row[4 * half + 2],
+                            row[4 * half + 3],
+                        );
+                        for t in 0..8 {
+                            c0[t] = madd(col[t], x0, c0[t]);
+                            c1[t] = madd(col[t], x1, c1[t]);
+                            c2[t] = madd(col[t], x2, c2[t]);
+                            c3[t] = madd(col[t], x3, c3[t]);
+                        }
+                    }
+                    acc[4 * half..4 * half + 4].copy_from_slice(&[c0, c1, c2, c3]);
+                }
+                put_sym_tile(
+                    p,
+                    pd,
+                    (i0, (d - i0).min(8)),
+                    (j0, (d - j0).min(8)),
+                    &acc,
+                    madd,
+                );
+            }
+        }
+    }};
+}
+
+/// [`downdate_sym`] for any CPU.
+pub(crate) fn downdate_sym_plain(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+    downdate_body!(p, pd, d, yp, k, |x: f64, y: f64, z: f64| x * y + z);
+}
+
+/// [`downdate_sym`] compiled for AVX2 and FMA.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2,fma")]
+fn downdate_sym_fma(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+    downdate_body!(p, pd, d, yp, k, |x: f64, y: f64, z: f64| x.mul_add(y, z));
+}
+
+/// [`downdate_sym`] with AVX-512: each tile in eight eight-lane accumulators
+/// ([`tile_avx512`] on two packed panels, the second read by columns of stride 8).
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+    use core::arch::x86_64::*;
+    let panels = d.div_ceil(8);
+    let panel = |q: usize| &yp[8 * k * q..8 * k * (q + 1)];
+    let put = |p: &mut [f64], pi: usize, pj: usize, acc: [__m512d; 8]| {
+        if pj > pi && 8 * pj + 8 <= d {
+            // A full tile off the diagonal: written and mirrored in registers.
+            // SAFETY: the CPU supports AVX-512F (this function's feature).
+            unsafe { put_full_tile_avx512(p, pd, 8 * pi, 8 * pj, &acc) };
+            return;
+        }
+        let mut out = [[0.0f64; 8]; 8];
+        for (o, x) in out.iter_mut().zip(acc) {
+            // SAFETY: `o` is 8 elements long.
+            unsafe { _mm512_storeu_pd(o.as_mut_ptr(), x) };
+        }
+        let (i0, j0) = (8 * pi, 8 * pj);
+        put_sym_tile(
+            p,
+            pd,
+            (i0, (d - i0).min(8)),
+            (j0, (d - j0).min(8)),
+            &out,
+            |x: f64, y: f64, z: f64| x.mul_add(y, z),
+        );
+    };
+    let mut pi = 0;
+    while pi < panels {
+        // Two row panels at a time where there are two: a 16 × 8 tile in sixteen registers,
+        // each broadcast of B used twice (the tile below the diagonal at `pj = pi` is
+        // computed and dropped).
+        let two = pi + 1 < panels;
+        let (a0, a1) = (panel(pi), panel(if two { pi + 1 } else { pi }));
+        for pj in pi..panels {
+            // Column q of the tile's B is `b[q + 8l]`: `b` is `8k` long, so each pointer
+            // `b[q..]` has at least `8 (k − 1) + 1` elements (k ≥ 1; for k = 0 none is read).
+            let bp = panel(pj).as_ptr();
+            let cols: [*const f64; 8] = core::array::from_fn(|q| bp.wrapping_add(q));
+            if two {
+                // SAFETY: the CPU supports AVX-512F (this function's feature); `a0`, `a1`
+                // are `8k` long and each column pointer is valid for `8 (k − 1) + 1` reads.
+                let (acc0, acc1) = unsafe { tile2_avx512(a0.as_ptr(), a1.as_ptr(), &cols, k) };
+                put(p, pi, pj, acc0);
+                if pj > pi {
+                    put(p, pi + 1, pj, acc1);
+                }
+            } else {
+                // SAFETY: as above.
+                let acc = unsafe { tile_avx512::<8, 8>(a0.as_ptr(), &cols, k) };
+                put(p, pi, pj, acc);
+            }
+        }
+        pi += if two { 2 } else { 1 };
+    }
+}
+
+/// A full 8 × 8 tile of [`downdate_sym_avx512`] above the diagonal (rows `i0..i0 + 8`,
+/// columns `j0..j0 + 8`, `i0 + 8 ≤ j0`): `P ← P − acc` column by column (`fmadd(−1, acc, P)`,
+/// the bits of [`put_sym_tile`]), then the new tile transposed in registers (two rounds of
+/// two-source permutes) and stored as its mirror image, rows `j0..j0 + 8` of columns
+/// `i0..i0 + 8`.
+///
+/// # Safety
+/// The CPU supports AVX-512F.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn put_full_tile_avx512(
+    p: &mut [f64],
+    pd: usize,
+    i0: usize,
+    j0: usize,
+    acc: &[core::arch::x86_64::__m512d; 8],
+) {
+    use core::arch::x86_64::*;
+    let neg = _mm512_set1_pd(-1.0);
+    let mut r = [_mm512_setzero_pd(); 8];
+    for (q, (x, a)) in r.iter_mut().zip(acc).enumerate() {
+        let o = i0 + (j0 + q) * pd;
+        let cs = &mut p[o..o + 8];
+        // SAFETY: `cs` is 8 elements long (bounds-checked just above).
+        unsafe {
+            *x = _mm512_fmadd_pd(neg, *a, _mm512_loadu_pd(cs.as_ptr()));
+            _mm512_storeu_pd(cs.as_mut_ptr(), *x);
+        }
+    }
+    // r[q][t] → row t: [r0[t], …, r7[t]].
+    let idx = |v: [i64; 8]| {
+        // SAFETY: `v` is 8 elements long.
+        unsafe { _mm512_loadu_epi64(v.as_ptr()) }
+    };
+    let (lo, hi) = (
+        idx([0, 1, 8, 9, 4, 5, 12, 13]),
+        idx([2, 3, 10, 11, 6, 7, 14, 15]),
+    );
+    let (fl, fh) = (
+        idx([0, 1, 2, 3, 8, 9, 10, 11]),
+        idx([4, 5, 6, 7, 12, 13, 14, 15]),
+    );
+    let t: [__m512d; 8] = core::array::from_fn(|q| {
+        let (a, b) = (r[q & !1], r[q | 1]);
+        if q % 2 == 0 {
+            _mm512_unpacklo_pd(a, b)
+        } else {
+            _mm512_unpackhi_pd(a, b)
+        }
+    });
+    // t[0] = (r0, r1) even t, t[1] = odd t, t[2], t[3] the same for (r2, r3), …
+    let u = [
+        _mm512_permutex2var_pd(t[0], lo, t[2]), // t = 0, 4 of r0..r3
+        _mm512_permutex2var_pd(t[1], lo, t[3]), // t = 1, 5
+        _mm512_permutex2var_pd(t[0], hi, t[2]), // t = 2, 6
+        _mm512_permutex2var_pd(t[1], hi, t[3]), // t = 3, 7
+    ];
+    let v = [
+        _mm512_permutex2var_pd(t[4], lo, t[6]),
+        _mm512_permutex2var_pd(t[5], lo, t[7]),
+        _mm512_permutex2var_pd(t[4], hi, t[6]),
+        _mm512_permutex2var_pd(t[5], hi, t[7]),
+    ];
+    for tt in 0..8 {
+        let row = if tt < 4 {
+            _mm512_permutex2var_pd(u[tt], fl, v[tt])
+        } else {
+            _mm512_permutex2var_pd(u[tt - 4], fh, v[tt - 4])
+        };
+        let o = j0 + (i0 + tt) * pd;
+        let cs = &mut p[o..o + 8];
+        // SAFETY: `cs` is 8 elements long (bounds-checked just above).
+        unsafe { _mm512_storeu_pd(cs.as_mut_ptr(), row) };
+    }
+}
+
+/// Two 8 × 8 tiles of [`downdate_sym_avx512`] sharing their `B` (columns of stride 8): rows
+/// of panel `a0` and of panel `a1`, each element's fused multiply-adds in the order of `l`
+/// as in [`tile_avx512`].
+///
+/// # Safety
+/// The CPU supports AVX-512F; `a0` and `a1` are valid for `8 k` reads and each `cols[q]`
+/// for `8 (k − 1) + 1` reads.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn tile2_avx512(
+    a0: *const f64,
+    a1: *const f64,
+    cols: &[*const f64; 8],
+    k: usize,
+) -> (
+    [core::arch::x86_64::__m512d; 8],
+    [core::arch::x86_64::__m512d; 8],
+) {
+    use core::arch::x86_64::*;
+    let mut acc0 = [_mm512_setzero_pd(); 8];
+    let mut acc1 = [_mm512_setzero_pd(); 8];
+    for l in 0..k {
+        // SAFETY: `8l + 8 ≤ 8k` and `8l ≤ 8 (k − 1)`: inside the ranges the caller
+        // guarantees.
+        let (x0, x1) = unsafe {
+            (
+                _mm512_loadu_pd(a0.add(8 * l)),
+                _mm512_loadu_pd(a1.add(8 * l)),
+            )
+        };
+        for q in 0..8 {
+            // SAFETY: as above.
+            let y = unsafe { _mm512_set1_pd(*cols[q].add(8 * l)) };
+            acc0[q] = _mm512_fmadd_pd(x0, y, acc0[q]);
+            acc1[q] = _mm512_fmadd_pd(x1, y, acc1[q]);
+        }
+    }
+    (acc0, acc1)
+}
+
 /// `Z ← Z L⁻ᵀ` in place for the leading `m × n` block of `z` (leading dimension `zld`),
 /// given `Lᵀ` (`lt`, leading dimension `ltld`: the transpose of a lower-triangular `L`
 /// with a non-zero diagonal): the triangular solve `X Lᵀ = Z`, by panels of 8 columns left
-/// to right — `X_J = (Z_J − X_{<J} L_{J,<J}ᵀ)` by [`gemm_acc`], then the panel's own 8 × 8
-/// triangle column by column. No `L⁻¹` is formed. `pack` is scratch of at least `12 n`.
+/// to right — `X_J = (Z_J − X_{<J} L_{J,<J}ᵀ)` by [`gemm_acc_lhs`], then the panel's own 8 × 8
+/// triangle column by column. No `L⁻¹` is formed. The solved columns are also written to
+/// `zp` in [`Lhs::Panels`]' layout (stride `8n`, at least `8 n ⌈m/8⌉`), as they are finished: the
+/// products read `X_{<J}` from there (packed once, not once per panel), and `zp` leaves
+/// holding `X` packed. `pack` is scratch of at least `16 n`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn solve_lower_t_right(
     m: usize,
@@ -196,19 +749,19 @@ pub(crate) fn solve_lower_t_right(
     zld: usize,
     lt: &[f64],
     ltld: usize,
+    zp: &mut [f64],
     pack: &mut [f64],
 ) {
     const W: usize = 8;
     for j0 in (0..n).step_by(W) {
         let w = (n - j0).min(W);
-        let (left, right) = z.split_at_mut(j0 * zld);
-        gemm_acc(
+        let right = &mut z[j0 * zld..];
+        gemm_acc_lhs(
             m,
             w,
             j0,
             -1.0,
-            left,
-            Block { offset: 0, ld: zld },
+            Lhs::Panels(zp, 8 * n),
             lt,
             Block {
                 offset: j0 * ltld,
@@ -232,6 +785,25 @@ pub(crate) fn solve_lower_t_right(
             let inv = 1.0 / col[j0 + q];
             for x in xq.iter_mut() {
                 *x *= inv;
+            }
+        }
+        // The panel's columns, packed: `zp[8np + 8l + t] = X[8p + t, l]`.
+        for (p, dst) in zp[..8 * n * m.div_ceil(8)]
+            .chunks_exact_mut(8 * n)
+            .enumerate()
+        {
+            let i0 = 8 * p;
+            let mr = (m - i0).min(8);
+            for l in j0..j0 + w {
+                let src = &right[(l - j0) * zld + i0..];
+                let d8 = &mut dst[8 * l..8 * l + 8];
+                if mr == 8 {
+                    d8.copy_from_slice(&src[..8]);
+                } else {
+                    for (t, x) in d8.iter_mut().enumerate() {
+                        *x = if t < mr { src[t] } else { 0.0 };
+                    }
+                }
             }
         }
     }
@@ -298,17 +870,43 @@ pub(crate) fn cholesky_plain(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool
         for i in 0..j {
             data[j * rows + i] = 0.0;
         }
-        for k in 0..j {
-            let ljk = data[k * rows + j];
-            if ljk == 0.0 {
-                continue;
+        // Column j −= L[j, k] · column k (rows j..n), for k < j in order: four columns k at
+        // a time with column j's element held in a register (the same subtractions in the
+        // same order, so the same bits), one at a time where one of the four `L[j, k]` is
+        // zero (skipped) and for the last j mod 4.
+        let (left, right) = data.split_at_mut(j * rows);
+        let cj = &mut right[j..n];
+        let mut k = 0;
+        while k < j {
+            let col = |q: usize| &left[(k + q) * rows + j..(k + q) * rows + n];
+            if k + 4 <= j {
+                let l = [0, 1, 2, 3].map(|q| left[(k + q) * rows + j]);
+                if l.iter().all(|&x| x != 0.0) {
+                    for ((((x, y0), y1), y2), y3) in cj
+                        .iter_mut()
+                        .zip(col(0))
+                        .zip(col(1))
+                        .zip(col(2))
+                        .zip(col(3))
+                    {
+                        let mut v = *x;
+                        v -= l[0] * y0;
+                        v -= l[1] * y1;
+                        v -= l[2] * y2;
+                        v -= l[3] * y3;
+                        *x = v;
+                    }
+                    k += 4;
+                    continue;
+                }
             }
-            let (left, right) = data.split_at_mut(j * rows);
-            let ck = &left[k * rows + j..k * rows + n];
-            let cj = &mut right[j..n];
-            for (x, y) in cj.iter_mut().zip(ck) {
-                *x -= ljk * y;
+            let ljk = left[k * rows + j];
+            if ljk != 0.0 {
+                for (x, y) in cj.iter_mut().zip(col(0)) {
+                    *x -= ljk * y;
+                }
             }
+            k += 1;
         }
         let d = data[j * rows + j];
         if d.is_nan() || d <= floor {
@@ -390,8 +988,8 @@ mod tests {
     #[test]
     fn both_products_match_the_naive_one() {
         let mut rng = crate::rng::SeededRng::new(3);
-        // Every edge of the tile: m mod 8, n mod 4 and k each zero and not, k = 0, and the
-        // sizes of the MSCKF's products (d = 195, about 80 rows, 141 clone columns).
+        // Every edge of the tiles: m mod 8, n mod 4 and n mod 8 (the AVX-512 build's 8- and
+        // 4-column tiles) and k each zero and not, k = 0, and the sizes of the MSCKF's products (d = 195, about 80 rows, 141 clone columns).
         let mut shapes = alloc::vec![
             (1, 1, 1),
             (16, 8, 4),
@@ -402,7 +1000,7 @@ mod tests {
             (9, 6, 0)
         ];
         for m in [1, 7, 8, 9, 15, 17] {
-            for n in [1, 2, 3, 4, 5, 7, 8] {
+            for n in [1, 2, 3, 4, 5, 7, 8, 9, 12, 13, 16, 17] {
                 for k in [1, 2, 5, 8, 13] {
                     shapes.push((m, n, k));
                 }
@@ -417,7 +1015,7 @@ mod tests {
             let blk = |ld| Block { offset: 0, ld };
             for f in [gemm_acc, gemm_acc_plain] {
                 let mut got = c0.clone();
-                let mut pack = alloc::vec![f64::NAN; 12 * k];
+                let mut pack = alloc::vec![f64::NAN; 16 * k];
                 f(
                     m,
                     n,
@@ -441,6 +1039,250 @@ mod tests {
         }
     }
 
+    /// The AVX-512 and AVX2/FMA builds give the same bits (the same fused multiply-adds in
+    /// the same order), on every tile edge and on blocks inside larger matrices.
+    #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+    #[test]
+    fn the_avx512_product_is_the_fma_one_bit_for_bit() {
+        if !(std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx2")
+            && std::is_x86_feature_detected!("fma"))
+        {
+            return;
+        }
+        let mut rng = crate::rng::SeededRng::new(11);
+        let mut shapes = alloc::vec![(285, 65, 140), (8, 277, 97), (285, 8, 64), (0, 3, 2)];
+        for m in [1, 5, 8, 9, 16, 23] {
+            for n in 0..=17 {
+                for k in [0, 1, 3, 8, 19] {
+                    shapes.push((m, n, k));
+                }
+            }
+        }
+        for (m, n, k) in shapes {
+            // Blocks at an offset, leading dimensions larger than the block.
+            let (lda, ldb, ldc) = (m + 3, k + 1, m + 2);
+            let a: alloc::vec::Vec<f64> = (0..lda * k + 5).map(|_| rng.unit() - 0.5).collect();
+            let b: alloc::vec::Vec<f64> = (0..ldb * n + 2).map(|_| rng.unit() - 0.5).collect();
+            let c0: alloc::vec::Vec<f64> = (0..ldc * n + 1).map(|_| rng.unit()).collect();
+            let (ab, bb, cb) = (
+                Block { offset: 5, ld: lda },
+                Block { offset: 2, ld: ldb },
+                Block { offset: 1, ld: ldc },
+            );
+            let (mut x, mut y) = (c0.clone(), c0.clone());
+            let mut pack = alloc::vec![f64::NAN; 16 * k];
+            // SAFETY: the features were checked above.
+            unsafe {
+                gemm_acc_avx512(m, n, k, -0.3, &a, ab, &b, bb, &mut x, cb, &mut pack);
+                gemm_acc_fma(m, n, k, -0.3, &a, ab, &b, bb, &mut y, cb, &mut pack);
+            }
+            let same = x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits());
+            assert!(same, "{m}×{n}×{k}");
+            // And it is the product: C changed only inside the block.
+            let mut want = c0.clone();
+            for j in 0..n {
+                for i in 0..m {
+                    let dot: f64 = (0..k)
+                        .map(|l| a[5 + i + l * lda] * b[2 + l + j * ldb])
+                        .sum();
+                    want[1 + i + j * ldc] += -0.3 * dot;
+                }
+            }
+            for (p, q) in x.iter().zip(&want) {
+                assert!(
+                    (p - q).abs() < 1e-12 * (1.0 + q.abs()),
+                    "{m}×{n}×{k}: {p} {q}"
+                );
+            }
+        }
+    }
+
+    /// Packs the leading `d × k` block of `y` (leading dimension `yld`) into panels of 8 rows
+    /// (the layout of [`Lhs::Panels`], what [`solve_lower_t_right`] leaves in `zp`): panel `p` (rows `8p..8p + 8`, the last padded with zero rows) at
+    /// `out[8kp..]`, element `(8p + t, l)` at `out[8kp + 8l + t]`. `out` holds at least
+    /// `8 k ⌈d/8⌉`.
+    fn pack_panels(y: &[f64], yld: usize, d: usize, k: usize, out: &mut [f64]) {
+        for (p, panel) in out[..8 * k * d.div_ceil(8)]
+            .chunks_exact_mut(8 * k.max(1))
+            .enumerate()
+        {
+            let i0 = 8 * p;
+            let mr = (d - i0).min(8);
+            for (l, dst) in panel.chunks_exact_mut(8).enumerate() {
+                let o = i0 + l * yld;
+                if mr == 8 {
+                    dst.copy_from_slice(&y[o..o + 8]);
+                } else {
+                    for (t, x) in dst.iter_mut().enumerate() {
+                        *x = if t < mr { y[o + t] } else { 0.0 };
+                    }
+                }
+            }
+        }
+    }
+
+    /// A build of [`downdate_sym`].
+    type DowndateFn = fn(&mut [f64], usize, usize, &[f64], usize);
+    /// A build of [`gemm_acc`].
+    type GemmFn =
+        fn(usize, usize, usize, f64, &[f64], Block, &[f64], Block, &mut [f64], Block, &mut [f64]);
+
+    /// The old downdate: `gemm_acc` on the upper triangle by 8-row panels, then mirrored.
+    fn downdate_by_products(
+        gemm: impl Fn(
+            usize,
+            usize,
+            usize,
+            f64,
+            &[f64],
+            Block,
+            &[f64],
+            Block,
+            &mut [f64],
+            Block,
+            &mut [f64],
+        ),
+        p: &mut [f64],
+        pd: usize,
+        d: usize,
+        y: &[f64],
+        k: usize,
+    ) {
+        let yt = DMatrix::from_column_slice(d, k, y).transpose();
+        let mut pack = alloc::vec![f64::NAN; 16 * k];
+        for i0 in (0..d).step_by(8) {
+            gemm(
+                (d - i0).min(8),
+                d - i0,
+                k,
+                -1.0,
+                y,
+                Block { offset: i0, ld: d },
+                yt.as_slice(),
+                Block {
+                    offset: i0 * k,
+                    ld: k,
+                },
+                p,
+                Block {
+                    offset: i0 + i0 * pd,
+                    ld: pd,
+                },
+                &mut pack,
+            );
+        }
+        mirror_upper(p, pd, d);
+    }
+
+    #[test]
+    fn the_symmetric_downdate_is_the_product_on_the_upper_triangle_mirrored() {
+        let mut rng = crate::rng::SeededRng::new(13);
+        for (d, k) in [
+            (1, 1),
+            (5, 3),
+            (8, 8),
+            (9, 1),
+            (16, 7),
+            (17, 12),
+            (23, 30),
+            (285, 65),
+            (4, 0),
+            (0, 3),
+        ] {
+            let pd = d + 3;
+            let y: alloc::vec::Vec<f64> = (0..d * k).map(|_| rng.unit() - 0.5).collect();
+            // An asymmetric P with padding rows: the lower triangle must become the upper's
+            // copy, the padding stay.
+            let p0: alloc::vec::Vec<f64> = (0..pd * d + 2).map(|_| rng.unit()).collect();
+            let mut yp = alloc::vec![f64::NAN; 8 * k * usize::div_ceil(d, 8)];
+            pack_panels(&y, d, d, k, &mut yp);
+            let mut builds: alloc::vec::Vec<(&str, DowndateFn, GemmFn)> = alloc::vec![
+                ("dispatched", downdate_sym, gemm_acc),
+                ("plain", downdate_sym_plain, gemm_acc_plain)
+            ];
+            #[cfg(all(feature = "std", target_arch = "x86_64"))]
+            {
+                fn fma_d(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+                    // SAFETY: only pushed when the CPU has AVX2 and FMA (checked below).
+                    unsafe { downdate_sym_fma(p, pd, d, yp, k) }
+                }
+                #[allow(clippy::too_many_arguments)]
+                fn fma_g(
+                    m: usize,
+                    n: usize,
+                    k: usize,
+                    al: f64,
+                    a: &[f64],
+                    ab: Block,
+                    b: &[f64],
+                    bb: Block,
+                    c: &mut [f64],
+                    cb: Block,
+                    pk: &mut [f64],
+                ) {
+                    // SAFETY: as above.
+                    unsafe { gemm_acc_fma(m, n, k, al, a, ab, b, bb, c, cb, pk) }
+                }
+                #[cfg(evstream_avx512)]
+                fn avx512_d(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
+                    // SAFETY: only pushed when the CPU has AVX-512F (checked below).
+                    unsafe { downdate_sym_avx512(p, pd, d, yp, k) }
+                }
+                #[cfg(evstream_avx512)]
+                #[allow(clippy::too_many_arguments)]
+                fn avx512_g(
+                    m: usize,
+                    n: usize,
+                    k: usize,
+                    al: f64,
+                    a: &[f64],
+                    ab: Block,
+                    b: &[f64],
+                    bb: Block,
+                    c: &mut [f64],
+                    cb: Block,
+                    pk: &mut [f64],
+                ) {
+                    // SAFETY: as above.
+                    unsafe { gemm_acc_avx512(m, n, k, al, a, ab, b, bb, c, cb, pk) }
+                }
+                if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                    builds.push(("fma", fma_d, fma_g));
+                }
+                #[cfg(evstream_avx512)]
+                if std::is_x86_feature_detected!("avx512f") {
+                    builds.push(("avx512", avx512_d, avx512_g));
+                }
+            }
+            for (name, down, gemm) in builds {
+                let mut got = p0.clone();
+                down(&mut got, pd, d, &yp, k);
+                let mut want = p0.clone();
+                downdate_by_products(gemm, &mut want, pd, d, &y, k);
+                let same = got
+                    .iter()
+                    .zip(&want)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{name} {d}×{k}");
+                for j in 0..d {
+                    for i in 0..pd {
+                        let g = got[i + j * pd];
+                        if i >= d {
+                            assert_eq!(g, p0[i + j * pd], "{name} padding ({i}, {j})");
+                            continue;
+                        }
+                        let (a, b) = (i.min(j), i.max(j));
+                        let dot: f64 = (0..k).map(|l| y[a + l * d] * y[b + l * d]).sum();
+                        let w = p0[a + b * pd] - dot;
+                        assert!((g - w).abs() < 1e-12 * (1.0 + w.abs()), "{name} {d}×{k}");
+                    }
+                }
+                assert_eq!(got[pd * d..], p0[pd * d..], "{name}");
+            }
+        }
+    }
+
     #[test]
     fn blocks_address_submatrices() {
         // A 2 × 2 block at (1, 1) of a 4 × 3 matrix times the identity, into a 3 × 3 at (1, 0).
@@ -458,7 +1300,7 @@ mod tests {
             Block { offset: 0, ld: 2 },
             &mut c,
             Block { offset: 1, ld: 3 },
-            &mut [0.0; 24],
+            &mut [0.0; 32],
         );
         assert_eq!(c, [0.0, 5.0, 6.0, 0.0, 9.0, 10.0, 0.0, 0.0, 0.0]);
     }
@@ -500,8 +1342,17 @@ mod tests {
                     lt[i + j * ltld] = l[(j, i)];
                 }
             }
-            let mut pack = alloc::vec![f64::NAN; 12 * n.max(1)];
-            solve_lower_t_right(m, n, &mut z, zld, &lt, ltld, &mut pack);
+            let mut pack = alloc::vec![f64::NAN; 16 * n.max(1)];
+            let mut zp = alloc::vec![f64::NAN; 8 * n * usize::div_ceil(m, 8) + 3];
+            solve_lower_t_right(m, n, &mut z, zld, &lt, ltld, &mut zp, &mut pack);
+            // `zp` holds the solution packed, bit for bit; past its size it is untouched.
+            let mut want_zp = alloc::vec![f64::NAN; 8 * n * usize::div_ceil(m, 8) + 3];
+            pack_panels(&z, zld, m, n, &mut want_zp);
+            let same = zp
+                .iter()
+                .zip(&want_zp)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{m}×{n}: packed");
             for j in 0..n + 1 {
                 for i in 0..zld {
                     let got = z[i + j * zld];
@@ -534,6 +1385,93 @@ mod tests {
                     };
                     assert_eq!(a[i + j * ld], want, "{n} {ld} ({i}, {j})");
                 }
+            }
+        }
+    }
+
+    /// The column-by-column factorisation before the four-column update (one `L[j, k]` at a
+    /// time).
+    fn cholesky_one_column_at_a_time(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
+        let mut max_diag = 0.0f64;
+        for j in 0..n {
+            max_diag = max_diag.max(a[(j, j)]);
+        }
+        if !(max_diag > 0.0 && max_diag.is_finite()) {
+            return psd && max_diag == 0.0;
+        }
+        let floor = tol * max_diag;
+        let rows = a.nrows();
+        let data = a.as_mut_slice();
+        for j in 0..n {
+            for i in 0..j {
+                data[j * rows + i] = 0.0;
+            }
+            for k in 0..j {
+                let ljk = data[k * rows + j];
+                if ljk == 0.0 {
+                    continue;
+                }
+                let (left, right) = data.split_at_mut(j * rows);
+                let ck = &left[k * rows + j..k * rows + n];
+                for (x, y) in right[j..n].iter_mut().zip(ck) {
+                    *x -= ljk * y;
+                }
+            }
+            let d = data[j * rows + j];
+            if d.is_nan() || d <= floor {
+                if !psd || d.is_nan() {
+                    return false;
+                }
+                for x in &mut data[j * rows + j..j * rows + n] {
+                    *x = 0.0;
+                }
+                continue;
+            }
+            let s = libm::sqrt(d);
+            let inv = 1.0 / s;
+            data[j * rows + j] = s;
+            for x in &mut data[j * rows + j + 1..j * rows + n] {
+                *x *= inv;
+            }
+        }
+        true
+    }
+
+    #[test]
+    fn the_four_column_cholesky_is_the_one_column_one_bit_for_bit() {
+        let mut rng = crate::rng::SeededRng::new(17);
+        // Definite (n across the 4-column groups, a leading dimension above n), and
+        // semi-definite of rank n − 3: zero columns of L, so zero `L[j, k]` inside groups.
+        for (n, rank, pad) in [
+            (1, 1, 0),
+            (4, 4, 1),
+            (5, 5, 0),
+            (9, 9, 2),
+            (30, 30, 3),
+            (80, 80, 0),
+            (12, 9, 1),
+            (41, 38, 0),
+        ] {
+            let g = DMatrix::from_fn(n, rank, |_, _| rng.unit() - 0.5);
+            let mut a = DMatrix::from_element(n + pad, n + pad, 3.0);
+            a.view_mut((0, 0), (n, n)).copy_from(&(&g * g.transpose()));
+            if rank == n {
+                for i in 0..n {
+                    a[(i, i)] += 0.1;
+                }
+            }
+            let (mut x, mut y) = (a.clone(), a.clone());
+            let ok_x = cholesky_in_place(&mut x, n, 1e-12, true);
+            let ok_y = cholesky_one_column_at_a_time(&mut y, n, 1e-12, true);
+            assert_eq!(ok_x, ok_y, "{n} {rank}");
+            let same = x
+                .iter()
+                .zip(y.iter())
+                .all(|(p, q)| p.to_bits() == q.to_bits());
+            assert!(same, "{n} {rank}");
+            if rank < n {
+                let zero_cols = (0..n).filter(|&j| x[(j, j)] == 0.0).count();
+                assert!(zero_cols > 0, "{n} {rank}: no zero column exercised");
             }
         }
     }
