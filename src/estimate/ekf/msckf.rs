@@ -958,26 +958,24 @@ impl Msckf {
 
     /// Removes the observations of `f` that its triangulated point does not explain (see
     /// [`MsckfParams::feature_outlier_px`]). Allocation-free (`Vec::remove` shifts in place).
-    fn remove_outliers(&mut self, f: &mut Feature, ws: &mut Work) {
+    /// Returns the triangulation (point, RMS pixels) of the observations that remain when it
+    /// was the last one computed, so that [`Msckf::feature_rows`] need not repeat it.
+    fn remove_outliers(&mut self, f: &mut Feature, ws: &mut Work) -> Option<(Vector3<f64>, f64)> {
         let limit = self.params.feature_outlier_px;
         if !limit.is_finite() {
-            return;
+            return None;
         }
         let focal = self.camera.focal();
         for _ in 0..MAX_OUTLIER_REMOVALS {
             if f.obs.len() <= self.params.min_observations {
-                return;
+                return None;
             }
             ws.cams.clear();
             for o in &f.obs {
-                let Some((_, c)) = self.clone_of(o.clone) else {
-                    return;
-                };
+                let (_, c) = self.clone_of(o.clone)?;
                 ws.cams.push((c.r * o.rel_r, c.p + c.r * o.rel_p));
             }
-            let Some((world, _)) = self.triangulate_point(&ws.cams, f) else {
-                return;
-            };
+            let (world, rms_px) = self.triangulate_point(&ws.cams, f)?;
             let mut worst = (limit, None);
             for (k, ((r, p), o)) in ws.cams.iter().zip(&f.obs).enumerate() {
                 let xc = r.transpose() * (world - p);
@@ -988,11 +986,12 @@ impl Msckf {
                 }
             }
             let Some(k) = worst.1 else {
-                return;
+                return Some((world, rms_px));
             };
             f.obs.remove(k);
             self.stats.outliers_removed += 1;
         }
+        None
     }
 
     /// Uses the pending features (one batched update) and recycles their observation lists.
@@ -1004,8 +1003,8 @@ impl Msckf {
         let mut ws = core::mem::take(&mut self.work);
         let mut pending = core::mem::take(&mut self.pending);
         for mut f in pending.drain(..) {
-            self.remove_outliers(&mut f, &mut ws);
-            self.feature_rows(&f, &mut ws);
+            let triangulated = self.remove_outliers(&mut f, &mut ws);
+            self.feature_rows(&f, &mut ws, triangulated);
             f.obs.clear();
             self.spare.push(core::mem::take(&mut f.obs));
         }
@@ -1025,7 +1024,15 @@ impl Msckf {
     /// `T = H_x P H_xᵀ + σ² I` (2m × 2m, from the 6 × 6 clone blocks of `P`),
     /// `b = H_fᵀ T⁻¹ r` — the same test as on the projected rows, at the cost of the
     /// feature's own blocks.
-    fn feature_rows(&mut self, f: &Feature, ws: &mut Work) -> bool {
+    ///
+    /// `triangulated`: the point and RMS of `f`'s observations if already computed (by
+    /// [`Msckf::remove_outliers`]), else `None` (triangulated here).
+    fn feature_rows(
+        &mut self,
+        f: &Feature,
+        ws: &mut Work,
+        triangulated: Option<(Vector3<f64>, f64)>,
+    ) -> bool {
         let m = f.obs.len();
         ws.cams.clear();
         ws.slots.clear();
@@ -1041,7 +1048,11 @@ impl Msckf {
             self.stats.features_dropped += 1;
             return false;
         }
-        let Some(world) = self.triangulate(&ws.cams, f) else {
+        let world = match triangulated {
+            Some((world, rms_px)) => (rms_px <= self.params.triangulation_px).then_some(world),
+            None => self.triangulate(&ws.cams, f),
+        };
+        let Some(world) = world else {
             self.stats.features_dropped += 1;
             return false;
         };
@@ -2436,8 +2447,8 @@ mod tests {
         let fa = feature(Vector3::new(2.0, 0.5, 4.0), 4..10, (1, 0));
         let fb = feature(Vector3::new(2.5, -0.4, 5.0), 6..9, (2, 0));
         let mut ws = core::mem::take(&mut f.work);
-        assert!(f.feature_rows(&fa, &mut ws));
-        assert!(f.feature_rows(&fb, &mut ws));
+        assert!(f.feature_rows(&fa, &mut ws, None));
+        assert!(f.feature_rows(&fb, &mut ws, None));
         assert!(f.slam[0].active, "{:?}", f.stats());
         assert_eq!(ws.factored.len(), 2);
         assert_eq!(ws.blocks.len(), 3);
@@ -2512,8 +2523,8 @@ mod tests {
                 world: world + Vector3::new(0.05, 0.0, 0.3),
             };
             let mut ws = core::mem::take(&mut f.work);
-            f.remove_outliers(&mut feature, &mut ws);
-            let used = f.feature_rows(&feature, &mut ws);
+            let triangulated = f.remove_outliers(&mut feature, &mut ws);
+            let used = f.feature_rows(&feature, &mut ws, triangulated);
             let clones: Vec<u64> = feature.obs.iter().map(|o| o.clone).collect();
             (used, clones, f.stats())
         };
