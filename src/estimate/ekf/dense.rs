@@ -29,34 +29,11 @@ macro_rules! gemm_body {
         // C are written.
         let (panel_buf, rest) = $pack.split_at_mut(8 * k);
         let bpad = &mut rest[..4 * k];
-        let n4 = n - n % 4;
-        if n4 < n {
-            bpad.fill(0.0);
-            for (q, dst) in bpad.chunks_exact_mut(k.max(1)).take(n - n4).enumerate() {
-                let o = bb.offset + (n4 + q) * bb.ld;
-                dst[..k].copy_from_slice(&b[o..o + k]);
-            }
-        }
+        pad_last_columns(b, bb, k, n, n - n % 4, bpad);
         let mut i = 0;
         while i < m {
             let mr = (m - i).min(8);
-            let panel: &[f64] = match lhs {
-                Lhs::Panels(ap, stride) => &ap[stride * (i / 8)..][..8 * k],
-                Lhs::Block(a, ab) => {
-                    for (l, dst) in panel_buf.chunks_exact_mut(8).enumerate() {
-                        let o = ab.offset + l * ab.ld + i;
-                        if mr == 8 {
-                            // A fixed-length copy: inlined, not a call to `memmove`.
-                            dst.copy_from_slice(&a[o..o + 8]);
-                        } else {
-                            for (t, x) in dst.iter_mut().enumerate() {
-                                *x = if t < mr { a[o + t] } else { 0.0 };
-                            }
-                        }
-                    }
-                    &*panel_buf
-                }
-            };
+            let panel = lhs_panel(lhs, i, mr, k, panel_buf);
             let mut j = 0;
             while j < n {
                 let nr = (n - j).min(4);
@@ -103,6 +80,48 @@ macro_rules! gemm_body {
 pub(crate) enum Lhs<'a> {
     Block(&'a [f64], Block),
     Panels(&'a [f64], usize),
+}
+
+/// Copies the last `n − n_full` columns of `B` into `bpad` (`bpad[qk + l] = B[l, n_full + q]`),
+/// padded with zero columns, for the products' last, partial tile of columns.
+#[inline(always)]
+fn pad_last_columns(b: &[f64], bb: Block, k: usize, n: usize, n_full: usize, bpad: &mut [f64]) {
+    if n_full < n {
+        bpad.fill(0.0);
+        for (q, dst) in bpad.chunks_exact_mut(k.max(1)).take(n - n_full).enumerate() {
+            let o = bb.offset + (n_full + q) * bb.ld;
+            dst[..k].copy_from_slice(&b[o..o + k]);
+        }
+    }
+}
+
+/// The 8-row panel of `A` at row `i` (`mr ≤ 8` rows inside `A`): already packed, or packed
+/// into `panel_buf` (`panel[8l + t] = A[i + t, l]`, zero rows below `mr`).
+#[inline(always)]
+fn lhs_panel<'a>(
+    lhs: Lhs<'a>,
+    i: usize,
+    mr: usize,
+    k: usize,
+    panel_buf: &'a mut [f64],
+) -> &'a [f64] {
+    match lhs {
+        Lhs::Panels(ap, stride) => &ap[stride * (i / 8)..][..8 * k],
+        Lhs::Block(a, ab) => {
+            for (l, dst) in panel_buf.chunks_exact_mut(8).enumerate() {
+                let o = ab.offset + l * ab.ld + i;
+                if mr == 8 {
+                    // A fixed-length copy: inlined, not a call to `memmove`.
+                    dst.copy_from_slice(&a[o..o + 8]);
+                } else {
+                    for (t, x) in dst.iter_mut().enumerate() {
+                        *x = if t < mr { a[o + t] } else { 0.0 };
+                    }
+                }
+            }
+            panel_buf
+        }
+    }
 }
 
 /// [`gemm_acc`] with `A` given as [`Lhs`] (the same sums, in the same order, whichever way
@@ -241,35 +260,12 @@ fn gemm_lhs_avx512(
     let (panel_buf, rest) = pack.split_at_mut(8 * k);
     let bpad = &mut rest[..8 * k];
     let n8 = n - n % 8;
-    if n8 < n {
-        // The last n mod 8 columns of B, padded with zero columns (`bpad[qk + l] = B[l, n8 +
-        // q]`).
-        bpad.fill(0.0);
-        for (q, dst) in bpad.chunks_exact_mut(k.max(1)).take(n - n8).enumerate() {
-            let o = bb.offset + (n8 + q) * bb.ld;
-            dst[..k].copy_from_slice(&b[o..o + k]);
-        }
-    }
+    pad_last_columns(b, bb, k, n, n8, bpad);
     let va = _mm512_set1_pd(alpha);
     let mut i = 0;
     while i < m {
         let mr = (m - i).min(8);
-        let panel: &[f64] = match lhs {
-            Lhs::Panels(ap, stride) => &ap[stride * (i / 8)..][..8 * k],
-            Lhs::Block(a, ab) => {
-                for (l, dst) in panel_buf.chunks_exact_mut(8).enumerate() {
-                    let o = ab.offset + l * ab.ld + i;
-                    if mr == 8 {
-                        dst.copy_from_slice(&a[o..o + 8]);
-                    } else {
-                        for (t, x) in dst.iter_mut().enumerate() {
-                            *x = if t < mr { a[o + t] } else { 0.0 };
-                        }
-                    }
-                }
-                &*panel_buf
-            }
-        };
+        let panel = lhs_panel(lhs, i, mr, k, panel_buf);
         let mut j = 0;
         while j < n {
             let nr = (n - j).min(8);
