@@ -852,6 +852,62 @@ fn cholesky_avx2(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
 /// [`cholesky_in_place`] for any CPU.
 #[inline(always)]
 pub(crate) fn cholesky_plain(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
+    cholesky_by_columns(a, n, tol, psd, subtract_previous_columns)
+}
+
+/// Column `j` (rows `j..n`, `cj`) −= `L[j, k]` · column `k` for `k < j` in order (`left`: the
+/// columns before `j`, leading dimension `rows`): four columns `k` at a time with column j's
+/// element held in a register (the same subtractions in the same order as one at a time, so
+/// the same bits), one at a time where one of the four `L[j, k]` is zero (skipped) and for the
+/// last `j mod 4`.
+#[inline(always)]
+fn subtract_previous_columns(left: &[f64], cj: &mut [f64], rows: usize, j: usize) {
+    let n = j + cj.len();
+    let mut k = 0;
+    while k < j {
+        let col = |q: usize| &left[(k + q) * rows + j..(k + q) * rows + n];
+        if k + 4 <= j {
+            let l = [0, 1, 2, 3].map(|q| left[(k + q) * rows + j]);
+            if l.iter().all(|&x| x != 0.0) {
+                for ((((x, y0), y1), y2), y3) in cj
+                    .iter_mut()
+                    .zip(col(0))
+                    .zip(col(1))
+                    .zip(col(2))
+                    .zip(col(3))
+                {
+                    let mut v = *x;
+                    v -= l[0] * y0;
+                    v -= l[1] * y1;
+                    v -= l[2] * y2;
+                    v -= l[3] * y3;
+                    *x = v;
+                }
+                k += 4;
+                continue;
+            }
+        }
+        let ljk = left[k * rows + j];
+        if ljk != 0.0 {
+            for (x, y) in cj.iter_mut().zip(col(0)) {
+                *x -= ljk * y;
+            }
+        }
+        k += 1;
+    }
+}
+
+/// The left-looking factorisation of [`cholesky_in_place`] with the update of column `j` by
+/// the columns before it given as `subtract(left, column j's rows j..n, rows, j)`: the pivot
+/// floor, the semi-definite case and the scaling are here once.
+#[inline(always)]
+fn cholesky_by_columns(
+    a: &mut DMatrix<f64>,
+    n: usize,
+    tol: f64,
+    psd: bool,
+    subtract: impl Fn(&[f64], &mut [f64], usize, usize),
+) -> bool {
     let mut max_diag = 0.0f64;
     for j in 0..n {
         max_diag = max_diag.max(a[(j, j)]);
@@ -866,44 +922,8 @@ pub(crate) fn cholesky_plain(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool
         for i in 0..j {
             data[j * rows + i] = 0.0;
         }
-        // Column j −= L[j, k] · column k (rows j..n), for k < j in order: four columns k at
-        // a time with column j's element held in a register (the same subtractions in the
-        // same order, so the same bits), one at a time where one of the four `L[j, k]` is
-        // zero (skipped) and for the last j mod 4.
         let (left, right) = data.split_at_mut(j * rows);
-        let cj = &mut right[j..n];
-        let mut k = 0;
-        while k < j {
-            let col = |q: usize| &left[(k + q) * rows + j..(k + q) * rows + n];
-            if k + 4 <= j {
-                let l = [0, 1, 2, 3].map(|q| left[(k + q) * rows + j]);
-                if l.iter().all(|&x| x != 0.0) {
-                    for ((((x, y0), y1), y2), y3) in cj
-                        .iter_mut()
-                        .zip(col(0))
-                        .zip(col(1))
-                        .zip(col(2))
-                        .zip(col(3))
-                    {
-                        let mut v = *x;
-                        v -= l[0] * y0;
-                        v -= l[1] * y1;
-                        v -= l[2] * y2;
-                        v -= l[3] * y3;
-                        *x = v;
-                    }
-                    k += 4;
-                    continue;
-                }
-            }
-            let ljk = left[k * rows + j];
-            if ljk != 0.0 {
-                for (x, y) in cj.iter_mut().zip(col(0)) {
-                    *x -= ljk * y;
-                }
-            }
-            k += 1;
-        }
+        subtract(left, &mut right[j..n], rows, j);
         let d = data[j * rows + j];
         if d.is_nan() || d <= floor {
             if !psd || d.is_nan() {
@@ -1386,51 +1406,20 @@ mod tests {
     }
 
     /// The column-by-column factorisation before the four-column update (one `L[j, k]` at a
-    /// time).
+    /// time), on the same skeleton (pivots, semi-definite case, scaling).
     fn cholesky_one_column_at_a_time(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
-        let mut max_diag = 0.0f64;
-        for j in 0..n {
-            max_diag = max_diag.max(a[(j, j)]);
-        }
-        if !(max_diag > 0.0 && max_diag.is_finite()) {
-            return psd && max_diag == 0.0;
-        }
-        let floor = tol * max_diag;
-        let rows = a.nrows();
-        let data = a.as_mut_slice();
-        for j in 0..n {
-            for i in 0..j {
-                data[j * rows + i] = 0.0;
-            }
+        cholesky_by_columns(a, n, tol, psd, |left, cj, rows, j| {
+            let n = j + cj.len();
             for k in 0..j {
-                let ljk = data[k * rows + j];
+                let ljk = left[k * rows + j];
                 if ljk == 0.0 {
                     continue;
                 }
-                let (left, right) = data.split_at_mut(j * rows);
-                let ck = &left[k * rows + j..k * rows + n];
-                for (x, y) in right[j..n].iter_mut().zip(ck) {
+                for (x, y) in cj.iter_mut().zip(&left[k * rows + j..k * rows + n]) {
                     *x -= ljk * y;
                 }
             }
-            let d = data[j * rows + j];
-            if d.is_nan() || d <= floor {
-                if !psd || d.is_nan() {
-                    return false;
-                }
-                for x in &mut data[j * rows + j..j * rows + n] {
-                    *x = 0.0;
-                }
-                continue;
-            }
-            let s = libm::sqrt(d);
-            let inv = 1.0 / s;
-            data[j * rows + j] = s;
-            for x in &mut data[j * rows + j + 1..j * rows + n] {
-                *x *= inv;
-            }
-        }
-        true
+        })
     }
 
     #[test]
