@@ -2717,6 +2717,17 @@ mod tests {
         );
     }
 
+    /// The filter parameters of the `run_loops` tests: the ESKF's 1 px pixel noise (the
+    /// tests' simulated noise), a 10-clone window and `slam_features` SLAM slots.
+    fn loop_params(slam_features: usize) -> MsckfParams {
+        MsckfParams {
+            ekf: EkfParams::default(),
+            window: 10,
+            slam_features,
+            ..MsckfParams::default()
+        }
+    }
+
     /// Loops of radius 1.5 m, the camera looking outwards at 40 points on a wall 5 m away,
     /// with noisy IMU readings (0.01 g, 0.1 °/s per sample), an unknown gyro bias and 1 px
     /// pixel noise. Each point leaves the view and comes back a loop later under the same
@@ -2793,17 +2804,8 @@ mod tests {
     #[test]
     fn a_revisit_pulls_the_drift_back() {
         let cam = PinholeCamera::DVS240;
-        let base = MsckfParams {
-            // The tests' simulated pixel noise is 1 px.
-            ekf: EkfParams::default(),
-            window: 10,
-            slam_features: 0,
-            ..MsckfParams::default()
-        };
-        let slam_params = MsckfParams {
-            slam_features: 40,
-            ..base
-        };
+        let base = loop_params(0);
+        let slam_params = loop_params(40);
         let (mut odo_sum, mut slam_sum) = (0.0, 0.0);
         for seed in [1, 2] {
             let mut odo = Msckf::new(base, cam).unwrap();
@@ -2830,13 +2832,7 @@ mod tests {
     #[test]
     fn kept_points_are_observed_again_after_an_absence() {
         let cam = PinholeCamera::DVS240;
-        let lru = MsckfParams {
-            // The tests' simulated pixel noise is 1 px.
-            ekf: EkfParams::default(),
-            window: 10,
-            slam_features: 8,
-            ..MsckfParams::default()
-        };
+        let lru = loop_params(8);
         let keep = MsckfParams {
             slam_keepers: 4,
             ..lru
