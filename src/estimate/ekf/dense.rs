@@ -1145,26 +1145,7 @@ mod tests {
         fn(usize, usize, usize, f64, &[f64], Block, &[f64], Block, &mut [f64], Block, &mut [f64]);
 
     /// The old downdate: `gemm_acc` on the upper triangle by 8-row panels, then mirrored.
-    fn downdate_by_products(
-        gemm: impl Fn(
-            usize,
-            usize,
-            usize,
-            f64,
-            &[f64],
-            Block,
-            &[f64],
-            Block,
-            &mut [f64],
-            Block,
-            &mut [f64],
-        ),
-        p: &mut [f64],
-        pd: usize,
-        d: usize,
-        y: &[f64],
-        k: usize,
-    ) {
+    fn downdate_by_products(gemm: GemmFn, p: &mut [f64], pd: usize, d: usize, y: &[f64], k: usize) {
         let yt = DMatrix::from_column_slice(d, k, y).transpose();
         let mut pack = alloc::vec![f64::NAN; 16 * k];
         for i0 in (0..d).step_by(8) {
@@ -1223,46 +1204,37 @@ mod tests {
                     // SAFETY: only pushed when the CPU has AVX2 and FMA (checked below).
                     unsafe { downdate_sym_fma(p, pd, d, yp, k) }
                 }
-                #[allow(clippy::too_many_arguments)]
-                fn fma_g(
-                    m: usize,
-                    n: usize,
-                    k: usize,
-                    al: f64,
-                    a: &[f64],
-                    ab: Block,
-                    b: &[f64],
-                    bb: Block,
-                    c: &mut [f64],
-                    cb: Block,
-                    pk: &mut [f64],
-                ) {
-                    // SAFETY: as above.
-                    unsafe { gemm_acc_fma(m, n, k, al, a, ab, b, bb, c, cb, pk) }
+                // A safe `GemmFn` over an `unsafe` build, pushed only after its feature check.
+                macro_rules! gemm_build {
+                    ($name:ident, $build:ident) => {
+                        #[allow(clippy::too_many_arguments)]
+                        fn $name(
+                            m: usize,
+                            n: usize,
+                            k: usize,
+                            al: f64,
+                            a: &[f64],
+                            ab: Block,
+                            b: &[f64],
+                            bb: Block,
+                            c: &mut [f64],
+                            cb: Block,
+                            pk: &mut [f64],
+                        ) {
+                            // SAFETY: only pushed when the CPU has the build's features
+                            // (checked below).
+                            unsafe { $build(m, n, k, al, a, ab, b, bb, c, cb, pk) }
+                        }
+                    };
                 }
+                gemm_build!(fma_g, gemm_acc_fma);
                 #[cfg(evstream_avx512)]
                 fn avx512_d(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
                     // SAFETY: only pushed when the CPU has AVX-512F (checked below).
                     unsafe { downdate_sym_avx512(p, pd, d, yp, k) }
                 }
                 #[cfg(evstream_avx512)]
-                #[allow(clippy::too_many_arguments)]
-                fn avx512_g(
-                    m: usize,
-                    n: usize,
-                    k: usize,
-                    al: f64,
-                    a: &[f64],
-                    ab: Block,
-                    b: &[f64],
-                    bb: Block,
-                    c: &mut [f64],
-                    cb: Block,
-                    pk: &mut [f64],
-                ) {
-                    // SAFETY: as above.
-                    unsafe { gemm_acc_avx512(m, n, k, al, a, ab, b, bb, c, cb, pk) }
-                }
+                gemm_build!(avx512_g, gemm_acc_avx512);
                 if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
                     builds.push(("fma", fma_d, fma_g));
                 }
