@@ -16,7 +16,7 @@
 //! `--from-events` runs the whole chain of paper 000 instead of the simulator's feature-level
 //! tracks: the flight's DVS events (`Flight::events`, 240 × 180) → FA-Harris → the tracker of
 //! Algorithm 2 (`estimate::events`, default parameters) → the estimators, with the map's track
-//! stitching (`MapParams::for_event_tracks`). It also prints what
+//! stitching and 1 px MSCKF noise (`estimate::events::EventTrackPresets`). It also prints what
 //! the tracks look like: how many, how long, and how many updates lie within 1, 2 and 3 px of
 //! the true projection of some checker corner (all corners in front of the camera and on the
 //! image are candidates; occlusion is ignored, which can only raise the rate).
@@ -34,8 +34,7 @@ mod common;
 
 use evstream::estimate::ekf::msckf::{MsckfParams, MsckfStats, msckf_stage};
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
-use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
-use evstream::estimate::map::MapParams;
+use evstream::estimate::events::{EventTrackPresets, EventTrackerParams, tracks_from_events};
 use evstream::estimate::pf::slam::{SlamLikelihood, SlamParams};
 use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
 use evstream::estimate::track::{TrackUpdate, VioInput, merge_inputs};
@@ -161,7 +160,7 @@ fn run(
     let t0 = flight.imu[0].t;
     let mut vio = VioParams::default();
     if from_events {
-        vio.map = MapParams::for_event_tracks();
+        vio.map = EventTrackPresets::default().map;
     }
     // Tuning overrides (tuning flights only): the map's track stitching window and handover
     // (ms) and re-identification gate (px); VIO_MAP_STATS prints the map's counts per run.
@@ -206,7 +205,7 @@ fn run(
         }
         Kind::Msckf => {
             let mut p = msckf_from_env(if from_events {
-                MsckfParams::for_event_tracks()
+                EventTrackPresets::default().msckf
             } else {
                 MsckfParams::default()
             });
@@ -513,8 +512,8 @@ fn main() {
         i += 1;
     }
     if from_events {
-        // The event front end's tracks: the MSCKF's pixel noise of `for_event_tracks`.
-        slam.msckf_base = msckf_from_env(MsckfParams::for_event_tracks());
+        // The event front end's tracks: the shared MSCKF's pixel noise of the presets.
+        slam.msckf_base = msckf_from_env(EventTrackPresets::default().msckf);
     }
     println!(
         "flights: seeds {:?}, {duration} s each, warehouse seed 0, PF maps {:?}, {}",

@@ -36,7 +36,8 @@
 //!    provided the second nearest is `ambiguity_ratio` (default 2) times farther; in
 //!    localisation mode (`insert_known`) this is how every track finds its known landmark.
 //!    With the map of [`MapParams::for_event_tracks`](super::map::MapParams::for_event_tracks)
-//!    (what the CLI's `vio(tracks=events)` and `vio_eval --from-events` use) the immature
+//!    (in [`EventTrackPresets`], what the CLI's `vio(tracks=events)` and `vio_eval
+//!    --from-events` use) the immature
 //!    landmarks seen within the last 50 ms are ranked too, and a landmark whose track has not
 //!    updated for 1 ms is handed over (**track stitching**): this tracker forgets a corner
 //!    within tens of milliseconds and finds it again under a new id, so without it every
@@ -51,7 +52,11 @@
 
 use alloc::vec::Vec;
 
+use super::ekf::msckf::MsckfParams;
+use super::map::MapParams;
+use super::pf::slam::SlamParams;
 use super::track::TrackUpdate;
+use super::vio::VioParams;
 use crate::event::{Event, SensorSize};
 use crate::features::fa_harris::{FaHarris, FaHarrisParams};
 use crate::features::tracker::{FeatureTracker, TrackerParams};
@@ -89,6 +94,40 @@ impl EventTrackerParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         self.corners.validate()?;
         self.tracker.validate()
+    }
+}
+
+/// What the estimators use for tracks from this front end instead of their defaults (which
+/// are chosen on the simulator's feature-level tracks), in one place for every caller: the
+/// CLI's `vio(tracks=events)` and `vio_eval --from-events` take them from here.
+///
+/// Both were chosen on the tuning flights 1001–1010 (the figures are in the two functions'
+/// doc comments): this tracker loses a corner within tens of milliseconds and its corners sit
+/// on the pixel grid, so the map stitches tracks and the MSCKF weighs a corner as 1 px noise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EventTrackPresets {
+    /// The landmark map with track stitching: [`MapParams::for_event_tracks`].
+    pub map: MapParams,
+    /// The MSCKF, standalone or as the PF's shared part, with 1 px pixel noise:
+    /// [`MsckfParams::for_event_tracks`].
+    pub msckf: MsckfParams,
+}
+
+impl Default for EventTrackPresets {
+    fn default() -> Self {
+        EventTrackPresets {
+            map: MapParams::for_event_tracks(),
+            msckf: MsckfParams::for_event_tracks(),
+        }
+    }
+}
+
+impl EventTrackPresets {
+    /// Sets the presets in the parameters of a VIO front end and of a PF's maps: the map in
+    /// `vio`, the MSCKF as `slam`'s shared part ([`SlamParams::msckf_base`]).
+    pub fn apply(&self, vio: &mut VioParams, slam: &mut SlamParams) {
+        vio.map = self.map;
+        slam.msckf_base = self.msckf;
     }
 }
 

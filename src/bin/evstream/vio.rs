@@ -13,7 +13,7 @@
 //!   parameters can be set with `tracker_n`, `tracker_nu`, `tracker_radius`, `tracker_d`,
 //!   `filter_us` and `threshold` (only with `tracks=events`). Track ids are bound to landmarks
 //!   as that module documents (re-identification of mature landmarks and, with the map of
-//!   `MapParams::for_event_tracks`, track stitching onto recently seen immature ones; else a
+//!   `EventTrackPresets`, track stitching onto recently seen immature ones; else a
 //!   new landmark).
 //!
 //! `estimator=imu` (dead reckoning) uses no tracks, so it runs on any directory with `imu.txt`.
@@ -23,11 +23,9 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use evstream::estimate::camera::PinholeCamera;
-use evstream::estimate::ekf::msckf::MsckfParams;
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
-use evstream::estimate::events::{EventTrackerParams, tracks_from_events};
+use evstream::estimate::events::{EventTrackPresets, EventTrackerParams, tracks_from_events};
 use evstream::estimate::imu::{NavState, level_from_accel};
-use evstream::estimate::map::MapParams;
 use evstream::estimate::pf::resample::Resampling;
 use evstream::estimate::pf::{PfParams, imu_only_pf_stage, pf_stage};
 use evstream::estimate::track::{TrackUpdate, merge_inputs};
@@ -193,10 +191,9 @@ pub(crate) fn run(
     let inputs = merge_inputs(&imu, &tracks);
     let mut vio = VioParams::default();
     if from_events {
-        // Track stitching for the tracker's short tracks (see `MapParams::for_event_tracks`),
-        // and the shared MSCKF's pixel noise for them (`MsckfParams::for_event_tracks`).
-        vio.map = MapParams::for_event_tracks();
-        pf.slam.msckf_base = MsckfParams::for_event_tracks();
+        // Track stitching for the tracker's short tracks and the shared MSCKF's pixel noise
+        // for them.
+        EventTrackPresets::default().apply(&mut vio, &mut pf.slam);
     }
     let mut out: Vec<PoseEstimate> = Vec::with_capacity(inputs.len() / 50 + 16);
     let started = std::time::Instant::now();
