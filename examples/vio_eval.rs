@@ -11,6 +11,8 @@
 //! cargo run --release --example vio_eval -- --fastslam1    # per-particle maps, IMU proposal (KDE weight)
 //! cargo run --release --example vio_eval -- --fastslam1 --slam-likelihood gaussian  # ... product weight
 //! cargo run --release --example vio_eval -- --from-events   # the whole event chain (see below)
+//! cargo run --release --example vio_eval -- --warehouse 3     # another warehouse layout (default 0)
+//! cargo run --release --example vio_eval -- --camera 346x260  # another sensor, same field of view
 //! ```
 //!
 //! `--from-events` runs the whole chain of paper 000 instead of the simulator's feature-level
@@ -32,6 +34,7 @@ use std::time::Instant;
 
 mod common;
 
+use evstream::estimate::camera::PinholeCamera;
 use evstream::estimate::ekf::msckf::{MsckfParams, MsckfStats, msckf_stage};
 use evstream::estimate::ekf::{EkfParams, ekf_stage};
 use evstream::estimate::events::{EventTrackPresets, EventTrackerParams, tracks_from_events};
@@ -408,6 +411,27 @@ fn track_quality(flight: &Flight, tracks: &[TrackUpdate]) -> [f64; 7] {
     ]
 }
 
+/// `--camera WxH`: the simulated DVS with `W × H` pixels and the field of view of
+/// [`PinholeCamera::DVS240`] (focal length scaled by `W / 240`, principal point centred).
+fn scaled_camera(size: &str) -> PinholeCamera {
+    let (w, h) = size.split_once('x').expect("--camera WxH");
+    let (width, height): (u16, u16) = (
+        w.parse().expect("--camera WxH"),
+        h.parse().expect("--camera WxH"),
+    );
+    let base = PinholeCamera::DVS240;
+    let f = base.fx * f64::from(width) / f64::from(base.width);
+    PinholeCamera {
+        fx: f,
+        fy: f,
+        cx: (f64::from(width) - 1.0) / 2.0,
+        cy: (f64::from(height) - 1.0) / 2.0,
+        width,
+        height,
+        ..base
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut seeds: Vec<u64> = (1..=10).collect();
@@ -461,6 +485,8 @@ fn main() {
     env_set("VIO_SLAM_TEMP", &mut slam.temperature);
     env_set("VIO_SLAM_WRS", &mut slam.weigh_relative_sigma);
     let mut from_events = false;
+    let mut warehouse_seed = 0;
+    let mut camera = PinholeCamera::DVS240;
     let mut front = EventTrackerParams::default();
     let mut i = 0;
     while i < args.len() {
@@ -477,6 +503,14 @@ fn main() {
                 };
             }
             "--from-events" => from_events = true,
+            "--warehouse" => {
+                i += 1;
+                warehouse_seed = args[i].parse().expect("--warehouse SEED");
+            }
+            "--camera" => {
+                i += 1;
+                camera = scaled_camera(&args[i]);
+            }
             "--tracker-n" => {
                 i += 1;
                 front.tracker.buffer = args[i].parse().expect("--tracker-n FEATURES");
@@ -516,8 +550,12 @@ fn main() {
         slam.msckf_base = msckf_from_env(EventTrackPresets::default().msckf);
     }
     println!(
-        "flights: seeds {:?}, {duration} s each, warehouse seed 0, PF maps {:?}, {}",
+        "flights: seeds {:?}, {duration} s each, warehouse seed {warehouse_seed}, camera {}×{} \
+         (f = {:.1} px), PF maps {:?}, {}",
         seeds,
+        camera.width,
+        camera.height,
+        camera.fx,
         slam,
         if known_map {
             "localisation against the known landmark map"
@@ -541,11 +579,18 @@ fn main() {
     for &seed in &seeds {
         let flight = Flight::generate(&FlightConfig {
             duration: TimeDelta::from_secs(duration),
+            warehouse_seed,
+            camera,
             ..FlightConfig::new(seed)
         });
         let tracks = if from_events {
             let events = flight.events();
-            let tracks = tracks_from_events(&events, SensorSize::DAVIS240, &front).unwrap();
+            let tracks = tracks_from_events(
+                &events,
+                SensorSize::new(camera.width, camera.height).expect("--camera WxH: positive"),
+                &front,
+            )
+            .unwrap();
             let q = track_quality(&flight, &tracks);
             println!(
                 "seed {seed:>4} events {} -> track updates {} ({:.0}/s), tracks {}, median {} updates and {:.3} s per track; updates within 1/2/3 px of a true corner: {:.1} / {:.1} / {:.1} %",
