@@ -7,6 +7,36 @@
 //! [`cmax`] the angular velocity from events by contrast maximisation. Planar SLAM (paper 003):
 //! [`fastslam`].
 
+/// The run-time dispatch of a kernel compiled several times: calls the first build whose CPU
+/// features are all present (`is_x86_feature_detected!`, x86-64 with `std` only; a build
+/// marked `#[cfg(…)]` is tried only under that cfg), else the plain build, with the same
+/// arguments:
+///
+/// `dispatch!((args…); #[cfg(evstream_avx512)] ["avx512f"] => build_avx512, ["avx2", "fma"]
+/// => build_fma; else build_plain)`
+///
+/// It expands to `return` statements followed by the plain call, so it is the whole body (or
+/// the tail) of the dispatching function. Each build listed must be a `#[target_feature]`
+/// function enabling only (some of) the features listed with it.
+macro_rules! dispatch {
+    ($args:tt; $($(#[cfg($cfg:meta)])? [$($feat:tt),+] => $build:path),+; else $plain:path) => {{
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        {
+            $(
+                $(#[cfg($cfg)])?
+                if true $(&& std::is_x86_feature_detected!($feat))+ {
+                    // SAFETY: the only requirement of calling a `#[target_feature]` function
+                    // is that the CPU supports its features; the build enables only the
+                    // features listed with it (the macro's contract), each checked just above
+                    // at run time.
+                    return unsafe { $build $args };
+                }
+            )+
+        }
+        $plain $args
+    }};
+}
+
 pub mod camera;
 pub mod cmax;
 pub mod ekf;

@@ -139,22 +139,12 @@ pub(crate) fn gemm_acc_lhs(
     cb: Block,
     pack: &mut [f64],
 ) {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        #[cfg(evstream_avx512)]
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the feature, checked just above at run time.
-            unsafe { gemm_lhs_avx512(m, n, k, alpha, lhs, b, bb, c, cb, pack) };
-            return;
-        }
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: as above, for AVX2 and FMA.
-            unsafe { gemm_lhs_fma(m, n, k, alpha, lhs, b, bb, c, cb, pack) };
-            return;
-        }
-    }
-    gemm_lhs_plain(m, n, k, alpha, lhs, b, bb, c, cb, pack);
+    dispatch!(
+        (m, n, k, alpha, lhs, b, bb, c, cb, pack);
+        #[cfg(evstream_avx512)] ["avx512f"] => gemm_lhs_avx512,
+        ["avx2", "fma"] => gemm_lhs_fma;
+        else gemm_lhs_plain
+    )
 }
 
 /// `C += α A B`, `A` m × k, `B` k × n, `C` m × n (blocks of `a`, `b`, `c`); `pack` is
@@ -212,33 +202,10 @@ unsafe fn tile_avx512<const NR: usize, const BS: usize>(
     acc
 }
 
-/// [`gemm_acc`] with AVX-512 ([`gemm_acc_lhs`]' AVX-512 build on a block).
-///
-/// # Safety
-/// The CPU supports AVX-512F.
-#[cfg(all(test, feature = "std", target_arch = "x86_64", evstream_avx512))]
-#[allow(clippy::too_many_arguments)]
-unsafe fn gemm_acc_avx512(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    a: &[f64],
-    ab: Block,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
-    // SAFETY: the caller guarantees the feature.
-    unsafe { gemm_lhs_avx512(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack) };
-}
-
 /// [`gemm_acc_lhs`] with AVX-512 (eight lanes): 8-row panels of `A` packed as in the other
 /// builds, times tiles of 8 columns of `B` (4 for a last group of at most 4), an 8 × 8 tile
 /// of `C` in eight registers. Each element of `C` gets the same fused multiply-adds in the
-/// same order as in [`gemm_acc_fma`], so both give bit-identical results (tested). `pack` is
+/// same order as in [`gemm_lhs_fma`], so both give bit-identical results (tested). `pack` is
 /// scratch of at least `16 k`.
 #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
 #[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
@@ -327,25 +294,6 @@ fn gemm_lhs_avx512(
     }
 }
 
-/// [`gemm_acc`] for any CPU.
-#[cfg(test)]
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn gemm_acc_plain(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    a: &[f64],
-    ab: Block,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
-    gemm_lhs_plain(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack);
-}
-
 /// [`gemm_acc_lhs`] for any CPU.
 #[allow(clippy::too_many_arguments)]
 #[inline]
@@ -374,29 +322,6 @@ fn gemm_lhs_plain(
         pack,
         |x: f64, y: f64, z: f64| x * y + z
     );
-}
-
-/// [`gemm_acc`] compiled for AVX2 and FMA (fused multiply-adds, four lanes).
-///
-/// # Safety
-/// The CPU supports AVX2 and FMA.
-#[cfg(all(test, feature = "std", target_arch = "x86_64"))]
-#[allow(clippy::too_many_arguments)]
-unsafe fn gemm_acc_fma(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    a: &[f64],
-    ab: Block,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
-    // SAFETY: the caller guarantees the features.
-    unsafe { gemm_lhs_fma(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack) };
 }
 
 /// [`gemm_acc_lhs`] compiled for AVX2 and FMA.
@@ -441,22 +366,12 @@ fn gemm_lhs_fma(
 /// [`gemm_acc`] with `α = −1` computes it (AVX-512 or AVX2/FMA build, dispatched at run
 /// time; a plain build otherwise).
 pub(crate) fn downdate_sym(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        #[cfg(evstream_avx512)]
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the feature, checked just above at run time.
-            unsafe { downdate_sym_avx512(p, pd, d, yp, k) };
-            return;
-        }
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: as above, for AVX2 and FMA.
-            unsafe { downdate_sym_fma(p, pd, d, yp, k) };
-            return;
-        }
-    }
-    downdate_sym_plain(p, pd, d, yp, k);
+    dispatch!(
+        (p, pd, d, yp, k);
+        #[cfg(evstream_avx512)] ["avx512f"] => downdate_sym_avx512,
+        ["avx2", "fma"] => downdate_sym_fma;
+        else downdate_sym_plain
+    )
 }
 
 /// Writes one 8 × 8 tile of [`downdate_sym`]: rows `i0..i0 + mr`, columns `j0..j0 + nr`,
@@ -831,15 +746,7 @@ pub(crate) fn mirror_upper(a: &mut [f64], ld: usize, n: usize) {
 /// updates are independent multiplies and subtractions (no fused multiply-add, no reordered
 /// sum), so both builds give bit-identical factors.
 pub(crate) fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the feature, checked just above at run time.
-            return unsafe { cholesky_avx2(a, n, tol, psd) };
-        }
-    }
-    cholesky_plain(a, n, tol, psd)
+    dispatch!((a, n, tol, psd); ["avx2"] => cholesky_avx2; else cholesky_plain)
 }
 
 /// [`cholesky_in_place`] compiled for AVX2.
@@ -989,6 +896,37 @@ pub(crate) fn backward_solve(l: &DMatrix<f64>, n: usize, b: &mut [f64]) {
 mod tests {
     use super::*;
 
+    /// A [`GemmFn`] (the signature of [`gemm_acc`], `A` a block) over one build of
+    /// [`gemm_acc_lhs`]. The function made from a `#[target_feature]` build may be called
+    /// (or listed) only after its feature check.
+    macro_rules! gemm_build {
+        ($name:ident, $build:ident) => {
+            #[allow(clippy::too_many_arguments, unused_unsafe)]
+            fn $name(
+                m: usize,
+                n: usize,
+                k: usize,
+                al: f64,
+                a: &[f64],
+                ab: Block,
+                b: &[f64],
+                bb: Block,
+                c: &mut [f64],
+                cb: Block,
+                pk: &mut [f64],
+            ) {
+                // SAFETY: a `#[target_feature]` build is only called after its feature check
+                // (each test checks it before calling or listing this function).
+                unsafe { $build(m, n, k, al, Lhs::Block(a, ab), b, bb, c, cb, pk) }
+            }
+        };
+    }
+    gemm_build!(gemm_acc_plain, gemm_lhs_plain);
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    gemm_build!(gemm_acc_fma, gemm_lhs_fma);
+    #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+    gemm_build!(gemm_acc_avx512, gemm_lhs_avx512);
+
     fn naive(m: usize, n: usize, k: usize, alpha: f64, a: &[f64], b: &[f64], c: &mut [f64]) {
         for j in 0..n {
             for i in 0..m {
@@ -1088,11 +1026,9 @@ mod tests {
             );
             let (mut x, mut y) = (c0.clone(), c0.clone());
             let mut pack = alloc::vec![f64::NAN; 16 * k];
-            // SAFETY: the features were checked above.
-            unsafe {
-                gemm_acc_avx512(m, n, k, -0.3, &a, ab, &b, bb, &mut x, cb, &mut pack);
-                gemm_acc_fma(m, n, k, -0.3, &a, ab, &b, bb, &mut y, cb, &mut pack);
-            }
+            // The features were checked above.
+            gemm_acc_avx512(m, n, k, -0.3, &a, ab, &b, bb, &mut x, cb, &mut pack);
+            gemm_acc_fma(m, n, k, -0.3, &a, ab, &b, bb, &mut y, cb, &mut pack);
             let same = x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits());
             assert!(same, "{m}×{n}×{k}");
             // And it is the product: C changed only inside the block.
@@ -1204,43 +1140,17 @@ mod tests {
                     // SAFETY: only pushed when the CPU has AVX2 and FMA (checked below).
                     unsafe { downdate_sym_fma(p, pd, d, yp, k) }
                 }
-                // A safe `GemmFn` over an `unsafe` build, pushed only after its feature check.
-                macro_rules! gemm_build {
-                    ($name:ident, $build:ident) => {
-                        #[allow(clippy::too_many_arguments)]
-                        fn $name(
-                            m: usize,
-                            n: usize,
-                            k: usize,
-                            al: f64,
-                            a: &[f64],
-                            ab: Block,
-                            b: &[f64],
-                            bb: Block,
-                            c: &mut [f64],
-                            cb: Block,
-                            pk: &mut [f64],
-                        ) {
-                            // SAFETY: only pushed when the CPU has the build's features
-                            // (checked below).
-                            unsafe { $build(m, n, k, al, a, ab, b, bb, c, cb, pk) }
-                        }
-                    };
-                }
-                gemm_build!(fma_g, gemm_acc_fma);
                 #[cfg(evstream_avx512)]
                 fn avx512_d(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
                     // SAFETY: only pushed when the CPU has AVX-512F (checked below).
                     unsafe { downdate_sym_avx512(p, pd, d, yp, k) }
                 }
-                #[cfg(evstream_avx512)]
-                gemm_build!(avx512_g, gemm_acc_avx512);
                 if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                    builds.push(("fma", fma_d, fma_g));
+                    builds.push(("fma", fma_d, gemm_acc_fma));
                 }
                 #[cfg(evstream_avx512)]
                 if std::is_x86_feature_detected!("avx512f") {
-                    builds.push(("avx512", avx512_d, avx512_g));
+                    builds.push(("avx512", avx512_d, gemm_acc_avx512));
                 }
             }
             for (name, down, gemm) in builds {

@@ -1744,16 +1744,7 @@ fn fej_transition(x0: &NavState, x1: &NavState, dt: f64, g_w: &Vector3<f64>) -> 
 /// are the feature's rows of `Y`. With AVX2 (checked at run time) the same code compiled for
 /// four lanes (separate multiplies and adds, not contracted into fused ones: bit-identical).
 fn factored_y(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the feature, checked just above at run time.
-            unsafe { factored_y_avx2(ws, p, pd, d) };
-            return;
-        }
-    }
-    factored_y_plain(ws, p, pd, d);
+    dispatch!((ws, p, pd, d); ["avx2"] => factored_y_avx2; else factored_y_plain)
 }
 
 /// [`factored_y`] compiled for AVX2.

@@ -101,15 +101,11 @@ impl PackedObservations {
     /// `(r_t, p)` (`r_t` the world → camera rotation), `r_j` each observation's normalised
     /// reprojection residual from the pose at its own time; `−∞` with no observation.
     pub fn log_likelihood(&mut self, r_t: &Matrix3<f64>, p: &Vector3<f64>) -> f64 {
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        {
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                // SAFETY: the only requirement of a `#[target_feature]` function is that the
-                // CPU supports the features, checked just above at run time.
-                return unsafe { self.log_likelihood_fma(r_t, p) };
-            }
-        }
-        self.log_likelihood_body(r_t, p)
+        dispatch!(
+            (self, r_t, p);
+            ["avx2", "fma"] => Self::log_likelihood_fma;
+            else Self::log_likelihood_body
+        )
     }
 
     /// [`log_likelihood`](Self::log_likelihood) compiled for AVX2 and FMA.
