@@ -503,6 +503,9 @@ pub struct Msckf {
     features: Vec<Feature>,
     /// SLAM feature slots (`L`); slot `s` is state `slam_offset + 3s ..+ 3`.
     slam: Vec<SlamFeature>,
+    /// `(key, slot)` of the active SLAM features, sorted: [`Self::slam_of`]'s index, kept in
+    /// step with `slam` (capacity `L` reserved at construction, so no allocation per update).
+    slam_index: Vec<((u32, u32), usize)>,
     slam_offset: usize,
     /// Observation lists of used features, kept for new ones (no allocation after warm-up).
     spare: Vec<Vec<FeatureObs>>,
@@ -760,6 +763,7 @@ impl Msckf {
                 };
                 params.slam_features
             ],
+            slam_index: Vec::with_capacity(params.slam_features),
             slam_offset,
             spare: (0..params.max_features)
                 .map(|_| Vec::with_capacity(params.window))
@@ -1298,6 +1302,7 @@ impl Msckf {
         self.p.view_mut((fo, 0), (3, d)).fill(0.0);
         self.p.view_mut((0, fo), (d, 3)).fill(0.0);
         self.dx.rows_mut(fo, 3).fill(0.0);
+        self.unindex_slam(s);
         self.slam[s].active = false;
         self.slam[s].keeper = false;
         self.stats.slam_marginalised += 1;
@@ -1406,6 +1411,12 @@ impl Msckf {
         let cols = 3 + 6 * m + 1;
         let r1 = Vector3::new(hl[(0, cols - 1)], hl[(1, cols - 1)], hl[(2, cols - 1)]);
         self.dx.rows_mut(fo, 3).copy_from(&(a * r1));
+        self.unindex_slam(s);
+        let at = self
+            .slam_index
+            .binary_search(&(key, s))
+            .unwrap_or_else(|i| i);
+        self.slam_index.insert(at, (key, s));
         self.slam[s] = SlamFeature {
             key,
             world,
@@ -1497,7 +1508,20 @@ impl Msckf {
 
     /// The SLAM feature holding the shared map's landmark `key`, if any.
     fn slam_of(&self, key: (u32, u32)) -> Option<usize> {
-        self.slam.iter().position(|f| f.active && f.key == key)
+        // The first entry of `key`: its lowest slot, as a scan of the slots would find.
+        let i = self.slam_index.partition_point(|&(k, _)| k < key);
+        self.slam_index
+            .get(i)
+            .and_then(|&(k, s)| (k == key).then_some(s))
+    }
+
+    /// Drops SLAM slot `s` from [`Self::slam_of`]'s index, if it is active.
+    fn unindex_slam(&mut self, s: usize) {
+        if self.slam[s].active
+            && let Ok(i) = self.slam_index.binary_search(&(self.slam[s].key, s))
+        {
+            self.slam_index.remove(i);
+        }
     }
 
     /// The EKF update with the batch's stacked projected rows `r₀ = H₀ δx + n₀`
@@ -1856,6 +1880,7 @@ impl VioFilter for Msckf {
         for f in &mut self.slam {
             f.active = false;
         }
+        self.slam_index.clear();
         self.phi = M15::identity();
         self.phi_pending = false;
         self.prior = None;
@@ -2724,6 +2749,17 @@ mod tests {
     /// pixel noise. Each point leaves the view and comes back a loop later under the same
     /// landmark slot (the shared map's re-identification). Returns the position error (m) at
     /// the end of each loop.
+    /// `slam_of`'s index is in step with the slots: one entry per active slot, each key found
+    /// at the slot a scan of the slots finds, inactive keys not found.
+    fn assert_slam_index(f: &Msckf) {
+        let active = f.slam.iter().filter(|x| x.active).count();
+        assert_eq!(f.slam_index.len(), active);
+        for x in &f.slam {
+            let scan = f.slam.iter().position(|y| y.active && y.key == x.key);
+            assert_eq!(f.slam_of(x.key), scan, "{:?}", x.key);
+        }
+    }
+
     fn run_loops(f: &mut Msckf, loops: usize, seed: u64) -> Vec<f64> {
         let period = 6.0;
         let (radius, w) = (1.5, core::f64::consts::TAU / period);
@@ -2780,6 +2816,7 @@ mod tests {
                 let noise = || (rng.normal(), rng.normal());
                 observe(&cam, &points, &r, &p, 4.0, noise, &mut obs);
                 f.update(&obs, 0.01);
+                assert_slam_index(f);
             }
             if (k + 1) % steps_per_loop == 0 {
                 let (_, p, _, _) = truth(t + dt);
