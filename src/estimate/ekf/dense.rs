@@ -753,7 +753,12 @@ pub(crate) fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: b
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 #[target_feature(enable = "avx2")]
 fn cholesky_avx2(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
-    cholesky_plain(a, n, tol, psd)
+    // The column update as a closure defined here, so it is compiled with this function's
+    // features and inlined (the function item `subtract_previous_columns` passed as a value
+    // went through a `Fn::call` shim compiled without AVX2, and was not inlined).
+    cholesky_by_columns(a, n, tol, psd, |l, c, r, j| {
+        subtract_previous_columns(l, c, r, j)
+    })
 }
 
 /// [`cholesky_in_place`] for any CPU.
