@@ -720,6 +720,27 @@ pub(crate) fn solve_lower_t_right(
     }
 }
 
+/// Zeroes the `rows × cols` block at `(i, j)` of a column-major matrix, one column slice at a
+/// time (a `memset` each; nalgebra's `view_mut(…).fill` goes element by element through a
+/// strided iterator).
+pub(crate) fn zero_block(
+    a: &mut DMatrix<f64>,
+    (i, j): (usize, usize),
+    (rows, cols): (usize, usize),
+) {
+    let ld = a.nrows();
+    assert!(
+        i + rows <= ld && j + cols <= a.ncols(),
+        "zero_block: block outside the matrix"
+    );
+    if rows == 0 {
+        return;
+    }
+    for col in a.as_mut_slice()[j * ld..(j + cols) * ld].chunks_exact_mut(ld) {
+        col[i..i + rows].fill(0.0);
+    }
+}
+
 /// Copies the strict upper triangle of the leading `n × n` block of a column-major matrix
 /// (leading dimension `ld`) onto its lower triangle, `A[i, j] = A[j, i]` for `i > j`, by
 /// 16 × 16 tiles (a plain column loop reads the upper triangle with stride `ld`, one cache
@@ -1182,6 +1203,27 @@ mod tests {
                     }
                 }
                 assert_eq!(got[pd * d..], p0[pd * d..], "{name}");
+            }
+        }
+    }
+
+    #[test]
+    fn zero_block_zeroes_exactly_the_block() {
+        for (nr, nc, i, j, rows, cols) in [
+            (7, 5, 2, 1, 3, 4),
+            (7, 5, 0, 0, 7, 5),
+            (4, 3, 4, 3, 0, 0),
+            (4, 3, 1, 2, 0, 1),
+            (1, 1, 0, 0, 1, 1),
+        ] {
+            let a0 = DMatrix::from_fn(nr, nc, |r, c| (1 + r + 10 * c) as f64);
+            let mut a = a0.clone();
+            zero_block(&mut a, (i, j), (rows, cols));
+            for c in 0..nc {
+                for r in 0..nr {
+                    let inside = (i..i + rows).contains(&r) && (j..j + cols).contains(&c);
+                    assert_eq!(a[(r, c)], if inside { 0.0 } else { a0[(r, c)] });
+                }
             }
         }
     }

@@ -157,7 +157,7 @@ use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuate
 
 use super::dense::{
     Block, backward_solve, cholesky_in_place, downdate_sym, forward_solve, gemm_acc, mirror_upper,
-    solve_lower_t_right,
+    solve_lower_t_right, zero_block,
 };
 use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
@@ -1164,7 +1164,7 @@ impl Msckf {
         // (local columns: observation k's clone at 3 + 6k); rows 3.. are [0 | H₀ | r₀].
         let cols = 3 + 6 * m + 1;
         let hl = &mut ws.hl;
-        hl.view_mut((0, 0), (n, cols)).fill(0.0);
+        zero_block(hl, (0, 0), (n, cols));
         for k in 0..m {
             for a in 0..2 {
                 let i = 2 * k + a;
@@ -1559,7 +1559,7 @@ impl Msckf {
         }
         // Y = P H₀ᵀ, block by block: the block's rows of H₀ against the block's columns of P.
         let pd = self.p.nrows();
-        ws.y.view_mut((0, 0), (d, r)).fill(0.0);
+        zero_block(&mut ws.y, (0, 0), (d, r));
         for blk in ws.blocks.iter().filter(|b| !b.factored) {
             let yblk = at(&ws.y, 0, blk.r0);
             gemm_acc(
@@ -1584,7 +1584,7 @@ impl Msckf {
         // S = H₀ Y on the upper triangle (each block's rows by 8-row panels, from the
         // panel's first row on), mirrored: exactly symmetric, then the pixel noise on the
         // diagonal.
-        ws.s.view_mut((0, 0), (r, r)).fill(0.0);
+        zero_block(&mut ws.s, (0, 0), (r, r));
         let sr = ws.s.nrows();
         for blk in &ws.blocks {
             for i0 in (blk.r0..blk.r1).step_by(8) {
@@ -1615,9 +1615,11 @@ impl Msckf {
         ws.fslots.clear();
         ws.fv.clear();
         for blk in ws.blocks.drain(..) {
-            ws.hb
-                .view_mut((blk.r0, blk.a), (blk.r1 - blk.r0, blk.b - blk.a))
-                .fill(0.0);
+            zero_block(
+                &mut ws.hb,
+                (blk.r0, blk.a),
+                (blk.r1 - blk.r0, blk.b - blk.a),
+            );
         }
         ws.rows = 0;
         if !cholesky_in_place(&mut ws.s, r, 1e-14, false) {
