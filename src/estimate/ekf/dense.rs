@@ -741,6 +741,57 @@ pub(crate) fn zero_block(
     }
 }
 
+/// `B = Aᵀ` for the `rows × cols` block `A` of `a` (at `ab`) into the `cols × rows` block `B`
+/// of `b` (at `bb`): `B[j, i] = A[i, j]` (nalgebra's `tr_copy_from` on views goes element by
+/// element through a strided iterator, one cache line of `A` per element). Panics if a block
+/// runs past its slice.
+pub(crate) fn transpose_into(
+    rows: usize,
+    cols: usize,
+    a: &[f64],
+    ab: Block,
+    b: &mut [f64],
+    bb: Block,
+) {
+    // By strips of 8 columns of `A`: each strip's cache lines of `A` are read 8 rows at a
+    // time as its rows go by, and each row of the strip is one 8-element piece of `B`.
+    if rows == 0 {
+        return;
+    }
+    for j0 in (0..cols).step_by(8) {
+        let w = (cols - j0).min(8);
+        let src = |q: usize| &a[ab.offset + (j0 + q) * ab.ld..][..rows];
+        if w == 8 {
+            let s = [0, 1, 2, 3, 4, 5, 6, 7].map(src);
+            for i in 0..rows {
+                let dst: &mut [f64; 8] = (&mut b[bb.offset + i * bb.ld + j0..][..8])
+                    .try_into()
+                    .expect("an 8-element slice");
+                *dst = [0, 1, 2, 3, 4, 5, 6, 7].map(|q| s[q][i]);
+            }
+        } else {
+            for q in 0..w {
+                for (i, &x) in src(q).iter().enumerate() {
+                    b[bb.offset + i * bb.ld + j0 + q] = x;
+                }
+            }
+        }
+    }
+}
+
+/// Zeroes rows `i..i + R` of columns `j..j + cols` of a column-major matrix: one fixed-length
+/// store of `R` zeros per column (no call of `memset` for a few elements).
+pub(crate) fn zero_rows<const R: usize>(a: &mut DMatrix<f64>, i: usize, j: usize, cols: usize) {
+    let ld = a.nrows();
+    assert!(
+        i + R <= ld && j + cols <= a.ncols(),
+        "zero_rows: block outside the matrix"
+    );
+    for col in a.as_mut_slice()[j * ld..(j + cols) * ld].chunks_exact_mut(ld) {
+        col[i..i + R].copy_from_slice(&[0.0; R]);
+    }
+}
+
 /// Copies the strict upper triangle of the leading `n × n` block of a column-major matrix
 /// (leading dimension `ld`) onto its lower triangle, `A[i, j] = A[j, i]` for `i > j`, by
 /// 16 × 16 tiles (a plain column loop reads the upper triangle with stride `ld`, one cache
@@ -1208,7 +1259,35 @@ mod tests {
     }
 
     #[test]
-    fn zero_block_zeroes_exactly_the_block() {
+    fn transpose_into_writes_the_transposed_block_only() {
+        for (rows, cols) in [
+            (3, 5),
+            (1, 1),
+            (15, 40),
+            (0, 4),
+            (4, 0),
+            (6, 13),
+            (9, 8),
+            (1, 17),
+        ] {
+            let (lda, ldb) = (rows + 2, cols + 3);
+            let a: alloc::vec::Vec<f64> = (0..lda * cols + 3).map(|x| x as f64).collect();
+            let b0: alloc::vec::Vec<f64> = (0..ldb * rows + 5).map(|x| -(x as f64)).collect();
+            let mut b = b0.clone();
+            let (ab, bb) = (Block { offset: 3, ld: lda }, Block { offset: 2, ld: ldb });
+            transpose_into(rows, cols, &a, ab, &mut b, bb);
+            let mut want = b0.clone();
+            for i in 0..rows {
+                for q in 0..cols {
+                    want[2 + q + i * ldb] = a[3 + i + q * lda];
+                }
+            }
+            assert_eq!(b, want, "{rows}×{cols}");
+        }
+    }
+
+    #[test]
+    fn zero_block_and_zero_rows_zero_exactly_the_block() {
         for (nr, nc, i, j, rows, cols) in [
             (7, 5, 2, 1, 3, 4),
             (7, 5, 0, 0, 7, 5),
@@ -1219,6 +1298,11 @@ mod tests {
             let a0 = DMatrix::from_fn(nr, nc, |r, c| (1 + r + 10 * c) as f64);
             let mut a = a0.clone();
             zero_block(&mut a, (i, j), (rows, cols));
+            if rows == 3 {
+                let mut b = a0.clone();
+                zero_rows::<3>(&mut b, i, j, cols);
+                assert_eq!(b, a);
+            }
             for c in 0..nc {
                 for r in 0..nr {
                     let inside = (i..i + rows).contains(&r) && (j..j + cols).contains(&c);

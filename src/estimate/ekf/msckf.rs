@@ -157,7 +157,7 @@ use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuate
 
 use super::dense::{
     Block, backward_solve, cholesky_in_place, downdate_sym, forward_solve, gemm_acc, mirror_upper,
-    solve_lower_t_right, zero_block,
+    solve_lower_t_right, transpose_into, zero_block, zero_rows,
 };
 use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
@@ -829,8 +829,8 @@ impl Msckf {
         }
         let d = self.p.nrows();
         let o = 15 + 6 * slot;
-        self.p.view_mut((o, 0), (6, d)).fill(0.0);
-        self.p.view_mut((0, o), (d, 6)).fill(0.0);
+        zero_rows::<6>(&mut self.p, o, 0, d);
+        zero_block(&mut self.p, (0, o), (d, 6));
         let rows = &mut self.work.aug;
         rows.view_mut((0, 0), (3, d))
             .copy_from(&self.p.view((0, 0), (3, d)));
@@ -842,8 +842,21 @@ impl Msckf {
                     .copy_from(&self.p.view((ra, rb), (3, 3)));
             }
         }
-        self.p.view_mut((o, 0), (6, d)).copy_from(rows);
-        self.p.view_mut((0, o), (d, 6)).tr_copy_from(rows);
+        let p = self.p.as_mut_slice();
+        for (j, src) in rows.as_slice().chunks_exact(6).enumerate() {
+            p[o + j * d..o + j * d + 6].copy_from_slice(src);
+        }
+        transpose_into(
+            6,
+            d,
+            rows.as_slice(),
+            Block { offset: 0, ld: 6 },
+            p,
+            Block {
+                offset: o * d,
+                ld: d,
+            },
+        );
         self.clones[slot] = CloneSlot {
             r: self.x.q.to_rotation_matrix().into_inner(),
             p: self.x.p,
@@ -863,7 +876,7 @@ impl Msckf {
         let d = self.p.ncols();
         let c = d - 15;
         let Work { pic, pack, .. } = &mut self.work;
-        pic.fill(0.0);
+        pic.as_mut_slice().fill(0.0);
         gemm_acc(
             15,
             c,
@@ -880,8 +893,19 @@ impl Msckf {
             Block { offset: 0, ld: 15 },
             pack,
         );
-        self.p.view_mut((0, 15), (15, c)).copy_from(pic);
-        self.p.view_mut((15, 0), (c, 15)).tr_copy_from(pic);
+        // Rows 0..15 of columns 15.. (contiguous 15-element pieces), and their mirror image.
+        let p = self.p.as_mut_slice();
+        for (j, src) in pic.as_slice().chunks_exact(15).enumerate() {
+            p[(15 + j) * d..(15 + j) * d + 15].copy_from_slice(src);
+        }
+        transpose_into(
+            15,
+            c,
+            pic.as_slice(),
+            Block { offset: 0, ld: 15 },
+            p,
+            Block { offset: 15, ld: d },
+        );
         self.phi = M15::identity();
     }
 
@@ -1200,16 +1224,41 @@ impl Msckf {
             let rl = ws.refl.nrows();
             ws.refl.as_mut_slice()[k * rl + k..k * rl + n].copy_from_slice(v);
             ws.rscale[k] = scale;
-            for j in k..cols {
-                let cj = &mut data[j * hrows + k..j * hrows + n];
-                let dot: f64 = cj.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
-                if dot == 0.0 {
-                    continue;
+            // Four columns at a time: four independent dot products (each summed in order, as
+            // one at a time: the same bits), so the additions' latency overlaps.
+            let mut j = k;
+            while j < cols {
+                let nb = (cols - j).min(4);
+                let mut dots = [0.0f64; 4];
+                if nb == 4 {
+                    let col = |q: usize| &data[(j + q) * hrows + k..(j + q) * hrows + n];
+                    let mut acc = [-0.0f64; 4];
+                    for ((((&vt, &x0), &x1), &x2), &x3) in
+                        v.iter().zip(col(0)).zip(col(1)).zip(col(2)).zip(col(3))
+                    {
+                        acc[0] += x0 * vt;
+                        acc[1] += x1 * vt;
+                        acc[2] += x2 * vt;
+                        acc[3] += x3 * vt;
+                    }
+                    dots = acc;
+                } else {
+                    for (q, dot) in dots.iter_mut().enumerate().take(nb) {
+                        let cj = &data[(j + q) * hrows + k..(j + q) * hrows + n];
+                        *dot = cj.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
+                    }
                 }
-                let f = dot * scale;
-                for (a, b) in cj.iter_mut().zip(v.iter()) {
-                    *a -= f * b;
+                for (q, &dot) in dots.iter().enumerate().take(nb) {
+                    if dot == 0.0 {
+                        continue;
+                    }
+                    let f = dot * scale;
+                    let cj = &mut data[(j + q) * hrows + k..(j + q) * hrows + n];
+                    for (a, b) in cj.iter_mut().zip(v.iter()) {
+                        *a -= f * b;
+                    }
                 }
+                j += nb;
             }
         }
         // A long track becomes a SLAM feature: its first three rows initialise the point.
@@ -1299,8 +1348,8 @@ impl Msckf {
     fn marginalise_slam(&mut self, s: usize) {
         let fo = self.slam_offset + 3 * s;
         let d = self.p.nrows();
-        self.p.view_mut((fo, 0), (3, d)).fill(0.0);
-        self.p.view_mut((0, fo), (d, 3)).fill(0.0);
+        zero_rows::<3>(&mut self.p, fo, 0, d);
+        zero_block(&mut self.p, (0, fo), (d, 3));
         self.dx.rows_mut(fo, 3).fill(0.0);
         self.unindex_slam(s);
         self.slam[s].active = false;
@@ -1339,7 +1388,7 @@ impl Msckf {
             }
         }
         let brow = &mut ws.brow;
-        brow.fill(0.0);
+        brow.as_mut_slice().fill(0.0);
         let mut k0 = 0;
         for k in 1..=m {
             if k == m || ws.slots[k] != ws.slots[k - 1] + 1 {
@@ -1627,9 +1676,8 @@ impl Msckf {
             return;
         }
         // Z = Y L⁻ᵀ in place of Y: the triangular solve Z Lᵀ = Y (no L⁻¹ formed).
-        ws.lit
-            .view_mut((0, 0), (r, r))
-            .tr_copy_from(&ws.s.view((0, 0), (r, r)));
+        let (sb, lb) = (at(&ws.s, 0, 0), at(&ws.lit, 0, 0));
+        transpose_into(r, r, ws.s.as_slice(), sb, ws.lit.as_mut_slice(), lb);
         let (yr, lr) = (ws.y.nrows(), ws.lit.nrows());
         solve_lower_t_right(
             d,
@@ -1725,7 +1773,7 @@ impl Msckf {
                 f.world += v3(self.slam_offset + 3 * s);
             }
         }
-        self.dx.fill(0.0);
+        self.dx.as_mut_slice().fill(0.0);
         // Symmetrise what the frame's updates wrote (the 15-block always: the propagation's
         // `Φ P Φᵀ`; all of `P` after a mature-landmark update — the batched feature update
         // leaves `P` exactly symmetric, mirrored).
@@ -1875,7 +1923,7 @@ impl VioFilter for Msckf {
                 self.p[(3 * block + k, 3 * block + k)] = s * s;
             }
         }
-        self.dx.fill(0.0);
+        self.dx.as_mut_slice().fill(0.0);
         for c in &mut self.clones {
             c.active = false;
         }
@@ -1932,7 +1980,7 @@ impl VioFilter for Msckf {
         // against a known map, where this filter reduces to the ESKF).
         let clone_now = (self.frames - 1) % self.params.clone_every as u64 == 0
             && observations.iter().any(|o| !o.mature && o.slot.is_some());
-        self.dx.fill(0.0);
+        self.dx.as_mut_slice().fill(0.0);
         self.apply_phi();
         let serial = clone_now.then(|| self.augment());
         // Known landmarks (no slot: localisation against a known map) are fixed points indeed.
