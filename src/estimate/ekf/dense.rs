@@ -473,26 +473,11 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
     let panels = d.div_ceil(8);
     let panel = |q: usize| &yp[8 * k * q..8 * k * (q + 1)];
     let put = |p: &mut [f64], pi: usize, pj: usize, acc: [__m512d; 8]| {
-        if pj > pi && 8 * pj + 8 <= d {
-            // A full tile off the diagonal: written and mirrored in registers.
-            // SAFETY: the CPU supports AVX-512F (this function's feature).
-            unsafe { put_full_tile_avx512(p, pd, 8 * pi, 8 * pj, &acc) };
-            return;
-        }
-        let mut out = [[0.0f64; 8]; 8];
-        for (o, x) in out.iter_mut().zip(acc) {
-            // SAFETY: `o` is 8 elements long.
-            unsafe { _mm512_storeu_pd(o.as_mut_ptr(), x) };
-        }
         let (i0, j0) = (8 * pi, 8 * pj);
-        put_sym_tile(
-            p,
-            pd,
-            (i0, (d - i0).min(8)),
-            (j0, (d - j0).min(8)),
-            &out,
-            |x: f64, y: f64, z: f64| x.mul_add(y, z),
-        );
+        // Every tile (diagonal and edge ones too, by masks): written and mirrored in
+        // registers.
+        // SAFETY: the CPU supports AVX-512F (this function's feature).
+        unsafe { put_tile_avx512(p, pd, (i0, (d - i0).min(8)), (j0, (d - j0).min(8)), &acc) };
     };
     let mut pi = 0;
     while pi < panels {
@@ -524,11 +509,13 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
     }
 }
 
-/// A full 8 × 8 tile of [`downdate_sym_avx512`] above the diagonal (rows `i0..i0 + 8`,
-/// columns `j0..j0 + 8`, `i0 + 8 ≤ j0`): `P ← P − acc` column by column (`fmadd(−1, acc, P)`,
-/// the bits of [`put_sym_tile`]), then the new tile transposed in registers (two rounds of
-/// two-source permutes) and stored as its mirror image, rows `j0..j0 + 8` of columns
-/// `i0..i0 + 8`.
+/// One tile of [`downdate_sym_avx512`], rows `i0..i0 + mr`, columns `j0..j0 + nr` (`mr, nr ≤
+/// 8`; `i0 + 8 ≤ j0` off the diagonal, `i0 = j0` on it): `P ← P − acc` column by column
+/// (`fmadd(−1, acc, P)`, the bits of [`put_sym_tile`]) on the tile's rows (on the diagonal
+/// only rows `t ≤ q` of column `q`: the upper triangle), then the new values transposed in
+/// registers (two rounds of two-source permutes) and stored as their mirror image, rows
+/// `j0..j0 + nr` of columns `i0..i0 + mr` (on the diagonal only the strict lower triangle).
+/// Edges and triangles by lane masks: no element outside them is read or written.
 ///
 /// # Safety
 /// The CPU supports AVX-512F.
@@ -536,23 +523,29 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
 #[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
 #[inline]
-unsafe fn put_full_tile_avx512(
+unsafe fn put_tile_avx512(
     p: &mut [f64],
     pd: usize,
-    i0: usize,
-    j0: usize,
+    (i0, mr): (usize, usize),
+    (j0, nr): (usize, usize),
     acc: &[core::arch::x86_64::__m512d; 8],
 ) {
     use core::arch::x86_64::*;
     let neg = _mm512_set1_pd(-1.0);
+    let diag = i0 == j0;
+    // `first(n)`: the lanes `0..n`.
+    let first = |n: usize| ((1u32 << n) - 1) as u8;
+    let rows: u8 = first(mr);
     let mut r = [_mm512_setzero_pd(); 8];
-    for (q, (x, a)) in r.iter_mut().zip(acc).enumerate() {
+    for (q, (x, a)) in r.iter_mut().zip(acc).enumerate().take(nr) {
         let o = i0 + (j0 + q) * pd;
-        let cs = &mut p[o..o + 8];
-        // SAFETY: `cs` is 8 elements long (bounds-checked just above).
+        let cs = &mut p[o..o + mr];
+        let keep = if diag { rows & first(q + 1) } else { rows };
+        // SAFETY: `cs` is `mr` elements long (bounds-checked just above) and only the lanes
+        // `t < mr` are loaded or stored (masks).
         unsafe {
-            *x = _mm512_fmadd_pd(neg, *a, _mm512_loadu_pd(cs.as_ptr()));
-            _mm512_storeu_pd(cs.as_mut_ptr(), *x);
+            *x = _mm512_fmadd_pd(neg, *a, _mm512_maskz_loadu_pd(rows, cs.as_ptr()));
+            _mm512_mask_storeu_pd(cs.as_mut_ptr(), keep, *x);
         }
     }
     // r[q][t] → row t: [r0[t], …, r7[t]].
@@ -595,10 +588,21 @@ unsafe fn put_full_tile_avx512(
         } else {
             _mm512_permutex2var_pd(u[tt - 4], fh, v[tt - 4])
         };
+        if tt >= mr {
+            break;
+        }
+        // Row `tt` of the tile (lanes `q < nr`) is column `i0 + tt`'s rows `j0 + q`; on the
+        // diagonal only its lanes `q > tt`.
+        let keep = if diag {
+            first(nr) & !first(tt + 1)
+        } else {
+            first(nr)
+        };
         let o = j0 + (i0 + tt) * pd;
-        let cs = &mut p[o..o + 8];
-        // SAFETY: `cs` is 8 elements long (bounds-checked just above).
-        unsafe { _mm512_storeu_pd(cs.as_mut_ptr(), row) };
+        let cs = &mut p[o..o + nr];
+        // SAFETY: `cs` is `nr` elements long (bounds-checked just above) and only lanes
+        // `q < nr` are stored (mask).
+        unsafe { _mm512_mask_storeu_pd(cs.as_mut_ptr(), keep, row) };
     }
 }
 
@@ -818,7 +822,12 @@ pub(crate) fn mirror_upper(a: &mut [f64], ld: usize, n: usize) {
 /// updates are independent multiplies and subtractions (no fused multiply-add, no reordered
 /// sum), so both builds give bit-identical factors.
 pub(crate) fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
-    dispatch!((a, n, tol, psd); ["avx2"] => cholesky_avx2; else cholesky_plain)
+    dispatch!(
+        (a, n, tol, psd);
+        #[cfg(evstream_avx512)] ["avx512f"] => cholesky_avx512,
+        ["avx2"] => cholesky_avx2;
+        else cholesky_plain
+    )
 }
 
 /// [`cholesky_in_place`] compiled for AVX2.
@@ -828,6 +837,18 @@ fn cholesky_avx2(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
     // The column update as a closure defined here, so it is compiled with this function's
     // features and inlined (the function item `subtract_previous_columns` passed as a value
     // went through a `Fn::call` shim compiled without AVX2, and was not inlined).
+    cholesky_by_columns(a, n, tol, psd, |l, c, r, j| {
+        subtract_previous_columns(l, c, r, j)
+    })
+}
+
+/// [`cholesky_in_place`] compiled for AVX-512F (eight lanes; the same operations as the other
+/// builds, no fused multiply-add: bit-identical).
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+fn cholesky_avx512(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
+    // As in `cholesky_avx2`: the update as a closure, compiled with this build's features.
     cholesky_by_columns(a, n, tol, psd, |l, c, r, j| {
         subtract_previous_columns(l, c, r, j)
     })
@@ -1488,6 +1509,14 @@ mod tests {
             assert!(cholesky_in_place(&mut x, n, 1e-14, false));
             assert!(cholesky_plain(&mut y, n, 1e-14, false));
             assert_eq!(x, y, "{n}");
+            // The dispatched build is the AVX-512 one where the CPU has it: AVX2 as well.
+            #[cfg(all(feature = "std", target_arch = "x86_64"))]
+            if std::is_x86_feature_detected!("avx2") {
+                let mut z = want.clone();
+                // SAFETY: the CPU has AVX2 (checked just above).
+                assert!(unsafe { cholesky_avx2(&mut z, n, 1e-14, false) });
+                assert_eq!(z, y, "avx2 {n}");
+            }
             let back = &x * x.transpose();
             for (p, q) in back.iter().zip(want.iter()) {
                 assert!((p - q).abs() < 1e-10 * (1.0 + q.abs()), "{n}: {p} {q}");
