@@ -168,31 +168,34 @@ pub(crate) fn gemm_acc(
     gemm_acc_lhs(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack);
 }
 
-/// One 8 × `NR` tile of `C` for the AVX-512 build of [`gemm_acc`]: `Σ_l panel[8l..8l + 8] ·
-/// cols[q][l]` for each column `q`, in `NR` eight-lane accumulators (one register each),
+/// One 8 × `NR` tile of `C` for the AVX-512 build of [`gemm_acc`]: `Σ_l panel[lda l..lda l +
+/// 8] · cols[q][l]` for each column `q`, in `NR` eight-lane accumulators (one register each),
 /// fused multiply-adds in the order of `l` — the same sums, in the same order and with the
 /// same roundings, as the AVX2/FMA build's.
 ///
-/// Element `l` of column `q` is `cols[q][BS l]` (`BS = 1`: a column of `B`; `BS = 8`: a
-/// column of a packed panel, [`Lhs::Panels`]).
+/// Column `l` of the 8-row panel of `A` is `panel[lda l..lda l + 8]` (`lda = 8`: packed;
+/// the leading dimension of `A`: read in place). Element `l` of column `q` is
+/// `cols[q][BS l]` (`BS = 1`: a column of `B`; `BS = 8`: a column of a packed panel,
+/// [`Lhs::Panels`]).
 ///
 /// # Safety
-/// The CPU supports AVX-512F; `panel` is valid for `8 k` reads and each `cols[q]` for
-/// `BS (k − 1) + 1` reads.
+/// The CPU supports AVX-512F; `panel` is valid for `lda (k − 1) + 8` reads and each
+/// `cols[q]` for `BS (k − 1) + 1` reads.
 #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
 #[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
 #[inline]
 unsafe fn tile_avx512<const NR: usize, const BS: usize>(
-    panel: *const f64,
+    (panel, lda): (*const f64, usize),
     cols: &[*const f64; NR],
     k: usize,
 ) -> [core::arch::x86_64::__m512d; NR] {
     use core::arch::x86_64::*;
     let mut acc = [_mm512_setzero_pd(); NR];
     for l in 0..k {
-        // SAFETY: `8l + 8 ≤ 8k` and `l < k`: inside the ranges the caller guarantees.
-        let x = unsafe { _mm512_loadu_pd(panel.add(8 * l)) };
+        // SAFETY: `lda l + 8 ≤ lda (k − 1) + 8` and `l < k`: inside the ranges the caller
+        // guarantees.
+        let x = unsafe { _mm512_loadu_pd(panel.add(lda * l)) };
         for q in 0..NR {
             // SAFETY: as above (`BS l` below the `BS (k − 1) + 1` elements guaranteed).
             let y = unsafe { _mm512_set1_pd(*cols[q].add(BS * l)) };
@@ -232,7 +235,15 @@ fn gemm_lhs_avx512(
     let mut i = 0;
     while i < m {
         let mr = (m - i).min(8);
-        let panel = lhs_panel(lhs, i, mr, k, panel_buf);
+        // A full 8-row panel of a block of `A` is read in place (its columns are 8
+        // contiguous elements, `ab.ld` apart): not packed. The others are packed as in the
+        // other builds (the same values either way).
+        let panel: (*const f64, usize) = match lhs {
+            Lhs::Block(a, ab) if mr == 8 && k > 0 => {
+                (a[ab.offset + i..][..(k - 1) * ab.ld + 8].as_ptr(), ab.ld)
+            }
+            _ => (lhs_panel(lhs, i, mr, k, panel_buf).as_ptr(), 8),
+        };
         let mut j = 0;
         while j < n {
             let nr = (n - j).min(8);
@@ -244,22 +255,17 @@ fn gemm_lhs_avx512(
                     bpad[q * k..(q + 1) * k].as_ptr()
                 }
             };
-            let mut out = [[0.0f64; 8]; 8];
+            // The rows `0..mr` of the tile (lanes by mask): `C ← fmadd(α, acc, C)`, the bits of
+            // `alpha.mul_add(acc, C)`.
+            let rows = ((1u32 << mr) - 1) as u8;
             let mut put = |q: usize, acc: __m512d| {
                 let o = cb.offset + i + (j + q) * cb.ld;
-                if mr == 8 {
-                    let cs = &mut c[o..o + 8];
-                    // SAFETY: `cs` is 8 elements long (bounds-checked just above).
-                    unsafe {
-                        let cv = _mm512_loadu_pd(cs.as_ptr());
-                        _mm512_storeu_pd(cs.as_mut_ptr(), _mm512_fmadd_pd(va, acc, cv));
-                    }
-                } else {
-                    // SAFETY: `out[q]` is 8 elements long.
-                    unsafe { _mm512_storeu_pd(out[q].as_mut_ptr(), acc) };
-                    for (x, y) in c[o..o + mr].iter_mut().zip(&out[q]) {
-                        *x = alpha.mul_add(*y, *x);
-                    }
+                let cs = &mut c[o..o + mr];
+                // SAFETY: `cs` is `mr` elements long (bounds-checked just above) and only its
+                // lanes `t < mr` are loaded and stored (mask).
+                unsafe {
+                    let cv = _mm512_maskz_loadu_pd(rows, cs.as_ptr());
+                    _mm512_mask_storeu_pd(cs.as_mut_ptr(), rows, _mm512_fmadd_pd(va, acc, cv));
                 }
             };
             if nr > 4 {
@@ -273,9 +279,10 @@ fn gemm_lhs_avx512(
                     col(6),
                     col(7),
                 ];
-                // SAFETY: the CPU supports AVX-512F (this function's feature); `panel` is
-                // `8k` long and each column pointer points at `k` elements (`col`).
-                let acc = unsafe { tile_avx512::<8, 1>(panel.as_ptr(), &cols, k) };
+                // SAFETY: the CPU supports AVX-512F (this function's feature); `panel` points
+                // at `lda (k − 1) + 8` elements (a bounds-checked slice: the packed panel is
+                // `8k` long) and each column pointer at `k` elements (`col`).
+                let acc = unsafe { tile_avx512::<8, 1>(panel, &cols, k) };
                 for (q, &x) in acc.iter().enumerate().take(nr) {
                     put(q, x);
                 }
@@ -283,7 +290,7 @@ fn gemm_lhs_avx512(
                 // At most 4 columns left: the padded 4-column tile (`bpad` has 8 columns).
                 let cols = [col(0), col(1), col(2), col(3)];
                 // SAFETY: as above.
-                let acc = unsafe { tile_avx512::<4, 1>(panel.as_ptr(), &cols, k) };
+                let acc = unsafe { tile_avx512::<4, 1>(panel, &cols, k) };
                 for (q, &x) in acc.iter().enumerate().take(nr) {
                     put(q, x);
                 }
@@ -501,7 +508,7 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
                 }
             } else {
                 // SAFETY: as above.
-                let acc = unsafe { tile_avx512::<8, 8>(a0.as_ptr(), &cols, k) };
+                let acc = unsafe { tile_avx512::<8, 8>((a0.as_ptr(), 8), &cols, k) };
                 put(p, pi, pj, acc);
             }
         }
