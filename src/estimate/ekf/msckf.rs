@@ -1815,16 +1815,30 @@ fn fej_transition(x0: &NavState, x1: &NavState, dt: f64, g_w: &Vector3<f64>) -> 
 /// The Y columns (`Y = P H₀ᵀ`) of the batch's factored features (`Work::factored`), from
 /// `P` (`p`, leading dimension `pd`, `d` rows): `(H_x P)ᵀ = P H_xᵀ` (column `2k + a` is
 /// `P_{:,clone k} J_k[a, :]ᵀ`), the three reflections from the right, then its columns 3..
-/// are the feature's rows of `Y`. With AVX2 (checked at run time) the same code compiled for
-/// four lanes (separate multiplies and adds, not contracted into fused ones: bit-identical).
+/// are the feature's rows of `Y`. With AVX-512F or AVX2 (checked at run time) the same code
+/// compiled for eight or four lanes (separate multiplies and adds, not contracted into fused
+/// ones: bit-identical).
 fn factored_y(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
-    dispatch!((ws, p, pd, d); ["avx2"] => factored_y_avx2; else factored_y_plain)
+    dispatch!(
+        (ws, p, pd, d);
+        #[cfg(evstream_avx512)] ["avx512f"] => factored_y_avx512,
+        ["avx2"] => factored_y_avx2;
+        else factored_y_plain
+    )
 }
 
 /// [`factored_y`] compiled for AVX2.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 #[target_feature(enable = "avx2")]
 fn factored_y_avx2(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
+    factored_y_plain(ws, p, pd, d);
+}
+
+/// [`factored_y`] compiled for AVX-512F (the same code, eight lanes).
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+fn factored_y_avx512(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
     factored_y_plain(ws, p, pd, d);
 }
 
@@ -2525,6 +2539,14 @@ mod tests {
         factored_y(&mut ws, f.p.as_slice(), d, d);
         factored_y_plain(&mut w2, f.p.as_slice(), d, d);
         assert_eq!(ws.y.view((0, 0), (d, r)), w2.y.view((0, 0), (d, r)));
+        // The dispatched build is the AVX-512 one where the CPU has it: AVX2 as well.
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if std::is_x86_feature_detected!("avx2") {
+            let mut w3 = w2.clone();
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { factored_y_avx2(&mut w3, f.p.as_slice(), d, d) };
+            assert_eq!(w3.y.view((0, 0), (d, r)), w2.y.view((0, 0), (d, r)));
+        }
         assert!(ws.y.view((0, 0), (d, r)).amax() > 0.0);
         let h = ws.hb.view((0, 0), (r, d)).into_owned();
         let res = ws.rb.rows(0, r).into_owned();
