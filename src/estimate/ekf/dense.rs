@@ -235,14 +235,30 @@ fn gemm_lhs_avx512(
     let mut i = 0;
     while i < m {
         let mr = (m - i).min(8);
-        // A full 8-row panel of a block of `A` is read in place (its columns are 8
-        // contiguous elements, `ab.ld` apart): not packed. The others are packed as in the
-        // other builds (the same values either way).
-        let panel: (*const f64, usize) = match lhs {
-            Lhs::Block(a, ab) if mr == 8 && k > 0 => {
-                (a[ab.offset + i..][..(k - 1) * ab.ld + 8].as_ptr(), ab.ld)
+        // Two full 8-row panels at a time where there are two (16 × 8 tiles: each broadcast
+        // of B used twice), else one. A full panel of a block of `A` is read in place (its
+        // columns are 8 contiguous elements, `ab.ld` apart), not packed; the others are
+        // packed as in the other builds (the same values either way). Each pointer comes
+        // from a bounds-checked slice of the `lda (k − 1) + 8` elements read.
+        let two = m - i >= 16 && k > 0;
+        let (a0, a1, lda): (*const f64, *const f64, usize) = match lhs {
+            Lhs::Block(a, ab) if two => {
+                let s = &a[ab.offset + i..][..(k - 1) * ab.ld + 16];
+                (s.as_ptr(), s[8..].as_ptr(), ab.ld)
             }
-            _ => (lhs_panel(lhs, i, mr, k, panel_buf).as_ptr(), 8),
+            Lhs::Panels(ap, stride) if two => (
+                ap[stride * (i / 8)..][..8 * k].as_ptr(),
+                ap[stride * (i / 8 + 1)..][..8 * k].as_ptr(),
+                8,
+            ),
+            Lhs::Block(a, ab) if mr == 8 && k > 0 => {
+                let p = a[ab.offset + i..][..(k - 1) * ab.ld + 8].as_ptr();
+                (p, p, ab.ld)
+            }
+            _ => {
+                let p = lhs_panel(lhs, i, mr, k, panel_buf).as_ptr();
+                (p, p, 8)
+            }
         };
         let mut j = 0;
         while j < n {
@@ -255,17 +271,17 @@ fn gemm_lhs_avx512(
                     bpad[q * k..(q + 1) * k].as_ptr()
                 }
             };
-            // The rows `0..mr` of the tile (lanes by mask): `C ← fmadd(α, acc, C)`, the bits of
-            // `alpha.mul_add(acc, C)`.
-            let rows = ((1u32 << mr) - 1) as u8;
-            let mut put = |q: usize, acc: __m512d| {
-                let o = cb.offset + i + (j + q) * cb.ld;
-                let cs = &mut c[o..o + mr];
-                // SAFETY: `cs` is `mr` elements long (bounds-checked just above) and only its
-                // lanes `t < mr` are loaded and stored (mask).
+            // Rows `i0..i0 + rows` of the tile's column `q` (lanes by mask): `C ← fmadd(α,
+            // acc, C)`, the bits of `alpha.mul_add(acc, C)`.
+            let mut put = |i0: usize, rows: usize, q: usize, acc: __m512d| {
+                let o = cb.offset + i0 + (j + q) * cb.ld;
+                let cs = &mut c[o..o + rows];
+                let mask = ((1u32 << rows) - 1) as u8;
+                // SAFETY: `cs` is `rows` elements long (bounds-checked just above) and only
+                // its lanes `t < rows` are loaded and stored (mask).
                 unsafe {
-                    let cv = _mm512_maskz_loadu_pd(rows, cs.as_ptr());
-                    _mm512_mask_storeu_pd(cs.as_mut_ptr(), rows, _mm512_fmadd_pd(va, acc, cv));
+                    let cv = _mm512_maskz_loadu_pd(mask, cs.as_ptr());
+                    _mm512_mask_storeu_pd(cs.as_mut_ptr(), mask, _mm512_fmadd_pd(va, acc, cv));
                 }
             };
             if nr > 4 {
@@ -279,25 +295,39 @@ fn gemm_lhs_avx512(
                     col(6),
                     col(7),
                 ];
-                // SAFETY: the CPU supports AVX-512F (this function's feature); `panel` points
-                // at `lda (k − 1) + 8` elements (a bounds-checked slice: the packed panel is
-                // `8k` long) and each column pointer at `k` elements (`col`).
-                let acc = unsafe { tile_avx512::<8, 1>(panel, &cols, k) };
-                for (q, &x) in acc.iter().enumerate().take(nr) {
-                    put(q, x);
+                if two {
+                    // SAFETY: the CPU supports AVX-512F (this function's feature); `a0`, `a1`
+                    // point at `lda (k − 1) + 8` elements and each column pointer at `k`
+                    // elements (`col`).
+                    let (acc0, acc1) = unsafe { tile2_avx512::<1>((a0, a1, lda), &cols, k) };
+                    for q in 0..nr {
+                        put(i, 8, q, acc0[q]);
+                        put(i + 8, 8, q, acc1[q]);
+                    }
+                } else {
+                    // SAFETY: as above, for `a0`.
+                    let acc = unsafe { tile_avx512::<8, 1>((a0, lda), &cols, k) };
+                    for (q, &x) in acc.iter().enumerate().take(nr) {
+                        put(i, mr, q, x);
+                    }
                 }
             } else {
                 // At most 4 columns left: the padded 4-column tile (`bpad` has 8 columns).
                 let cols = [col(0), col(1), col(2), col(3)];
-                // SAFETY: as above.
-                let acc = unsafe { tile_avx512::<4, 1>(panel, &cols, k) };
-                for (q, &x) in acc.iter().enumerate().take(nr) {
-                    put(q, x);
+                for (i0, ap) in [(i, a0), (i + 8, a1)]
+                    .into_iter()
+                    .take(1 + usize::from(two))
+                {
+                    // SAFETY: as above.
+                    let acc = unsafe { tile_avx512::<4, 1>((ap, lda), &cols, k) };
+                    for (q, &x) in acc.iter().enumerate().take(nr) {
+                        put(i0, if two { 8 } else { mr }, q, x);
+                    }
                 }
             }
             j += 8;
         }
-        i += 8;
+        i += if two { 16 } else { 8 };
     }
 }
 
@@ -501,7 +531,8 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
             if two {
                 // SAFETY: the CPU supports AVX-512F (this function's feature); `a0`, `a1`
                 // are `8k` long and each column pointer is valid for `8 (k − 1) + 1` reads.
-                let (acc0, acc1) = unsafe { tile2_avx512(a0.as_ptr(), a1.as_ptr(), &cols, k) };
+                let (acc0, acc1) =
+                    unsafe { tile2_avx512::<8>((a0.as_ptr(), a1.as_ptr(), 8), &cols, k) };
                 put(p, pi, pj, acc0);
                 if pj > pi {
                     put(p, pi + 1, pj, acc1);
@@ -613,20 +644,20 @@ unsafe fn put_tile_avx512(
     }
 }
 
-/// Two 8 × 8 tiles of [`downdate_sym_avx512`] sharing their `B` (columns of stride 8): rows
-/// of panel `a0` and of panel `a1`, each element's fused multiply-adds in the order of `l`
-/// as in [`tile_avx512`].
+/// Two 8 × 8 tiles (of [`downdate_sym_avx512`] or [`gemm_lhs_avx512`]) sharing their `B`:
+/// rows of panel `a0` and of panel `a1` (columns `lda` apart, as in [`tile_avx512`]), each
+/// element's fused multiply-adds in the order of `l` as in [`tile_avx512`]; element `l` of
+/// column `q` of `B` is `cols[q][BS l]`.
 ///
 /// # Safety
-/// The CPU supports AVX-512F; `a0` and `a1` are valid for `8 k` reads and each `cols[q]`
-/// for `8 (k − 1) + 1` reads.
+/// The CPU supports AVX-512F; `a0` and `a1` are valid for `lda (k − 1) + 8` reads and each
+/// `cols[q]` for `BS (k − 1) + 1` reads.
 #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
 #[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
 #[inline]
-unsafe fn tile2_avx512(
-    a0: *const f64,
-    a1: *const f64,
+unsafe fn tile2_avx512<const BS: usize>(
+    (a0, a1, lda): (*const f64, *const f64, usize),
     cols: &[*const f64; 8],
     k: usize,
 ) -> (
@@ -637,17 +668,17 @@ unsafe fn tile2_avx512(
     let mut acc0 = [_mm512_setzero_pd(); 8];
     let mut acc1 = [_mm512_setzero_pd(); 8];
     for l in 0..k {
-        // SAFETY: `8l + 8 ≤ 8k` and `8l ≤ 8 (k − 1)`: inside the ranges the caller
-        // guarantees.
+        // SAFETY: `lda l + 8 ≤ lda (k − 1) + 8` and `BS l ≤ BS (k − 1)`: inside the ranges
+        // the caller guarantees.
         let (x0, x1) = unsafe {
             (
-                _mm512_loadu_pd(a0.add(8 * l)),
-                _mm512_loadu_pd(a1.add(8 * l)),
+                _mm512_loadu_pd(a0.add(lda * l)),
+                _mm512_loadu_pd(a1.add(lda * l)),
             )
         };
         for q in 0..8 {
             // SAFETY: as above.
-            let y = unsafe { _mm512_set1_pd(*cols[q].add(8 * l)) };
+            let y = unsafe { _mm512_set1_pd(*cols[q].add(BS * l)) };
             acc0[q] = _mm512_fmadd_pd(x0, y, acc0[q]);
             acc1[q] = _mm512_fmadd_pd(x1, y, acc1[q]);
         }
@@ -1136,6 +1167,27 @@ mod tests {
             gemm_acc_fma(m, n, k, -0.3, &a, ab, &b, bb, &mut y, cb, &mut pack);
             let same = x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits());
             assert!(same, "{m}×{n}×{k}");
+            // And with A given packed in 8-row panels (the Z solve's form).
+            let mut ap = alloc::vec![f64::NAN; 8 * k * m.div_ceil(8)];
+            pack_panels(&a[5..], lda, m, k, &mut ap);
+            let mut z = c0.clone();
+            // SAFETY: the features were checked above.
+            unsafe {
+                gemm_lhs_avx512(
+                    m,
+                    n,
+                    k,
+                    -0.3,
+                    Lhs::Panels(&ap, 8 * k),
+                    &b,
+                    bb,
+                    &mut z,
+                    cb,
+                    &mut pack,
+                )
+            };
+            let same = z.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits());
+            assert!(same, "panels {m}×{n}×{k}");
             // And it is the product: C changed only inside the block.
             let mut want = c0.clone();
             for j in 0..n {
