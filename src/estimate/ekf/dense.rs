@@ -694,8 +694,68 @@ unsafe fn tile2_avx512<const BS: usize>(
 /// `zp` in [`Lhs::Panels`]' layout (stride `8n`, at least `8 n ⌈m/8⌉`), as they are finished: the
 /// products read `X_{<J}` from there (packed once, not once per panel), and `zp` leaves
 /// holding `X` packed. `pack` is scratch of at least `16 n`.
+///
+/// Dispatched at run time to the same code compiled for AVX-512F or AVX2 (the triangle's
+/// separate multiplies and subtractions and the packing; the products dispatch on their own):
+/// bit-identical builds.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn solve_lower_t_right(
+    m: usize,
+    n: usize,
+    z: &mut [f64],
+    zld: usize,
+    lt: &[f64],
+    ltld: usize,
+    zp: &mut [f64],
+    pack: &mut [f64],
+) {
+    dispatch!(
+        (m, n, z, zld, lt, ltld, zp, pack);
+        #[cfg(evstream_avx512)] ["avx512f"] => solve_lower_t_right_avx512,
+        ["avx2"] => solve_lower_t_right_avx2;
+        else solve_lower_t_right_plain
+    )
+}
+
+/// [`solve_lower_t_right`] compiled for AVX-512F.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+fn solve_lower_t_right_avx512(
+    m: usize,
+    n: usize,
+    z: &mut [f64],
+    zld: usize,
+    lt: &[f64],
+    ltld: usize,
+    zp: &mut [f64],
+    pack: &mut [f64],
+) {
+    solve_lower_t_right_plain(m, n, z, zld, lt, ltld, zp, pack);
+}
+
+/// [`solve_lower_t_right`] compiled for AVX2.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn solve_lower_t_right_avx2(
+    m: usize,
+    n: usize,
+    z: &mut [f64],
+    zld: usize,
+    lt: &[f64],
+    ltld: usize,
+    zp: &mut [f64],
+    pack: &mut [f64],
+) {
+    solve_lower_t_right_plain(m, n, z, zld, lt, ltld, zp, pack);
+}
+
+/// [`solve_lower_t_right`] for any CPU.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn solve_lower_t_right_plain(
     m: usize,
     n: usize,
     z: &mut [f64],
@@ -1453,7 +1513,13 @@ mod tests {
             }
             let mut pack = alloc::vec![f64::NAN; 16 * n.max(1)];
             let mut zp = alloc::vec![f64::NAN; 8 * n * usize::div_ceil(m, 8) + 3];
+            let zin = z.clone();
             solve_lower_t_right(m, n, &mut z, zld, &lt, ltld, &mut zp, &mut pack);
+            // The dispatched build is the plain one's bits.
+            let (mut z2, mut zp2) = (zin, alloc::vec![f64::NAN; zp.len()]);
+            solve_lower_t_right_plain(m, n, &mut z2, zld, &lt, ltld, &mut zp2, &mut pack);
+            let same = z.iter().zip(&z2).all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same && zp.iter().zip(&zp2).all(|(a, b)| a.to_bits() == b.to_bits()));
             // `zp` holds the solution packed, bit for bit; past its size it is untouched.
             let mut want_zp = alloc::vec![f64::NAN; 8 * n * usize::div_ceil(m, 8) + 3];
             pack_panels(&z, zld, m, n, &mut want_zp);

@@ -1597,14 +1597,16 @@ impl Msckf {
             ld: m.nrows(),
         };
         // H₀ᵀ on the blocks.
-        let (hr, tr) = (ws.hb.nrows(), ws.ht.nrows());
         for blk in &ws.blocks {
-            let (hb, ht) = (ws.hb.as_slice(), ws.ht.as_mut_slice());
-            for i in blk.r0..blk.r1 {
-                for j in blk.a..blk.b {
-                    ht[j + i * tr] = hb[i + j * hr];
-                }
-            }
+            let (hbb, htb) = (at(&ws.hb, blk.r0, blk.a), at(&ws.ht, blk.a, blk.r0));
+            transpose_into(
+                blk.r1 - blk.r0,
+                blk.b - blk.a,
+                ws.hb.as_slice(),
+                hbb,
+                ws.ht.as_mut_slice(),
+                htb,
+            );
         }
         // Y = P H₀ᵀ, block by block: the block's rows of H₀ against the block's columns of P.
         let pd = self.p.nrows();
