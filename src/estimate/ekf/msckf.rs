@@ -1610,7 +1610,15 @@ impl Msckf {
         }
         // Y = P H₀ᵀ, block by block: the block's rows of H₀ against the block's columns of P.
         let pd = self.p.nrows();
-        zero_block(&mut ws.y, (0, 0), (d, r));
+        // Zeroed except the factored features' columns, which `factored_y` overwrites whole
+        // (`ws.factored` is in row order: each feature's `2m − 3` rows from its `r0`).
+        let mut c0 = 0;
+        for ff in &ws.factored {
+            debug_assert!(ff.r0 >= c0);
+            zero_block(&mut ws.y, (0, c0), (d, ff.r0 - c0));
+            c0 = ff.r0 + 2 * ff.m - 3;
+        }
+        zero_block(&mut ws.y, (0, c0), (d, r - c0));
         for blk in ws.blocks.iter().filter(|b| !b.factored) {
             let yblk = at(&ws.y, 0, blk.r0);
             gemm_acc(
@@ -2553,6 +2561,9 @@ mod tests {
         let h = ws.hb.view((0, 0), (r, d)).into_owned();
         let res = ws.rb.rows(0, r).into_owned();
         let (p1, dx1) = (f.p.clone(), f.dx.clone());
+        // Stale scratch: every column of Y the update reads must be written (zeroed or
+        // overwritten by the factors) first.
+        ws.y.as_mut_slice().fill(f64::NAN);
         f.apply_rows(&mut ws);
         assert_textbook_update(&f, &p1, &dx1, &h, &res, &params, 1e-9);
         assert_batch_cleared(&ws);
