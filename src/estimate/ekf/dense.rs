@@ -139,22 +139,12 @@ pub(crate) fn gemm_acc_lhs(
     cb: Block,
     pack: &mut [f64],
 ) {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        #[cfg(evstream_avx512)]
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the feature, checked just above at run time.
-            unsafe { gemm_lhs_avx512(m, n, k, alpha, lhs, b, bb, c, cb, pack) };
-            return;
-        }
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: as above, for AVX2 and FMA.
-            unsafe { gemm_lhs_fma(m, n, k, alpha, lhs, b, bb, c, cb, pack) };
-            return;
-        }
-    }
-    gemm_lhs_plain(m, n, k, alpha, lhs, b, bb, c, cb, pack);
+    dispatch!(
+        (m, n, k, alpha, lhs, b, bb, c, cb, pack);
+        #[cfg(evstream_avx512)] ["avx512f"] => gemm_lhs_avx512,
+        ["avx2", "fma"] => gemm_lhs_fma;
+        else gemm_lhs_plain
+    )
 }
 
 /// `C += α A B`, `A` m × k, `B` k × n, `C` m × n (blocks of `a`, `b`, `c`); `pack` is
@@ -178,31 +168,34 @@ pub(crate) fn gemm_acc(
     gemm_acc_lhs(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack);
 }
 
-/// One 8 × `NR` tile of `C` for the AVX-512 build of [`gemm_acc`]: `Σ_l panel[8l..8l + 8] ·
-/// cols[q][l]` for each column `q`, in `NR` eight-lane accumulators (one register each),
+/// One 8 × `NR` tile of `C` for the AVX-512 build of [`gemm_acc`]: `Σ_l panel[lda l..lda l +
+/// 8] · cols[q][l]` for each column `q`, in `NR` eight-lane accumulators (one register each),
 /// fused multiply-adds in the order of `l` — the same sums, in the same order and with the
 /// same roundings, as the AVX2/FMA build's.
 ///
-/// Element `l` of column `q` is `cols[q][BS l]` (`BS = 1`: a column of `B`; `BS = 8`: a
-/// column of a packed panel, [`Lhs::Panels`]).
+/// Column `l` of the 8-row panel of `A` is `panel[lda l..lda l + 8]` (`lda = 8`: packed;
+/// the leading dimension of `A`: read in place). Element `l` of column `q` is
+/// `cols[q][BS l]` (`BS = 1`: a column of `B`; `BS = 8`: a column of a packed panel,
+/// [`Lhs::Panels`]).
 ///
 /// # Safety
-/// The CPU supports AVX-512F; `panel` is valid for `8 k` reads and each `cols[q]` for
-/// `BS (k − 1) + 1` reads.
+/// The CPU supports AVX-512F; `panel` is valid for `lda (k − 1) + 8` reads and each
+/// `cols[q]` for `BS (k − 1) + 1` reads.
 #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
 #[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
 #[inline]
 unsafe fn tile_avx512<const NR: usize, const BS: usize>(
-    panel: *const f64,
+    (panel, lda): (*const f64, usize),
     cols: &[*const f64; NR],
     k: usize,
 ) -> [core::arch::x86_64::__m512d; NR] {
     use core::arch::x86_64::*;
     let mut acc = [_mm512_setzero_pd(); NR];
     for l in 0..k {
-        // SAFETY: `8l + 8 ≤ 8k` and `l < k`: inside the ranges the caller guarantees.
-        let x = unsafe { _mm512_loadu_pd(panel.add(8 * l)) };
+        // SAFETY: `lda l + 8 ≤ lda (k − 1) + 8` and `l < k`: inside the ranges the caller
+        // guarantees.
+        let x = unsafe { _mm512_loadu_pd(panel.add(lda * l)) };
         for q in 0..NR {
             // SAFETY: as above (`BS l` below the `BS (k − 1) + 1` elements guaranteed).
             let y = unsafe { _mm512_set1_pd(*cols[q].add(BS * l)) };
@@ -212,33 +205,10 @@ unsafe fn tile_avx512<const NR: usize, const BS: usize>(
     acc
 }
 
-/// [`gemm_acc`] with AVX-512 ([`gemm_acc_lhs`]' AVX-512 build on a block).
-///
-/// # Safety
-/// The CPU supports AVX-512F.
-#[cfg(all(test, feature = "std", target_arch = "x86_64", evstream_avx512))]
-#[allow(clippy::too_many_arguments)]
-unsafe fn gemm_acc_avx512(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    a: &[f64],
-    ab: Block,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
-    // SAFETY: the caller guarantees the feature.
-    unsafe { gemm_lhs_avx512(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack) };
-}
-
 /// [`gemm_acc_lhs`] with AVX-512 (eight lanes): 8-row panels of `A` packed as in the other
 /// builds, times tiles of 8 columns of `B` (4 for a last group of at most 4), an 8 × 8 tile
 /// of `C` in eight registers. Each element of `C` gets the same fused multiply-adds in the
-/// same order as in [`gemm_acc_fma`], so both give bit-identical results (tested). `pack` is
+/// same order as in [`gemm_lhs_fma`], so both give bit-identical results (tested). `pack` is
 /// scratch of at least `16 k`.
 #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
 #[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
@@ -265,7 +235,31 @@ fn gemm_lhs_avx512(
     let mut i = 0;
     while i < m {
         let mr = (m - i).min(8);
-        let panel = lhs_panel(lhs, i, mr, k, panel_buf);
+        // Two full 8-row panels at a time where there are two (16 × 8 tiles: each broadcast
+        // of B used twice), else one. A full panel of a block of `A` is read in place (its
+        // columns are 8 contiguous elements, `ab.ld` apart), not packed; the others are
+        // packed as in the other builds (the same values either way). Each pointer comes
+        // from a bounds-checked slice of the `lda (k − 1) + 8` elements read.
+        let two = m - i >= 16 && k > 0;
+        let (a0, a1, lda): (*const f64, *const f64, usize) = match lhs {
+            Lhs::Block(a, ab) if two => {
+                let s = &a[ab.offset + i..][..(k - 1) * ab.ld + 16];
+                (s.as_ptr(), s[8..].as_ptr(), ab.ld)
+            }
+            Lhs::Panels(ap, stride) if two => (
+                ap[stride * (i / 8)..][..8 * k].as_ptr(),
+                ap[stride * (i / 8 + 1)..][..8 * k].as_ptr(),
+                8,
+            ),
+            Lhs::Block(a, ab) if mr == 8 && k > 0 => {
+                let p = a[ab.offset + i..][..(k - 1) * ab.ld + 8].as_ptr();
+                (p, p, ab.ld)
+            }
+            _ => {
+                let p = lhs_panel(lhs, i, mr, k, panel_buf).as_ptr();
+                (p, p, 8)
+            }
+        };
         let mut j = 0;
         while j < n {
             let nr = (n - j).min(8);
@@ -277,22 +271,17 @@ fn gemm_lhs_avx512(
                     bpad[q * k..(q + 1) * k].as_ptr()
                 }
             };
-            let mut out = [[0.0f64; 8]; 8];
-            let mut put = |q: usize, acc: __m512d| {
-                let o = cb.offset + i + (j + q) * cb.ld;
-                if mr == 8 {
-                    let cs = &mut c[o..o + 8];
-                    // SAFETY: `cs` is 8 elements long (bounds-checked just above).
-                    unsafe {
-                        let cv = _mm512_loadu_pd(cs.as_ptr());
-                        _mm512_storeu_pd(cs.as_mut_ptr(), _mm512_fmadd_pd(va, acc, cv));
-                    }
-                } else {
-                    // SAFETY: `out[q]` is 8 elements long.
-                    unsafe { _mm512_storeu_pd(out[q].as_mut_ptr(), acc) };
-                    for (x, y) in c[o..o + mr].iter_mut().zip(&out[q]) {
-                        *x = alpha.mul_add(*y, *x);
-                    }
+            // Rows `i0..i0 + rows` of the tile's column `q` (lanes by mask): `C ← fmadd(α,
+            // acc, C)`, the bits of `alpha.mul_add(acc, C)`.
+            let mut put = |i0: usize, rows: usize, q: usize, acc: __m512d| {
+                let o = cb.offset + i0 + (j + q) * cb.ld;
+                let cs = &mut c[o..o + rows];
+                let mask = ((1u32 << rows) - 1) as u8;
+                // SAFETY: `cs` is `rows` elements long (bounds-checked just above) and only
+                // its lanes `t < rows` are loaded and stored (mask).
+                unsafe {
+                    let cv = _mm512_maskz_loadu_pd(mask, cs.as_ptr());
+                    _mm512_mask_storeu_pd(cs.as_mut_ptr(), mask, _mm512_fmadd_pd(va, acc, cv));
                 }
             };
             if nr > 4 {
@@ -306,44 +295,40 @@ fn gemm_lhs_avx512(
                     col(6),
                     col(7),
                 ];
-                // SAFETY: the CPU supports AVX-512F (this function's feature); `panel` is
-                // `8k` long and each column pointer points at `k` elements (`col`).
-                let acc = unsafe { tile_avx512::<8, 1>(panel.as_ptr(), &cols, k) };
-                for (q, &x) in acc.iter().enumerate().take(nr) {
-                    put(q, x);
+                if two {
+                    // SAFETY: the CPU supports AVX-512F (this function's feature); `a0`, `a1`
+                    // point at `lda (k − 1) + 8` elements and each column pointer at `k`
+                    // elements (`col`).
+                    let (acc0, acc1) = unsafe { tile2_avx512::<1>((a0, a1, lda), &cols, k) };
+                    for q in 0..nr {
+                        put(i, 8, q, acc0[q]);
+                        put(i + 8, 8, q, acc1[q]);
+                    }
+                } else {
+                    // SAFETY: as above, for `a0`.
+                    let acc = unsafe { tile_avx512::<8, 1>((a0, lda), &cols, k) };
+                    for (q, &x) in acc.iter().enumerate().take(nr) {
+                        put(i, mr, q, x);
+                    }
                 }
             } else {
                 // At most 4 columns left: the padded 4-column tile (`bpad` has 8 columns).
                 let cols = [col(0), col(1), col(2), col(3)];
-                // SAFETY: as above.
-                let acc = unsafe { tile_avx512::<4, 1>(panel.as_ptr(), &cols, k) };
-                for (q, &x) in acc.iter().enumerate().take(nr) {
-                    put(q, x);
+                for (i0, ap) in [(i, a0), (i + 8, a1)]
+                    .into_iter()
+                    .take(1 + usize::from(two))
+                {
+                    // SAFETY: as above.
+                    let acc = unsafe { tile_avx512::<4, 1>((ap, lda), &cols, k) };
+                    for (q, &x) in acc.iter().enumerate().take(nr) {
+                        put(i0, if two { 8 } else { mr }, q, x);
+                    }
                 }
             }
             j += 8;
         }
-        i += 8;
+        i += if two { 16 } else { 8 };
     }
-}
-
-/// [`gemm_acc`] for any CPU.
-#[cfg(test)]
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn gemm_acc_plain(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    a: &[f64],
-    ab: Block,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
-    gemm_lhs_plain(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack);
 }
 
 /// [`gemm_acc_lhs`] for any CPU.
@@ -374,29 +359,6 @@ fn gemm_lhs_plain(
         pack,
         |x: f64, y: f64, z: f64| x * y + z
     );
-}
-
-/// [`gemm_acc`] compiled for AVX2 and FMA (fused multiply-adds, four lanes).
-///
-/// # Safety
-/// The CPU supports AVX2 and FMA.
-#[cfg(all(test, feature = "std", target_arch = "x86_64"))]
-#[allow(clippy::too_many_arguments)]
-unsafe fn gemm_acc_fma(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    a: &[f64],
-    ab: Block,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
-    // SAFETY: the caller guarantees the features.
-    unsafe { gemm_lhs_fma(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack) };
 }
 
 /// [`gemm_acc_lhs`] compiled for AVX2 and FMA.
@@ -441,22 +403,12 @@ fn gemm_lhs_fma(
 /// [`gemm_acc`] with `α = −1` computes it (AVX-512 or AVX2/FMA build, dispatched at run
 /// time; a plain build otherwise).
 pub(crate) fn downdate_sym(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        #[cfg(evstream_avx512)]
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the feature, checked just above at run time.
-            unsafe { downdate_sym_avx512(p, pd, d, yp, k) };
-            return;
-        }
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: as above, for AVX2 and FMA.
-            unsafe { downdate_sym_fma(p, pd, d, yp, k) };
-            return;
-        }
-    }
-    downdate_sym_plain(p, pd, d, yp, k);
+    dispatch!(
+        (p, pd, d, yp, k);
+        #[cfg(evstream_avx512)] ["avx512f"] => downdate_sym_avx512,
+        ["avx2", "fma"] => downdate_sym_fma;
+        else downdate_sym_plain
+    )
 }
 
 /// Writes one 8 × 8 tile of [`downdate_sym`]: rows `i0..i0 + mr`, columns `j0..j0 + nr`,
@@ -558,26 +510,11 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
     let panels = d.div_ceil(8);
     let panel = |q: usize| &yp[8 * k * q..8 * k * (q + 1)];
     let put = |p: &mut [f64], pi: usize, pj: usize, acc: [__m512d; 8]| {
-        if pj > pi && 8 * pj + 8 <= d {
-            // A full tile off the diagonal: written and mirrored in registers.
-            // SAFETY: the CPU supports AVX-512F (this function's feature).
-            unsafe { put_full_tile_avx512(p, pd, 8 * pi, 8 * pj, &acc) };
-            return;
-        }
-        let mut out = [[0.0f64; 8]; 8];
-        for (o, x) in out.iter_mut().zip(acc) {
-            // SAFETY: `o` is 8 elements long.
-            unsafe { _mm512_storeu_pd(o.as_mut_ptr(), x) };
-        }
         let (i0, j0) = (8 * pi, 8 * pj);
-        put_sym_tile(
-            p,
-            pd,
-            (i0, (d - i0).min(8)),
-            (j0, (d - j0).min(8)),
-            &out,
-            |x: f64, y: f64, z: f64| x.mul_add(y, z),
-        );
+        // Every tile (diagonal and edge ones too, by masks): written and mirrored in
+        // registers.
+        // SAFETY: the CPU supports AVX-512F (this function's feature).
+        unsafe { put_tile_avx512(p, pd, (i0, (d - i0).min(8)), (j0, (d - j0).min(8)), &acc) };
     };
     let mut pi = 0;
     while pi < panels {
@@ -594,14 +531,15 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
             if two {
                 // SAFETY: the CPU supports AVX-512F (this function's feature); `a0`, `a1`
                 // are `8k` long and each column pointer is valid for `8 (k − 1) + 1` reads.
-                let (acc0, acc1) = unsafe { tile2_avx512(a0.as_ptr(), a1.as_ptr(), &cols, k) };
+                let (acc0, acc1) =
+                    unsafe { tile2_avx512::<8>((a0.as_ptr(), a1.as_ptr(), 8), &cols, k) };
                 put(p, pi, pj, acc0);
                 if pj > pi {
                     put(p, pi + 1, pj, acc1);
                 }
             } else {
                 // SAFETY: as above.
-                let acc = unsafe { tile_avx512::<8, 8>(a0.as_ptr(), &cols, k) };
+                let acc = unsafe { tile_avx512::<8, 8>((a0.as_ptr(), 8), &cols, k) };
                 put(p, pi, pj, acc);
             }
         }
@@ -609,11 +547,13 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
     }
 }
 
-/// A full 8 × 8 tile of [`downdate_sym_avx512`] above the diagonal (rows `i0..i0 + 8`,
-/// columns `j0..j0 + 8`, `i0 + 8 ≤ j0`): `P ← P − acc` column by column (`fmadd(−1, acc, P)`,
-/// the bits of [`put_sym_tile`]), then the new tile transposed in registers (two rounds of
-/// two-source permutes) and stored as its mirror image, rows `j0..j0 + 8` of columns
-/// `i0..i0 + 8`.
+/// One tile of [`downdate_sym_avx512`], rows `i0..i0 + mr`, columns `j0..j0 + nr` (`mr, nr ≤
+/// 8`; `i0 + 8 ≤ j0` off the diagonal, `i0 = j0` on it): `P ← P − acc` column by column
+/// (`fmadd(−1, acc, P)`, the bits of [`put_sym_tile`]) on the tile's rows (on the diagonal
+/// only rows `t ≤ q` of column `q`: the upper triangle), then the new values transposed in
+/// registers (two rounds of two-source permutes) and stored as their mirror image, rows
+/// `j0..j0 + nr` of columns `i0..i0 + mr` (on the diagonal only the strict lower triangle).
+/// Edges and triangles by lane masks: no element outside them is read or written.
 ///
 /// # Safety
 /// The CPU supports AVX-512F.
@@ -621,23 +561,29 @@ fn downdate_sym_avx512(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize)
 #[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
 #[inline]
-unsafe fn put_full_tile_avx512(
+unsafe fn put_tile_avx512(
     p: &mut [f64],
     pd: usize,
-    i0: usize,
-    j0: usize,
+    (i0, mr): (usize, usize),
+    (j0, nr): (usize, usize),
     acc: &[core::arch::x86_64::__m512d; 8],
 ) {
     use core::arch::x86_64::*;
     let neg = _mm512_set1_pd(-1.0);
+    let diag = i0 == j0;
+    // `first(n)`: the lanes `0..n`.
+    let first = |n: usize| ((1u32 << n) - 1) as u8;
+    let rows: u8 = first(mr);
     let mut r = [_mm512_setzero_pd(); 8];
-    for (q, (x, a)) in r.iter_mut().zip(acc).enumerate() {
+    for (q, (x, a)) in r.iter_mut().zip(acc).enumerate().take(nr) {
         let o = i0 + (j0 + q) * pd;
-        let cs = &mut p[o..o + 8];
-        // SAFETY: `cs` is 8 elements long (bounds-checked just above).
+        let cs = &mut p[o..o + mr];
+        let keep = if diag { rows & first(q + 1) } else { rows };
+        // SAFETY: `cs` is `mr` elements long (bounds-checked just above) and only the lanes
+        // `t < mr` are loaded or stored (masks).
         unsafe {
-            *x = _mm512_fmadd_pd(neg, *a, _mm512_loadu_pd(cs.as_ptr()));
-            _mm512_storeu_pd(cs.as_mut_ptr(), *x);
+            *x = _mm512_fmadd_pd(neg, *a, _mm512_maskz_loadu_pd(rows, cs.as_ptr()));
+            _mm512_mask_storeu_pd(cs.as_mut_ptr(), keep, *x);
         }
     }
     // r[q][t] → row t: [r0[t], …, r7[t]].
@@ -680,27 +626,38 @@ unsafe fn put_full_tile_avx512(
         } else {
             _mm512_permutex2var_pd(u[tt - 4], fh, v[tt - 4])
         };
+        if tt >= mr {
+            break;
+        }
+        // Row `tt` of the tile (lanes `q < nr`) is column `i0 + tt`'s rows `j0 + q`; on the
+        // diagonal only its lanes `q > tt`.
+        let keep = if diag {
+            first(nr) & !first(tt + 1)
+        } else {
+            first(nr)
+        };
         let o = j0 + (i0 + tt) * pd;
-        let cs = &mut p[o..o + 8];
-        // SAFETY: `cs` is 8 elements long (bounds-checked just above).
-        unsafe { _mm512_storeu_pd(cs.as_mut_ptr(), row) };
+        let cs = &mut p[o..o + nr];
+        // SAFETY: `cs` is `nr` elements long (bounds-checked just above) and only lanes
+        // `q < nr` are stored (mask).
+        unsafe { _mm512_mask_storeu_pd(cs.as_mut_ptr(), keep, row) };
     }
 }
 
-/// Two 8 × 8 tiles of [`downdate_sym_avx512`] sharing their `B` (columns of stride 8): rows
-/// of panel `a0` and of panel `a1`, each element's fused multiply-adds in the order of `l`
-/// as in [`tile_avx512`].
+/// Two 8 × 8 tiles (of [`downdate_sym_avx512`] or [`gemm_lhs_avx512`]) sharing their `B`:
+/// rows of panel `a0` and of panel `a1` (columns `lda` apart, as in [`tile_avx512`]), each
+/// element's fused multiply-adds in the order of `l` as in [`tile_avx512`]; element `l` of
+/// column `q` of `B` is `cols[q][BS l]`.
 ///
 /// # Safety
-/// The CPU supports AVX-512F; `a0` and `a1` are valid for `8 k` reads and each `cols[q]`
-/// for `8 (k − 1) + 1` reads.
+/// The CPU supports AVX-512F; `a0` and `a1` are valid for `lda (k − 1) + 8` reads and each
+/// `cols[q]` for `BS (k − 1) + 1` reads.
 #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
 #[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
 #[inline]
-unsafe fn tile2_avx512(
-    a0: *const f64,
-    a1: *const f64,
+unsafe fn tile2_avx512<const BS: usize>(
+    (a0, a1, lda): (*const f64, *const f64, usize),
     cols: &[*const f64; 8],
     k: usize,
 ) -> (
@@ -711,17 +668,17 @@ unsafe fn tile2_avx512(
     let mut acc0 = [_mm512_setzero_pd(); 8];
     let mut acc1 = [_mm512_setzero_pd(); 8];
     for l in 0..k {
-        // SAFETY: `8l + 8 ≤ 8k` and `8l ≤ 8 (k − 1)`: inside the ranges the caller
-        // guarantees.
+        // SAFETY: `lda l + 8 ≤ lda (k − 1) + 8` and `BS l ≤ BS (k − 1)`: inside the ranges
+        // the caller guarantees.
         let (x0, x1) = unsafe {
             (
-                _mm512_loadu_pd(a0.add(8 * l)),
-                _mm512_loadu_pd(a1.add(8 * l)),
+                _mm512_loadu_pd(a0.add(lda * l)),
+                _mm512_loadu_pd(a1.add(lda * l)),
             )
         };
         for q in 0..8 {
             // SAFETY: as above.
-            let y = unsafe { _mm512_set1_pd(*cols[q].add(8 * l)) };
+            let y = unsafe { _mm512_set1_pd(*cols[q].add(BS * l)) };
             acc0[q] = _mm512_fmadd_pd(x0, y, acc0[q]);
             acc1[q] = _mm512_fmadd_pd(x1, y, acc1[q]);
         }
@@ -737,8 +694,68 @@ unsafe fn tile2_avx512(
 /// `zp` in [`Lhs::Panels`]' layout (stride `8n`, at least `8 n ⌈m/8⌉`), as they are finished: the
 /// products read `X_{<J}` from there (packed once, not once per panel), and `zp` leaves
 /// holding `X` packed. `pack` is scratch of at least `16 n`.
+///
+/// Dispatched at run time to the same code compiled for AVX-512F or AVX2 (the triangle's
+/// separate multiplies and subtractions and the packing; the products dispatch on their own):
+/// bit-identical builds.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn solve_lower_t_right(
+    m: usize,
+    n: usize,
+    z: &mut [f64],
+    zld: usize,
+    lt: &[f64],
+    ltld: usize,
+    zp: &mut [f64],
+    pack: &mut [f64],
+) {
+    dispatch!(
+        (m, n, z, zld, lt, ltld, zp, pack);
+        #[cfg(evstream_avx512)] ["avx512f"] => solve_lower_t_right_avx512,
+        ["avx2"] => solve_lower_t_right_avx2;
+        else solve_lower_t_right_plain
+    )
+}
+
+/// [`solve_lower_t_right`] compiled for AVX-512F.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+fn solve_lower_t_right_avx512(
+    m: usize,
+    n: usize,
+    z: &mut [f64],
+    zld: usize,
+    lt: &[f64],
+    ltld: usize,
+    zp: &mut [f64],
+    pack: &mut [f64],
+) {
+    solve_lower_t_right_plain(m, n, z, zld, lt, ltld, zp, pack);
+}
+
+/// [`solve_lower_t_right`] compiled for AVX2.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn solve_lower_t_right_avx2(
+    m: usize,
+    n: usize,
+    z: &mut [f64],
+    zld: usize,
+    lt: &[f64],
+    ltld: usize,
+    zp: &mut [f64],
+    pack: &mut [f64],
+) {
+    solve_lower_t_right_plain(m, n, z, zld, lt, ltld, zp, pack);
+}
+
+/// [`solve_lower_t_right`] for any CPU.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn solve_lower_t_right_plain(
     m: usize,
     n: usize,
     z: &mut [f64],
@@ -805,6 +822,78 @@ pub(crate) fn solve_lower_t_right(
     }
 }
 
+/// Zeroes the `rows × cols` block at `(i, j)` of a column-major matrix, one column slice at a
+/// time (a `memset` each; nalgebra's `view_mut(…).fill` goes element by element through a
+/// strided iterator).
+pub(crate) fn zero_block(
+    a: &mut DMatrix<f64>,
+    (i, j): (usize, usize),
+    (rows, cols): (usize, usize),
+) {
+    let ld = a.nrows();
+    assert!(
+        i + rows <= ld && j + cols <= a.ncols(),
+        "zero_block: block outside the matrix"
+    );
+    if rows == 0 {
+        return;
+    }
+    for col in a.as_mut_slice()[j * ld..(j + cols) * ld].chunks_exact_mut(ld) {
+        col[i..i + rows].fill(0.0);
+    }
+}
+
+/// `B = Aᵀ` for the `rows × cols` block `A` of `a` (at `ab`) into the `cols × rows` block `B`
+/// of `b` (at `bb`): `B[j, i] = A[i, j]` (nalgebra's `tr_copy_from` on views goes element by
+/// element through a strided iterator, one cache line of `A` per element). Panics if a block
+/// runs past its slice.
+pub(crate) fn transpose_into(
+    rows: usize,
+    cols: usize,
+    a: &[f64],
+    ab: Block,
+    b: &mut [f64],
+    bb: Block,
+) {
+    // By strips of 8 columns of `A`: each strip's cache lines of `A` are read 8 rows at a
+    // time as its rows go by, and each row of the strip is one 8-element piece of `B`.
+    if rows == 0 {
+        return;
+    }
+    for j0 in (0..cols).step_by(8) {
+        let w = (cols - j0).min(8);
+        let src = |q: usize| &a[ab.offset + (j0 + q) * ab.ld..][..rows];
+        if w == 8 {
+            let s = [0, 1, 2, 3, 4, 5, 6, 7].map(src);
+            for i in 0..rows {
+                let dst: &mut [f64; 8] = (&mut b[bb.offset + i * bb.ld + j0..][..8])
+                    .try_into()
+                    .expect("an 8-element slice");
+                *dst = [0, 1, 2, 3, 4, 5, 6, 7].map(|q| s[q][i]);
+            }
+        } else {
+            for q in 0..w {
+                for (i, &x) in src(q).iter().enumerate() {
+                    b[bb.offset + i * bb.ld + j0 + q] = x;
+                }
+            }
+        }
+    }
+}
+
+/// Zeroes rows `i..i + R` of columns `j..j + cols` of a column-major matrix: one fixed-length
+/// store of `R` zeros per column (no call of `memset` for a few elements).
+pub(crate) fn zero_rows<const R: usize>(a: &mut DMatrix<f64>, i: usize, j: usize, cols: usize) {
+    let ld = a.nrows();
+    assert!(
+        i + R <= ld && j + cols <= a.ncols(),
+        "zero_rows: block outside the matrix"
+    );
+    for col in a.as_mut_slice()[j * ld..(j + cols) * ld].chunks_exact_mut(ld) {
+        col[i..i + R].copy_from_slice(&[0.0; R]);
+    }
+}
+
 /// Copies the strict upper triangle of the leading `n × n` block of a column-major matrix
 /// (leading dimension `ld`) onto its lower triangle, `A[i, j] = A[j, i]` for `i > j`, by
 /// 16 × 16 tiles (a plain column loop reads the upper triangle with stride `ld`, one cache
@@ -831,22 +920,36 @@ pub(crate) fn mirror_upper(a: &mut [f64], ld: usize, n: usize) {
 /// updates are independent multiplies and subtractions (no fused multiply-add, no reordered
 /// sum), so both builds give bit-identical factors.
 pub(crate) fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the feature, checked just above at run time.
-            return unsafe { cholesky_avx2(a, n, tol, psd) };
-        }
-    }
-    cholesky_plain(a, n, tol, psd)
+    dispatch!(
+        (a, n, tol, psd);
+        #[cfg(evstream_avx512)] ["avx512f"] => cholesky_avx512,
+        ["avx2"] => cholesky_avx2;
+        else cholesky_plain
+    )
 }
 
 /// [`cholesky_in_place`] compiled for AVX2.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 #[target_feature(enable = "avx2")]
 fn cholesky_avx2(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
-    cholesky_plain(a, n, tol, psd)
+    // The column update as a closure defined here, so it is compiled with this function's
+    // features and inlined (the function item `subtract_previous_columns` passed as a value
+    // went through a `Fn::call` shim compiled without AVX2, and was not inlined).
+    cholesky_by_columns(a, n, tol, psd, |l, c, r, j| {
+        subtract_previous_columns(l, c, r, j)
+    })
+}
+
+/// [`cholesky_in_place`] compiled for AVX-512F (eight lanes; the same operations as the other
+/// builds, no fused multiply-add: bit-identical).
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+fn cholesky_avx512(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
+    // As in `cholesky_avx2`: the update as a closure, compiled with this build's features.
+    cholesky_by_columns(a, n, tol, psd, |l, c, r, j| {
+        subtract_previous_columns(l, c, r, j)
+    })
 }
 
 /// [`cholesky_in_place`] for any CPU.
@@ -989,6 +1092,37 @@ pub(crate) fn backward_solve(l: &DMatrix<f64>, n: usize, b: &mut [f64]) {
 mod tests {
     use super::*;
 
+    /// A [`GemmFn`] (the signature of [`gemm_acc`], `A` a block) over one build of
+    /// [`gemm_acc_lhs`]. The function made from a `#[target_feature]` build may be called
+    /// (or listed) only after its feature check.
+    macro_rules! gemm_build {
+        ($name:ident, $build:ident) => {
+            #[allow(clippy::too_many_arguments, unused_unsafe)]
+            fn $name(
+                m: usize,
+                n: usize,
+                k: usize,
+                al: f64,
+                a: &[f64],
+                ab: Block,
+                b: &[f64],
+                bb: Block,
+                c: &mut [f64],
+                cb: Block,
+                pk: &mut [f64],
+            ) {
+                // SAFETY: a `#[target_feature]` build is only called after its feature check
+                // (each test checks it before calling or listing this function).
+                unsafe { $build(m, n, k, al, Lhs::Block(a, ab), b, bb, c, cb, pk) }
+            }
+        };
+    }
+    gemm_build!(gemm_acc_plain, gemm_lhs_plain);
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    gemm_build!(gemm_acc_fma, gemm_lhs_fma);
+    #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+    gemm_build!(gemm_acc_avx512, gemm_lhs_avx512);
+
     fn naive(m: usize, n: usize, k: usize, alpha: f64, a: &[f64], b: &[f64], c: &mut [f64]) {
         for j in 0..n {
             for i in 0..m {
@@ -1088,13 +1222,32 @@ mod tests {
             );
             let (mut x, mut y) = (c0.clone(), c0.clone());
             let mut pack = alloc::vec![f64::NAN; 16 * k];
-            // SAFETY: the features were checked above.
-            unsafe {
-                gemm_acc_avx512(m, n, k, -0.3, &a, ab, &b, bb, &mut x, cb, &mut pack);
-                gemm_acc_fma(m, n, k, -0.3, &a, ab, &b, bb, &mut y, cb, &mut pack);
-            }
+            // The features were checked above.
+            gemm_acc_avx512(m, n, k, -0.3, &a, ab, &b, bb, &mut x, cb, &mut pack);
+            gemm_acc_fma(m, n, k, -0.3, &a, ab, &b, bb, &mut y, cb, &mut pack);
             let same = x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits());
             assert!(same, "{m}×{n}×{k}");
+            // And with A given packed in 8-row panels (the Z solve's form).
+            let mut ap = alloc::vec![f64::NAN; 8 * k * m.div_ceil(8)];
+            pack_panels(&a[5..], lda, m, k, &mut ap);
+            let mut z = c0.clone();
+            // SAFETY: the features were checked above.
+            unsafe {
+                gemm_lhs_avx512(
+                    m,
+                    n,
+                    k,
+                    -0.3,
+                    Lhs::Panels(&ap, 8 * k),
+                    &b,
+                    bb,
+                    &mut z,
+                    cb,
+                    &mut pack,
+                )
+            };
+            let same = z.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits());
+            assert!(same, "panels {m}×{n}×{k}");
             // And it is the product: C changed only inside the block.
             let mut want = c0.clone();
             for j in 0..n {
@@ -1204,43 +1357,17 @@ mod tests {
                     // SAFETY: only pushed when the CPU has AVX2 and FMA (checked below).
                     unsafe { downdate_sym_fma(p, pd, d, yp, k) }
                 }
-                // A safe `GemmFn` over an `unsafe` build, pushed only after its feature check.
-                macro_rules! gemm_build {
-                    ($name:ident, $build:ident) => {
-                        #[allow(clippy::too_many_arguments)]
-                        fn $name(
-                            m: usize,
-                            n: usize,
-                            k: usize,
-                            al: f64,
-                            a: &[f64],
-                            ab: Block,
-                            b: &[f64],
-                            bb: Block,
-                            c: &mut [f64],
-                            cb: Block,
-                            pk: &mut [f64],
-                        ) {
-                            // SAFETY: only pushed when the CPU has the build's features
-                            // (checked below).
-                            unsafe { $build(m, n, k, al, a, ab, b, bb, c, cb, pk) }
-                        }
-                    };
-                }
-                gemm_build!(fma_g, gemm_acc_fma);
                 #[cfg(evstream_avx512)]
                 fn avx512_d(p: &mut [f64], pd: usize, d: usize, yp: &[f64], k: usize) {
                     // SAFETY: only pushed when the CPU has AVX-512F (checked below).
                     unsafe { downdate_sym_avx512(p, pd, d, yp, k) }
                 }
-                #[cfg(evstream_avx512)]
-                gemm_build!(avx512_g, gemm_acc_avx512);
                 if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                    builds.push(("fma", fma_d, fma_g));
+                    builds.push(("fma", fma_d, gemm_acc_fma));
                 }
                 #[cfg(evstream_avx512)]
                 if std::is_x86_feature_detected!("avx512f") {
-                    builds.push(("avx512", avx512_d, avx512_g));
+                    builds.push(("avx512", avx512_d, gemm_acc_avx512));
                 }
             }
             for (name, down, gemm) in builds {
@@ -1267,6 +1394,60 @@ mod tests {
                     }
                 }
                 assert_eq!(got[pd * d..], p0[pd * d..], "{name}");
+            }
+        }
+    }
+
+    #[test]
+    fn transpose_into_writes_the_transposed_block_only() {
+        for (rows, cols) in [
+            (3, 5),
+            (1, 1),
+            (15, 40),
+            (0, 4),
+            (4, 0),
+            (6, 13),
+            (9, 8),
+            (1, 17),
+        ] {
+            let (lda, ldb) = (rows + 2, cols + 3);
+            let a: alloc::vec::Vec<f64> = (0..lda * cols + 3).map(|x| x as f64).collect();
+            let b0: alloc::vec::Vec<f64> = (0..ldb * rows + 5).map(|x| -(x as f64)).collect();
+            let mut b = b0.clone();
+            let (ab, bb) = (Block { offset: 3, ld: lda }, Block { offset: 2, ld: ldb });
+            transpose_into(rows, cols, &a, ab, &mut b, bb);
+            let mut want = b0.clone();
+            for i in 0..rows {
+                for q in 0..cols {
+                    want[2 + q + i * ldb] = a[3 + i + q * lda];
+                }
+            }
+            assert_eq!(b, want, "{rows}×{cols}");
+        }
+    }
+
+    #[test]
+    fn zero_block_and_zero_rows_zero_exactly_the_block() {
+        for (nr, nc, i, j, rows, cols) in [
+            (7, 5, 2, 1, 3, 4),
+            (7, 5, 0, 0, 7, 5),
+            (4, 3, 4, 3, 0, 0),
+            (4, 3, 1, 2, 0, 1),
+            (1, 1, 0, 0, 1, 1),
+        ] {
+            let a0 = DMatrix::from_fn(nr, nc, |r, c| (1 + r + 10 * c) as f64);
+            let mut a = a0.clone();
+            zero_block(&mut a, (i, j), (rows, cols));
+            if rows == 3 {
+                let mut b = a0.clone();
+                zero_rows::<3>(&mut b, i, j, cols);
+                assert_eq!(b, a);
+            }
+            for c in 0..nc {
+                for r in 0..nr {
+                    let inside = (i..i + rows).contains(&r) && (j..j + cols).contains(&c);
+                    assert_eq!(a[(r, c)], if inside { 0.0 } else { a0[(r, c)] });
+                }
             }
         }
     }
@@ -1332,7 +1513,13 @@ mod tests {
             }
             let mut pack = alloc::vec![f64::NAN; 16 * n.max(1)];
             let mut zp = alloc::vec![f64::NAN; 8 * n * usize::div_ceil(m, 8) + 3];
+            let zin = z.clone();
             solve_lower_t_right(m, n, &mut z, zld, &lt, ltld, &mut zp, &mut pack);
+            // The dispatched build is the plain one's bits.
+            let (mut z2, mut zp2) = (zin, alloc::vec![f64::NAN; zp.len()]);
+            solve_lower_t_right_plain(m, n, &mut z2, zld, &lt, ltld, &mut zp2, &mut pack);
+            let same = z.iter().zip(&z2).all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same && zp.iter().zip(&zp2).all(|(a, b)| a.to_bits() == b.to_bits()));
             // `zp` holds the solution packed, bit for bit; past its size it is untouched.
             let mut want_zp = alloc::vec![f64::NAN; 8 * n * usize::div_ceil(m, 8) + 3];
             pack_panels(&z, zld, m, n, &mut want_zp);
@@ -1447,6 +1634,14 @@ mod tests {
             assert!(cholesky_in_place(&mut x, n, 1e-14, false));
             assert!(cholesky_plain(&mut y, n, 1e-14, false));
             assert_eq!(x, y, "{n}");
+            // The dispatched build is the AVX-512 one where the CPU has it: AVX2 as well.
+            #[cfg(all(feature = "std", target_arch = "x86_64"))]
+            if std::is_x86_feature_detected!("avx2") {
+                let mut z = want.clone();
+                // SAFETY: the CPU has AVX2 (checked just above).
+                assert!(unsafe { cholesky_avx2(&mut z, n, 1e-14, false) });
+                assert_eq!(z, y, "avx2 {n}");
+            }
             let back = &x * x.transpose();
             for (p, q) in back.iter().zip(want.iter()) {
                 assert!((p - q).abs() < 1e-10 * (1.0 + q.abs()), "{n}: {p} {q}");

@@ -157,7 +157,7 @@ use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuate
 
 use super::dense::{
     Block, backward_solve, cholesky_in_place, downdate_sym, forward_solve, gemm_acc, mirror_upper,
-    solve_lower_t_right,
+    solve_lower_t_right, transpose_into, zero_block, zero_rows,
 };
 use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
@@ -503,6 +503,9 @@ pub struct Msckf {
     features: Vec<Feature>,
     /// SLAM feature slots (`L`); slot `s` is state `slam_offset + 3s ..+ 3`.
     slam: Vec<SlamFeature>,
+    /// `(key, slot)` of the active SLAM features, sorted: [`Self::slam_of`]'s index, kept in
+    /// step with `slam` (capacity `L` reserved at construction, so no allocation per update).
+    slam_index: Vec<((u32, u32), usize)>,
     slam_offset: usize,
     /// Observation lists of used features, kept for new ones (no allocation after warm-up).
     spare: Vec<Vec<FeatureObs>>,
@@ -760,6 +763,7 @@ impl Msckf {
                 };
                 params.slam_features
             ],
+            slam_index: Vec::with_capacity(params.slam_features),
             slam_offset,
             spare: (0..params.max_features)
                 .map(|_| Vec::with_capacity(params.window))
@@ -825,8 +829,8 @@ impl Msckf {
         }
         let d = self.p.nrows();
         let o = 15 + 6 * slot;
-        self.p.view_mut((o, 0), (6, d)).fill(0.0);
-        self.p.view_mut((0, o), (d, 6)).fill(0.0);
+        zero_rows::<6>(&mut self.p, o, 0, d);
+        zero_block(&mut self.p, (0, o), (d, 6));
         let rows = &mut self.work.aug;
         rows.view_mut((0, 0), (3, d))
             .copy_from(&self.p.view((0, 0), (3, d)));
@@ -838,8 +842,21 @@ impl Msckf {
                     .copy_from(&self.p.view((ra, rb), (3, 3)));
             }
         }
-        self.p.view_mut((o, 0), (6, d)).copy_from(rows);
-        self.p.view_mut((0, o), (d, 6)).tr_copy_from(rows);
+        let p = self.p.as_mut_slice();
+        for (j, src) in rows.as_slice().chunks_exact(6).enumerate() {
+            p[o + j * d..o + j * d + 6].copy_from_slice(src);
+        }
+        transpose_into(
+            6,
+            d,
+            rows.as_slice(),
+            Block { offset: 0, ld: 6 },
+            p,
+            Block {
+                offset: o * d,
+                ld: d,
+            },
+        );
         self.clones[slot] = CloneSlot {
             r: self.x.q.to_rotation_matrix().into_inner(),
             p: self.x.p,
@@ -859,7 +876,7 @@ impl Msckf {
         let d = self.p.ncols();
         let c = d - 15;
         let Work { pic, pack, .. } = &mut self.work;
-        pic.fill(0.0);
+        pic.as_mut_slice().fill(0.0);
         gemm_acc(
             15,
             c,
@@ -876,8 +893,19 @@ impl Msckf {
             Block { offset: 0, ld: 15 },
             pack,
         );
-        self.p.view_mut((0, 15), (15, c)).copy_from(pic);
-        self.p.view_mut((15, 0), (c, 15)).tr_copy_from(pic);
+        // Rows 0..15 of columns 15.. (contiguous 15-element pieces), and their mirror image.
+        let p = self.p.as_mut_slice();
+        for (j, src) in pic.as_slice().chunks_exact(15).enumerate() {
+            p[(15 + j) * d..(15 + j) * d + 15].copy_from_slice(src);
+        }
+        transpose_into(
+            15,
+            c,
+            pic.as_slice(),
+            Block { offset: 0, ld: 15 },
+            p,
+            Block { offset: 15, ld: d },
+        );
         self.phi = M15::identity();
     }
 
@@ -1160,7 +1188,7 @@ impl Msckf {
         // (local columns: observation k's clone at 3 + 6k); rows 3.. are [0 | H₀ | r₀].
         let cols = 3 + 6 * m + 1;
         let hl = &mut ws.hl;
-        hl.view_mut((0, 0), (n, cols)).fill(0.0);
+        zero_block(hl, (0, 0), (n, cols));
         for k in 0..m {
             for a in 0..2 {
                 let i = 2 * k + a;
@@ -1196,16 +1224,41 @@ impl Msckf {
             let rl = ws.refl.nrows();
             ws.refl.as_mut_slice()[k * rl + k..k * rl + n].copy_from_slice(v);
             ws.rscale[k] = scale;
-            for j in k..cols {
-                let cj = &mut data[j * hrows + k..j * hrows + n];
-                let dot: f64 = cj.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
-                if dot == 0.0 {
-                    continue;
+            // Four columns at a time: four independent dot products (each summed in order, as
+            // one at a time: the same bits), so the additions' latency overlaps.
+            let mut j = k;
+            while j < cols {
+                let nb = (cols - j).min(4);
+                let mut dots = [0.0f64; 4];
+                if nb == 4 {
+                    let col = |q: usize| &data[(j + q) * hrows + k..(j + q) * hrows + n];
+                    let mut acc = [-0.0f64; 4];
+                    for ((((&vt, &x0), &x1), &x2), &x3) in
+                        v.iter().zip(col(0)).zip(col(1)).zip(col(2)).zip(col(3))
+                    {
+                        acc[0] += x0 * vt;
+                        acc[1] += x1 * vt;
+                        acc[2] += x2 * vt;
+                        acc[3] += x3 * vt;
+                    }
+                    dots = acc;
+                } else {
+                    for (q, dot) in dots.iter_mut().enumerate().take(nb) {
+                        let cj = &data[(j + q) * hrows + k..(j + q) * hrows + n];
+                        *dot = cj.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
+                    }
                 }
-                let f = dot * scale;
-                for (a, b) in cj.iter_mut().zip(v.iter()) {
-                    *a -= f * b;
+                for (q, &dot) in dots.iter().enumerate().take(nb) {
+                    if dot == 0.0 {
+                        continue;
+                    }
+                    let f = dot * scale;
+                    let cj = &mut data[(j + q) * hrows + k..(j + q) * hrows + n];
+                    for (a, b) in cj.iter_mut().zip(v.iter()) {
+                        *a -= f * b;
+                    }
                 }
+                j += nb;
             }
         }
         // A long track becomes a SLAM feature: its first three rows initialise the point.
@@ -1295,9 +1348,10 @@ impl Msckf {
     fn marginalise_slam(&mut self, s: usize) {
         let fo = self.slam_offset + 3 * s;
         let d = self.p.nrows();
-        self.p.view_mut((fo, 0), (3, d)).fill(0.0);
-        self.p.view_mut((0, fo), (d, 3)).fill(0.0);
+        zero_rows::<3>(&mut self.p, fo, 0, d);
+        zero_block(&mut self.p, (0, fo), (d, 3));
         self.dx.rows_mut(fo, 3).fill(0.0);
+        self.unindex_slam(s);
         self.slam[s].active = false;
         self.slam[s].keeper = false;
         self.stats.slam_marginalised += 1;
@@ -1334,7 +1388,7 @@ impl Msckf {
             }
         }
         let brow = &mut ws.brow;
-        brow.fill(0.0);
+        brow.as_mut_slice().fill(0.0);
         let mut k0 = 0;
         for k in 1..=m {
             if k == m || ws.slots[k] != ws.slots[k - 1] + 1 {
@@ -1406,6 +1460,12 @@ impl Msckf {
         let cols = 3 + 6 * m + 1;
         let r1 = Vector3::new(hl[(0, cols - 1)], hl[(1, cols - 1)], hl[(2, cols - 1)]);
         self.dx.rows_mut(fo, 3).copy_from(&(a * r1));
+        self.unindex_slam(s);
+        let at = self
+            .slam_index
+            .binary_search(&(key, s))
+            .unwrap_or_else(|i| i);
+        self.slam_index.insert(at, (key, s));
         self.slam[s] = SlamFeature {
             key,
             world,
@@ -1497,7 +1557,20 @@ impl Msckf {
 
     /// The SLAM feature holding the shared map's landmark `key`, if any.
     fn slam_of(&self, key: (u32, u32)) -> Option<usize> {
-        self.slam.iter().position(|f| f.active && f.key == key)
+        // The first entry of `key`: its lowest slot, as a scan of the slots would find.
+        let i = self.slam_index.partition_point(|&(k, _)| k < key);
+        self.slam_index
+            .get(i)
+            .and_then(|&(k, s)| (k == key).then_some(s))
+    }
+
+    /// Drops SLAM slot `s` from [`Self::slam_of`]'s index, if it is active.
+    fn unindex_slam(&mut self, s: usize) {
+        if self.slam[s].active
+            && let Ok(i) = self.slam_index.binary_search(&(self.slam[s].key, s))
+        {
+            self.slam_index.remove(i);
+        }
     }
 
     /// The EKF update with the batch's stacked projected rows `r₀ = H₀ δx + n₀`
@@ -1524,18 +1597,28 @@ impl Msckf {
             ld: m.nrows(),
         };
         // H₀ᵀ on the blocks.
-        let (hr, tr) = (ws.hb.nrows(), ws.ht.nrows());
         for blk in &ws.blocks {
-            let (hb, ht) = (ws.hb.as_slice(), ws.ht.as_mut_slice());
-            for i in blk.r0..blk.r1 {
-                for j in blk.a..blk.b {
-                    ht[j + i * tr] = hb[i + j * hr];
-                }
-            }
+            let (hbb, htb) = (at(&ws.hb, blk.r0, blk.a), at(&ws.ht, blk.a, blk.r0));
+            transpose_into(
+                blk.r1 - blk.r0,
+                blk.b - blk.a,
+                ws.hb.as_slice(),
+                hbb,
+                ws.ht.as_mut_slice(),
+                htb,
+            );
         }
         // Y = P H₀ᵀ, block by block: the block's rows of H₀ against the block's columns of P.
         let pd = self.p.nrows();
-        ws.y.view_mut((0, 0), (d, r)).fill(0.0);
+        // Zeroed except the factored features' columns, which `factored_y` overwrites whole
+        // (`ws.factored` is in row order: each feature's `2m − 3` rows from its `r0`).
+        let mut c0 = 0;
+        for ff in &ws.factored {
+            debug_assert!(ff.r0 >= c0);
+            zero_block(&mut ws.y, (0, c0), (d, ff.r0 - c0));
+            c0 = ff.r0 + 2 * ff.m - 3;
+        }
+        zero_block(&mut ws.y, (0, c0), (d, r - c0));
         for blk in ws.blocks.iter().filter(|b| !b.factored) {
             let yblk = at(&ws.y, 0, blk.r0);
             gemm_acc(
@@ -1560,7 +1643,7 @@ impl Msckf {
         // S = H₀ Y on the upper triangle (each block's rows by 8-row panels, from the
         // panel's first row on), mirrored: exactly symmetric, then the pixel noise on the
         // diagonal.
-        ws.s.view_mut((0, 0), (r, r)).fill(0.0);
+        zero_block(&mut ws.s, (0, 0), (r, r));
         let sr = ws.s.nrows();
         for blk in &ws.blocks {
             for i0 in (blk.r0..blk.r1).step_by(8) {
@@ -1591,9 +1674,11 @@ impl Msckf {
         ws.fslots.clear();
         ws.fv.clear();
         for blk in ws.blocks.drain(..) {
-            ws.hb
-                .view_mut((blk.r0, blk.a), (blk.r1 - blk.r0, blk.b - blk.a))
-                .fill(0.0);
+            zero_block(
+                &mut ws.hb,
+                (blk.r0, blk.a),
+                (blk.r1 - blk.r0, blk.b - blk.a),
+            );
         }
         ws.rows = 0;
         if !cholesky_in_place(&mut ws.s, r, 1e-14, false) {
@@ -1601,9 +1686,8 @@ impl Msckf {
             return;
         }
         // Z = Y L⁻ᵀ in place of Y: the triangular solve Z Lᵀ = Y (no L⁻¹ formed).
-        ws.lit
-            .view_mut((0, 0), (r, r))
-            .tr_copy_from(&ws.s.view((0, 0), (r, r)));
+        let (sb, lb) = (at(&ws.s, 0, 0), at(&ws.lit, 0, 0));
+        transpose_into(r, r, ws.s.as_slice(), sb, ws.lit.as_mut_slice(), lb);
         let (yr, lr) = (ws.y.nrows(), ws.lit.nrows());
         solve_lower_t_right(
             d,
@@ -1699,7 +1783,7 @@ impl Msckf {
                 f.world += v3(self.slam_offset + 3 * s);
             }
         }
-        self.dx.fill(0.0);
+        self.dx.as_mut_slice().fill(0.0);
         // Symmetrise what the frame's updates wrote (the 15-block always: the propagation's
         // `Φ P Φᵀ`; all of `P` after a mature-landmark update — the batched feature update
         // leaves `P` exactly symmetric, mirrored).
@@ -1741,25 +1825,30 @@ fn fej_transition(x0: &NavState, x1: &NavState, dt: f64, g_w: &Vector3<f64>) -> 
 /// The Y columns (`Y = P H₀ᵀ`) of the batch's factored features (`Work::factored`), from
 /// `P` (`p`, leading dimension `pd`, `d` rows): `(H_x P)ᵀ = P H_xᵀ` (column `2k + a` is
 /// `P_{:,clone k} J_k[a, :]ᵀ`), the three reflections from the right, then its columns 3..
-/// are the feature's rows of `Y`. With AVX2 (checked at run time) the same code compiled for
-/// four lanes (separate multiplies and adds, not contracted into fused ones: bit-identical).
+/// are the feature's rows of `Y`. With AVX-512F or AVX2 (checked at run time) the same code
+/// compiled for eight or four lanes (separate multiplies and adds, not contracted into fused
+/// ones: bit-identical).
 fn factored_y(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    {
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the only requirement of a `#[target_feature]` function is that the CPU
-            // supports the feature, checked just above at run time.
-            unsafe { factored_y_avx2(ws, p, pd, d) };
-            return;
-        }
-    }
-    factored_y_plain(ws, p, pd, d);
+    dispatch!(
+        (ws, p, pd, d);
+        #[cfg(evstream_avx512)] ["avx512f"] => factored_y_avx512,
+        ["avx2"] => factored_y_avx2;
+        else factored_y_plain
+    )
 }
 
 /// [`factored_y`] compiled for AVX2.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 #[target_feature(enable = "avx2")]
 fn factored_y_avx2(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
+    factored_y_plain(ws, p, pd, d);
+}
+
+/// [`factored_y`] compiled for AVX-512F (the same code, eight lanes).
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+fn factored_y_avx512(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
     factored_y_plain(ws, p, pd, d);
 }
 
@@ -1858,13 +1947,14 @@ impl VioFilter for Msckf {
                 self.p[(3 * block + k, 3 * block + k)] = s * s;
             }
         }
-        self.dx.fill(0.0);
+        self.dx.as_mut_slice().fill(0.0);
         for c in &mut self.clones {
             c.active = false;
         }
         for f in &mut self.slam {
             f.active = false;
         }
+        self.slam_index.clear();
         self.phi = M15::identity();
         self.phi_pending = false;
         self.prior = None;
@@ -1914,7 +2004,7 @@ impl VioFilter for Msckf {
         // against a known map, where this filter reduces to the ESKF).
         let clone_now = (self.frames - 1) % self.params.clone_every as u64 == 0
             && observations.iter().any(|o| !o.mature && o.slot.is_some());
-        self.dx.fill(0.0);
+        self.dx.as_mut_slice().fill(0.0);
         self.apply_phi();
         let serial = clone_now.then(|| self.augment());
         // Known landmarks (no slot: localisation against a known map) are fixed points indeed.
@@ -2459,10 +2549,21 @@ mod tests {
         factored_y(&mut ws, f.p.as_slice(), d, d);
         factored_y_plain(&mut w2, f.p.as_slice(), d, d);
         assert_eq!(ws.y.view((0, 0), (d, r)), w2.y.view((0, 0), (d, r)));
+        // The dispatched build is the AVX-512 one where the CPU has it: AVX2 as well.
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if std::is_x86_feature_detected!("avx2") {
+            let mut w3 = w2.clone();
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { factored_y_avx2(&mut w3, f.p.as_slice(), d, d) };
+            assert_eq!(w3.y.view((0, 0), (d, r)), w2.y.view((0, 0), (d, r)));
+        }
         assert!(ws.y.view((0, 0), (d, r)).amax() > 0.0);
         let h = ws.hb.view((0, 0), (r, d)).into_owned();
         let res = ws.rb.rows(0, r).into_owned();
         let (p1, dx1) = (f.p.clone(), f.dx.clone());
+        // Stale scratch: every column of Y the update reads must be written (zeroed or
+        // overwritten by the factors) first.
+        ws.y.as_mut_slice().fill(f64::NAN);
         f.apply_rows(&mut ws);
         assert_textbook_update(&f, &p1, &dx1, &h, &res, &params, 1e-9);
         assert_batch_cleared(&ws);
@@ -2733,6 +2834,17 @@ mod tests {
     /// pixel noise. Each point leaves the view and comes back a loop later under the same
     /// landmark slot (the shared map's re-identification). Returns the position error (m) at
     /// the end of each loop.
+    /// `slam_of`'s index is in step with the slots: one entry per active slot, each key found
+    /// at the slot a scan of the slots finds, inactive keys not found.
+    fn assert_slam_index(f: &Msckf) {
+        let active = f.slam.iter().filter(|x| x.active).count();
+        assert_eq!(f.slam_index.len(), active);
+        for x in &f.slam {
+            let scan = f.slam.iter().position(|y| y.active && y.key == x.key);
+            assert_eq!(f.slam_of(x.key), scan, "{:?}", x.key);
+        }
+    }
+
     fn run_loops(f: &mut Msckf, loops: usize, seed: u64) -> Vec<f64> {
         let period = 6.0;
         let (radius, w) = (1.5, core::f64::consts::TAU / period);
@@ -2789,6 +2901,7 @@ mod tests {
                 let noise = || (rng.normal(), rng.normal());
                 observe(&cam, &points, &r, &p, 4.0, noise, &mut obs);
                 f.update(&obs, 0.01);
+                assert_slam_index(f);
             }
             if (k + 1) % steps_per_loop == 0 {
                 let (_, p, _, _) = truth(t + dt);
