@@ -2829,11 +2829,6 @@ mod tests {
         }
     }
 
-    /// Loops of radius 1.5 m, the camera looking outwards at 40 points on a wall 5 m away,
-    /// with noisy IMU readings (0.01 g, 0.1 °/s per sample), an unknown gyro bias and 1 px
-    /// pixel noise. Each point leaves the view and comes back a loop later under the same
-    /// landmark slot (the shared map's re-identification). Returns the position error (m) at
-    /// the end of each loop.
     /// `slam_of`'s index is in step with the slots: one entry per active slot, each key found
     /// at the slot a scan of the slots finds, inactive keys not found.
     fn assert_slam_index(f: &Msckf) {
@@ -2845,6 +2840,11 @@ mod tests {
         }
     }
 
+    /// Loops of radius 1.5 m, the camera looking outwards at 40 points on a wall 5 m away,
+    /// with noisy IMU readings (0.01 g, 0.1 °/s per sample), an unknown gyro bias and 1 px
+    /// pixel noise. Each point leaves the view and comes back a loop later under the same
+    /// landmark slot (the shared map's re-identification). Returns the position error (m) at
+    /// the end of each loop.
     fn run_loops(f: &mut Msckf, loops: usize, seed: u64) -> Vec<f64> {
         let period = 6.0;
         let (radius, w) = (1.5, core::f64::consts::TAU / period);
