@@ -37,6 +37,32 @@ macro_rules! dispatch {
     }};
 }
 
+/// The builds of a plain kernel for CPU features, for [`dispatch!`] (x86-64 with `std`):
+/// each `name = "features"` is a `#[target_feature(enable = "features")]` function with the
+/// plain function's signature that calls it. The plain function is `#[inline(always)]`, so
+/// its code is compiled for those features there.
+///
+/// `feature_builds!(kernel_plain(a: &mut [f64], n: usize); #[cfg(evstream_avx512)]
+/// kernel_avx512 = "avx512f", kernel_avx2 = "avx2");`
+macro_rules! feature_builds {
+    ($plain:ident $params:tt $(-> $ret:ty)?; $(,)?) => {};
+    (
+        $plain:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?;
+        $(#[cfg($cfg:meta)])? $name:ident = $feat:literal $(, $($rest:tt)*)?
+    ) => {
+        #[doc = concat!("[`", stringify!($plain), "`] compiled for `", $feat, "`.")]
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        $(#[cfg($cfg)])?
+        // AVX-512 builds exist on Rust ≥ 1.89 only (`evstream_avx512`, build.rs).
+        #[allow(clippy::incompatible_msrv, clippy::too_many_arguments)]
+        #[target_feature(enable = $feat)]
+        fn $name($($arg: $ty),*) $(-> $ret)? {
+            $plain($($arg),*)
+        }
+        feature_builds!($plain($($arg: $ty),*) $(-> $ret)?; $($($rest)*)?);
+    };
+}
+
 pub mod camera;
 pub mod cmax;
 pub mod ekf;

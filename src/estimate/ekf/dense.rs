@@ -717,40 +717,20 @@ pub(crate) fn solve_lower_t_right(
     )
 }
 
-/// [`solve_lower_t_right`] compiled for AVX-512F.
-#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
-#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
-#[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
-fn solve_lower_t_right_avx512(
-    m: usize,
-    n: usize,
-    z: &mut [f64],
-    zld: usize,
-    lt: &[f64],
-    ltld: usize,
-    zp: &mut [f64],
-    pack: &mut [f64],
-) {
-    solve_lower_t_right_plain(m, n, z, zld, lt, ltld, zp, pack);
-}
-
-/// [`solve_lower_t_right`] compiled for AVX2.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-fn solve_lower_t_right_avx2(
-    m: usize,
-    n: usize,
-    z: &mut [f64],
-    zld: usize,
-    lt: &[f64],
-    ltld: usize,
-    zp: &mut [f64],
-    pack: &mut [f64],
-) {
-    solve_lower_t_right_plain(m, n, z, zld, lt, ltld, zp, pack);
-}
+feature_builds!(
+    solve_lower_t_right_plain(
+        m: usize,
+        n: usize,
+        z: &mut [f64],
+        zld: usize,
+        lt: &[f64],
+        ltld: usize,
+        zp: &mut [f64],
+        pack: &mut [f64],
+    );
+    #[cfg(evstream_avx512)] solve_lower_t_right_avx512 = "avx512f",
+    solve_lower_t_right_avx2 = "avx2",
+);
 
 /// [`solve_lower_t_right`] for any CPU.
 #[inline(always)]

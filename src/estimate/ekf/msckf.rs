@@ -1837,20 +1837,11 @@ fn factored_y(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
     )
 }
 
-/// [`factored_y`] compiled for AVX2.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2")]
-fn factored_y_avx2(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
-    factored_y_plain(ws, p, pd, d);
-}
-
-/// [`factored_y`] compiled for AVX-512F (the same code, eight lanes).
-#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
-#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
-#[target_feature(enable = "avx512f")]
-fn factored_y_avx512(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
-    factored_y_plain(ws, p, pd, d);
-}
+feature_builds!(
+    factored_y_plain(ws: &mut Work, p: &[f64], pd: usize, d: usize);
+    #[cfg(evstream_avx512)] factored_y_avx512 = "avx512f",
+    factored_y_avx2 = "avx2",
+);
 
 /// [`factored_y`] for any CPU.
 #[inline(always)]
