@@ -16,7 +16,7 @@
 //! ```
 //!
 //! `--from-events` runs the whole chain of paper 000 instead of the simulator's feature-level
-//! tracks: the flight's DVS events (`Flight::events`, 240 × 180) → FA-Harris → the tracker of
+//! tracks: the flight's DVS events (`Flight::events`, 240 × 180 or `--camera`) → FA-Harris → the tracker of
 //! Algorithm 2 (`estimate::events`, default parameters) → the estimators, with the map's track
 //! stitching and 1 px MSCKF noise (`estimate::events::EventTrackPresets`). It also prints what
 //! the tracks look like: how many, how long, and how many updates lie within 1, 2 and 3 px of
