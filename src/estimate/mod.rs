@@ -54,7 +54,7 @@ macro_rules! feature_builds {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         $(#[cfg($cfg)])?
         // AVX-512 builds exist on Rust ≥ 1.89 only (`evstream_avx512`, build.rs).
-        #[allow(clippy::incompatible_msrv, clippy::too_many_arguments)]
+        #[allow(clippy::incompatible_msrv)]
         #[target_feature(enable = $feat)]
         fn $name($($arg: $ty),*) $(-> $ret)? {
             $plain($($arg),*)

@@ -16,10 +16,19 @@ pub(crate) struct Block {
 }
 
 macro_rules! gemm_body {
-    ($m:expr, $n:expr, $k:expr, $alpha:expr, $lhs:expr, $b:expr, $bb:expr, $c:expr,
-     $cb:expr, $pack:expr, $madd:expr) => {{
-        let (m, n, k, alpha) = ($m, $n, $k, $alpha);
-        let (lhs, b, bb, c, cb): (Lhs, &[f64], Block, &mut [f64], Block) = ($lhs, $b, $bb, $c, $cb);
+    ($g:expr, $madd:expr) => {{
+        let GemmOperands {
+            m,
+            n,
+            k,
+            alpha,
+            a: lhs,
+            b,
+            bb,
+            c,
+            cb,
+            pack,
+        }: GemmOperands = $g;
         let madd = $madd;
         // Panels of 8 rows of A, packed contiguously (`panel[8l + t] = A[i + t, l]`, in L1),
         // times tiles of 4 columns of B: an 8 × 4 tile of C in eight four-lane accumulators.
@@ -27,7 +36,7 @@ macro_rules! gemm_body {
         // zero rows, the last n mod 4 columns of B are copied into `bpad` (`bpad[lk + l] =
         // B[l, n4 + q]`) padded with zero columns, and only the tile's rows and columns inside
         // C are written.
-        let (panel_buf, rest) = $pack.split_at_mut(8 * k);
+        let (panel_buf, rest) = pack.split_at_mut(8 * k);
         let bpad = &mut rest[..4 * k];
         pad_last_columns(b, bb, k, n, n - n % 4, bpad);
         let mut i = 0;
@@ -82,6 +91,33 @@ pub(crate) enum Lhs<'a> {
     Panels(&'a [f64], usize),
 }
 
+/// The operands of the product `C += α A B` ([`gemm_acc`]), written once for every build:
+/// `A` m × k (an [`Lhs`]), `B` k × n the block `bb` of `b`, `C` m × n the block `cb` of `c`;
+/// `pack` is scratch of at least `16 k`.
+#[derive(Debug)]
+pub(crate) struct GemmOperands<'a> {
+    /// Rows of `A` and `C`.
+    pub m: usize,
+    /// Columns of `B` and `C`.
+    pub n: usize,
+    /// Columns of `A`, rows of `B`.
+    pub k: usize,
+    /// The factor `α`.
+    pub alpha: f64,
+    /// `A`.
+    pub a: Lhs<'a>,
+    /// The slice holding `B`.
+    pub b: &'a [f64],
+    /// `B`'s block of `b`.
+    pub bb: Block,
+    /// The slice holding `C`.
+    pub c: &'a mut [f64],
+    /// `C`'s block of `c`.
+    pub cb: Block,
+    /// Scratch of at least `16 k`.
+    pub pack: &'a mut [f64],
+}
+
 /// Copies the last `n − n_full` columns of `B` into `bpad` (`bpad[qk + l] = B[l, n_full + q]`),
 /// padded with zero columns, for the products' last, partial tile of columns.
 #[inline(always)]
@@ -124,48 +160,18 @@ fn lhs_panel<'a>(
     }
 }
 
-/// [`gemm_acc`] with `A` given as [`Lhs`] (the same sums, in the same order, whichever way
-/// `A` comes: bit-identical results).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn gemm_acc_lhs(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    lhs: Lhs,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
+/// `C += α A B` ([`GemmOperands`]: `A` m × k, given as [`Lhs`], `B` k × n and `C` m × n
+/// blocks of their slices; `pack` scratch of at least `16 k`). Dispatched at run time to an
+/// AVX-512 build, else an AVX2/FMA build, else a plain one — the same sums, in the same
+/// order, whichever build runs and whichever way `A` comes (bit-identical results). Panics
+/// if a block runs past its slice (a caller's sizing error, never data-dependent).
+pub(crate) fn gemm_acc(g: GemmOperands) {
     dispatch!(
-        (m, n, k, alpha, lhs, b, bb, c, cb, pack);
+        (g);
         #[cfg(evstream_avx512)] ["avx512f"] => gemm_lhs_avx512,
         ["avx2", "fma"] => gemm_lhs_fma;
         else gemm_lhs_plain
     )
-}
-
-/// `C += α A B`, `A` m × k, `B` k × n, `C` m × n (blocks of `a`, `b`, `c`); `pack` is
-/// scratch of at least `16 k`. Dispatched at run time to an AVX-512 build, else an AVX2/FMA
-/// build, else a plain one. Panics if a block runs past its slice (a caller's sizing error,
-/// never data-dependent).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn gemm_acc(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    a: &[f64],
-    ab: Block,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
-    gemm_acc_lhs(m, n, k, alpha, Lhs::Block(a, ab), b, bb, c, cb, pack);
 }
 
 /// One 8 × `NR` tile of `C` for the AVX-512 build of [`gemm_acc`]: `Σ_l panel[lda l..lda l +
@@ -205,7 +211,7 @@ unsafe fn tile_avx512<const NR: usize, const BS: usize>(
     acc
 }
 
-/// [`gemm_acc_lhs`] with AVX-512 (eight lanes): 8-row panels of `A` packed as in the other
+/// [`gemm_acc`] with AVX-512 (eight lanes): 8-row panels of `A` packed as in the other
 /// builds, times tiles of 8 columns of `B` (4 for a last group of at most 4), an 8 × 8 tile
 /// of `C` in eight registers. Each element of `C` gets the same fused multiply-adds in the
 /// same order as in [`gemm_lhs_fma`], so both give bit-identical results (tested). `pack` is
@@ -213,19 +219,19 @@ unsafe fn tile_avx512<const NR: usize, const BS: usize>(
 #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
 #[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
-fn gemm_lhs_avx512(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    lhs: Lhs,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
+fn gemm_lhs_avx512(g: GemmOperands) {
+    let GemmOperands {
+        m,
+        n,
+        k,
+        alpha,
+        a: lhs,
+        b,
+        bb,
+        c,
+        cb,
+        pack,
+    } = g;
     use core::arch::x86_64::*;
     let (panel_buf, rest) = pack.split_at_mut(8 * k);
     let bpad = &mut rest[..8 * k];
@@ -331,65 +337,17 @@ fn gemm_lhs_avx512(
     }
 }
 
-/// [`gemm_acc_lhs`] for any CPU.
-#[allow(clippy::too_many_arguments)]
+/// [`gemm_acc`] for any CPU.
 #[inline]
-fn gemm_lhs_plain(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    lhs: Lhs,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
-    gemm_body!(
-        m,
-        n,
-        k,
-        alpha,
-        lhs,
-        b,
-        bb,
-        c,
-        cb,
-        pack,
-        |x: f64, y: f64, z: f64| x * y + z
-    );
+fn gemm_lhs_plain(g: GemmOperands) {
+    gemm_body!(g, |x: f64, y: f64, z: f64| x * y + z);
 }
 
-/// [`gemm_acc_lhs`] compiled for AVX2 and FMA.
+/// [`gemm_acc`] compiled for AVX2 and FMA.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-fn gemm_lhs_fma(
-    m: usize,
-    n: usize,
-    k: usize,
-    alpha: f64,
-    lhs: Lhs,
-    b: &[f64],
-    bb: Block,
-    c: &mut [f64],
-    cb: Block,
-    pack: &mut [f64],
-) {
-    gemm_body!(
-        m,
-        n,
-        k,
-        alpha,
-        lhs,
-        b,
-        bb,
-        c,
-        cb,
-        pack,
-        |x: f64, y: f64, z: f64| x.mul_add(y, z)
-    );
+fn gemm_lhs_fma(g: GemmOperands) {
+    gemm_body!(g, |x: f64, y: f64, z: f64| x.mul_add(y, z));
 }
 
 /// The symmetric downdate `P ← P − Y Yᵀ` of the leading `d × d` block of `p` (leading
@@ -689,7 +647,7 @@ unsafe fn tile2_avx512<const BS: usize>(
 /// `Z ← Z L⁻ᵀ` in place for the leading `m × n` block of `z` (leading dimension `zld`),
 /// given `Lᵀ` (`lt`, leading dimension `ltld`: the transpose of a lower-triangular `L`
 /// with a non-zero diagonal): the triangular solve `X Lᵀ = Z`, by panels of 8 columns left
-/// to right — `X_J = (Z_J − X_{<J} L_{J,<J}ᵀ)` by [`gemm_acc_lhs`], then the panel's own 8 × 8
+/// to right — `X_J = (Z_J − X_{<J} L_{J,<J}ᵀ)` by [`gemm_acc`], then the panel's own 8 × 8
 /// triangle column by column. No `L⁻¹` is formed. The solved columns are also written to
 /// `zp` in [`Lhs::Panels`]' layout (stride `8n`, at least `8 n ⌈m/8⌉`), as they are finished: the
 /// products read `X_{<J}` from there (packed once, not once per panel), and `zp` leaves
@@ -698,72 +656,77 @@ unsafe fn tile2_avx512<const BS: usize>(
 /// Dispatched at run time to the same code compiled for AVX-512F or AVX2 (the triangle's
 /// separate multiplies and subtractions and the packing; the products dispatch on their own):
 /// bit-identical builds.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn solve_lower_t_right(
-    m: usize,
-    n: usize,
-    z: &mut [f64],
-    zld: usize,
-    lt: &[f64],
-    ltld: usize,
-    zp: &mut [f64],
-    pack: &mut [f64],
-) {
+pub(crate) fn solve_lower_t_right(s: SolveOperands) {
     dispatch!(
-        (m, n, z, zld, lt, ltld, zp, pack);
+        (s);
         #[cfg(evstream_avx512)] ["avx512f"] => solve_lower_t_right_avx512,
         ["avx2"] => solve_lower_t_right_avx2;
         else solve_lower_t_right_plain
     )
 }
 
+/// The operands of [`solve_lower_t_right`], written once for every build: `Z` the leading
+/// `m × n` block of `z` (leading dimension `zld`), solved in place; `Lᵀ` in `lt` (leading
+/// dimension `ltld`); `zp` receives the solution packed in 8-row panels (at least
+/// `8 n ⌈m/8⌉`); `pack` is scratch of at least `16 n`.
+#[derive(Debug)]
+pub(crate) struct SolveOperands<'a> {
+    /// Rows of `Z`.
+    pub m: usize,
+    /// Columns of `Z`, the order of `L`.
+    pub n: usize,
+    /// The slice holding `Z`, overwritten by `X`.
+    pub z: &'a mut [f64],
+    /// `Z`'s leading dimension.
+    pub zld: usize,
+    /// The slice holding `Lᵀ`.
+    pub lt: &'a [f64],
+    /// `Lᵀ`'s leading dimension.
+    pub ltld: usize,
+    /// `X` packed in 8-row panels (stride `8n`), written.
+    pub zp: &'a mut [f64],
+    /// Scratch of at least `16 n`.
+    pub pack: &'a mut [f64],
+}
+
 feature_builds!(
-    solve_lower_t_right_plain(
-        m: usize,
-        n: usize,
-        z: &mut [f64],
-        zld: usize,
-        lt: &[f64],
-        ltld: usize,
-        zp: &mut [f64],
-        pack: &mut [f64],
-    );
+    solve_lower_t_right_plain(s: SolveOperands<'_>);
     #[cfg(evstream_avx512)] solve_lower_t_right_avx512 = "avx512f",
     solve_lower_t_right_avx2 = "avx2",
 );
 
 /// [`solve_lower_t_right`] for any CPU.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn solve_lower_t_right_plain(
-    m: usize,
-    n: usize,
-    z: &mut [f64],
-    zld: usize,
-    lt: &[f64],
-    ltld: usize,
-    zp: &mut [f64],
-    pack: &mut [f64],
-) {
+fn solve_lower_t_right_plain(s: SolveOperands) {
+    let SolveOperands {
+        m,
+        n,
+        z,
+        zld,
+        lt,
+        ltld,
+        zp,
+        pack,
+    } = s;
     const W: usize = 8;
     for j0 in (0..n).step_by(W) {
         let w = (n - j0).min(W);
         let right = &mut z[j0 * zld..];
-        gemm_acc_lhs(
+        gemm_acc(GemmOperands {
             m,
-            w,
-            j0,
-            -1.0,
-            Lhs::Panels(zp, 8 * n),
-            lt,
-            Block {
+            n: w,
+            k: j0,
+            alpha: -1.0,
+            a: Lhs::Panels(zp, 8 * n),
+            b: lt,
+            bb: Block {
                 offset: j0 * ltld,
                 ld: ltld,
             },
-            right,
-            Block { offset: 0, ld: zld },
-            pack,
-        );
+            c: right,
+            cb: Block { offset: 0, ld: zld },
+            pack: &mut *pack,
+        });
         for q in 0..w {
             let (done, rest) = right.split_at_mut(q * zld);
             let xq = &mut rest[..m];
@@ -1072,36 +1035,21 @@ pub(crate) fn backward_solve(l: &DMatrix<f64>, n: usize, b: &mut [f64]) {
 mod tests {
     use super::*;
 
-    /// A [`GemmFn`] (the signature of [`gemm_acc`], `A` a block) over one build of
-    /// [`gemm_acc_lhs`]. The function made from a `#[target_feature]` build may be called
-    /// (or listed) only after its feature check.
-    macro_rules! gemm_build {
-        ($name:ident, $build:ident) => {
-            #[allow(clippy::too_many_arguments, unused_unsafe)]
-            fn $name(
-                m: usize,
-                n: usize,
-                k: usize,
-                al: f64,
-                a: &[f64],
-                ab: Block,
-                b: &[f64],
-                bb: Block,
-                c: &mut [f64],
-                cb: Block,
-                pk: &mut [f64],
-            ) {
-                // SAFETY: a `#[target_feature]` build is only called after its feature check
-                // (each test checks it before calling or listing this function).
-                unsafe { $build(m, n, k, al, Lhs::Block(a, ab), b, bb, c, cb, pk) }
-            }
-        };
-    }
-    gemm_build!(gemm_acc_plain, gemm_lhs_plain);
+    /// The AVX2/FMA build of [`gemm_acc`] as a safe [`GemmFn`]: call (or list) it only
+    /// after checking the CPU has AVX2 and FMA.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    gemm_build!(gemm_acc_fma, gemm_lhs_fma);
+    fn gemm_fma(g: GemmOperands) {
+        // SAFETY: each test checks AVX2 and FMA before calling or listing this function.
+        unsafe { gemm_lhs_fma(g) }
+    }
+
+    /// The AVX-512 build of [`gemm_acc`] as a safe [`GemmFn`]: call (or list) it only after
+    /// checking the CPU has AVX-512F.
     #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
-    gemm_build!(gemm_acc_avx512, gemm_lhs_avx512);
+    fn gemm_avx512(g: GemmOperands) {
+        // SAFETY: each test checks AVX-512F before calling or listing this function.
+        unsafe { gemm_lhs_avx512(g) }
+    }
 
     fn naive(m: usize, n: usize, k: usize, alpha: f64, a: &[f64], b: &[f64], c: &mut [f64]) {
         for j in 0..n {
@@ -1143,22 +1091,22 @@ mod tests {
             let mut want = c0.clone();
             naive(m, n, k, -0.7, &a, &b, &mut want);
             let blk = |ld| Block { offset: 0, ld };
-            for f in [gemm_acc, gemm_acc_plain] {
+            let builds: [GemmFn; 2] = [gemm_acc, gemm_lhs_plain];
+            for f in builds {
                 let mut got = c0.clone();
                 let mut pack = alloc::vec![f64::NAN; 16 * k];
-                f(
+                f(GemmOperands {
                     m,
                     n,
                     k,
-                    -0.7,
-                    &a,
-                    blk(m),
-                    &b,
-                    blk(k),
-                    &mut got,
-                    blk(m),
-                    &mut pack,
-                );
+                    alpha: -0.7,
+                    a: Lhs::Block(&a, blk(m)),
+                    b: &b,
+                    bb: blk(k),
+                    c: &mut got,
+                    cb: blk(m),
+                    pack: &mut pack,
+                });
                 for (x, y) in got.iter().zip(&want) {
                     assert!(
                         (x - y).abs() < 1e-12 * (1.0 + y.abs()),
@@ -1203,29 +1151,41 @@ mod tests {
             let (mut x, mut y) = (c0.clone(), c0.clone());
             let mut pack = alloc::vec![f64::NAN; 16 * k];
             // The features were checked above.
-            gemm_acc_avx512(m, n, k, -0.3, &a, ab, &b, bb, &mut x, cb, &mut pack);
-            gemm_acc_fma(m, n, k, -0.3, &a, ab, &b, bb, &mut y, cb, &mut pack);
+            let op = |a: Lhs<'_>, c: &mut [f64], pack: &mut [f64]| {
+                let (m, n, k, alpha) = (m, n, k, -0.3);
+                gemm_avx512(GemmOperands {
+                    m,
+                    n,
+                    k,
+                    alpha,
+                    a,
+                    b: &b,
+                    bb,
+                    c,
+                    cb,
+                    pack,
+                })
+            };
+            op(Lhs::Block(&a, ab), &mut x, &mut pack);
+            gemm_fma(GemmOperands {
+                m,
+                n,
+                k,
+                alpha: -0.3,
+                a: Lhs::Block(&a, ab),
+                b: &b,
+                bb,
+                c: &mut y,
+                cb,
+                pack: &mut pack,
+            });
             let same = x.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits());
             assert!(same, "{m}×{n}×{k}");
             // And with A given packed in 8-row panels (the Z solve's form).
             let mut ap = alloc::vec![f64::NAN; 8 * k * m.div_ceil(8)];
             pack_panels(&a[5..], lda, m, k, &mut ap);
             let mut z = c0.clone();
-            // SAFETY: the features were checked above.
-            unsafe {
-                gemm_lhs_avx512(
-                    m,
-                    n,
-                    k,
-                    -0.3,
-                    Lhs::Panels(&ap, 8 * k),
-                    &b,
-                    bb,
-                    &mut z,
-                    cb,
-                    &mut pack,
-                )
-            };
+            op(Lhs::Panels(&ap, 8 * k), &mut z, &mut pack);
             let same = z.iter().zip(&y).all(|(p, q)| p.to_bits() == q.to_bits());
             assert!(same, "panels {m}×{n}×{k}");
             // And it is the product: C changed only inside the block.
@@ -1274,33 +1234,31 @@ mod tests {
     /// A build of [`downdate_sym`].
     type DowndateFn = fn(&mut [f64], usize, usize, &[f64], usize);
     /// A build of [`gemm_acc`].
-    type GemmFn =
-        fn(usize, usize, usize, f64, &[f64], Block, &[f64], Block, &mut [f64], Block, &mut [f64]);
+    type GemmFn = fn(GemmOperands);
 
     /// The old downdate: `gemm_acc` on the upper triangle by 8-row panels, then mirrored.
     fn downdate_by_products(gemm: GemmFn, p: &mut [f64], pd: usize, d: usize, y: &[f64], k: usize) {
         let yt = DMatrix::from_column_slice(d, k, y).transpose();
         let mut pack = alloc::vec![f64::NAN; 16 * k];
         for i0 in (0..d).step_by(8) {
-            gemm(
-                (d - i0).min(8),
-                d - i0,
+            gemm(GemmOperands {
+                m: (d - i0).min(8),
+                n: d - i0,
                 k,
-                -1.0,
-                y,
-                Block { offset: i0, ld: d },
-                yt.as_slice(),
-                Block {
+                alpha: -1.0,
+                a: Lhs::Block(y, Block { offset: i0, ld: d }),
+                b: yt.as_slice(),
+                bb: Block {
                     offset: i0 * k,
                     ld: k,
                 },
-                p,
-                Block {
+                c: p,
+                cb: Block {
                     offset: i0 + i0 * pd,
                     ld: pd,
                 },
-                &mut pack,
-            );
+                pack: &mut pack,
+            });
         }
         mirror_upper(p, pd, d);
     }
@@ -1329,7 +1287,7 @@ mod tests {
             pack_panels(&y, d, d, k, &mut yp);
             let mut builds: alloc::vec::Vec<(&str, DowndateFn, GemmFn)> = alloc::vec![
                 ("dispatched", downdate_sym, gemm_acc),
-                ("plain", downdate_sym_plain, gemm_acc_plain)
+                ("plain", downdate_sym_plain, gemm_lhs_plain)
             ];
             #[cfg(all(feature = "std", target_arch = "x86_64"))]
             {
@@ -1343,11 +1301,11 @@ mod tests {
                     unsafe { downdate_sym_avx512(p, pd, d, yp, k) }
                 }
                 if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                    builds.push(("fma", fma_d, gemm_acc_fma));
+                    builds.push(("fma", fma_d, gemm_fma));
                 }
                 #[cfg(evstream_avx512)]
                 if std::is_x86_feature_detected!("avx512f") {
-                    builds.push(("avx512", avx512_d, gemm_acc_avx512));
+                    builds.push(("avx512", avx512_d, gemm_avx512));
                 }
             }
             for (name, down, gemm) in builds {
@@ -1438,19 +1396,18 @@ mod tests {
         let a: alloc::vec::Vec<f64> = (0..12).map(f64::from).collect();
         let id = [1.0, 0.0, 0.0, 1.0];
         let mut c = [0.0; 9];
-        gemm_acc(
-            2,
-            2,
-            2,
-            1.0,
-            &a,
-            Block { offset: 5, ld: 4 },
-            &id,
-            Block { offset: 0, ld: 2 },
-            &mut c,
-            Block { offset: 1, ld: 3 },
-            &mut [0.0; 32],
-        );
+        gemm_acc(GemmOperands {
+            m: 2,
+            n: 2,
+            k: 2,
+            alpha: 1.0,
+            a: Lhs::Block(&a, Block { offset: 5, ld: 4 }),
+            b: &id,
+            bb: Block { offset: 0, ld: 2 },
+            c: &mut c,
+            cb: Block { offset: 1, ld: 3 },
+            pack: &mut [0.0; 32],
+        });
         assert_eq!(c, [0.0, 5.0, 6.0, 0.0, 9.0, 10.0, 0.0, 0.0, 0.0]);
     }
 
@@ -1494,10 +1451,28 @@ mod tests {
             let mut pack = alloc::vec![f64::NAN; 16 * n.max(1)];
             let mut zp = alloc::vec![f64::NAN; 8 * n * usize::div_ceil(m, 8) + 3];
             let zin = z.clone();
-            solve_lower_t_right(m, n, &mut z, zld, &lt, ltld, &mut zp, &mut pack);
+            solve_lower_t_right(SolveOperands {
+                m,
+                n,
+                z: &mut z,
+                zld,
+                lt: &lt,
+                ltld,
+                zp: &mut zp,
+                pack: &mut pack,
+            });
             // The dispatched build is the plain one's bits.
             let (mut z2, mut zp2) = (zin, alloc::vec![f64::NAN; zp.len()]);
-            solve_lower_t_right_plain(m, n, &mut z2, zld, &lt, ltld, &mut zp2, &mut pack);
+            solve_lower_t_right_plain(SolveOperands {
+                m,
+                n,
+                z: &mut z2,
+                zld,
+                lt: &lt,
+                ltld,
+                zp: &mut zp2,
+                pack: &mut pack,
+            });
             let same = z.iter().zip(&z2).all(|(a, b)| a.to_bits() == b.to_bits());
             assert!(same && zp.iter().zip(&zp2).all(|(a, b)| a.to_bits() == b.to_bits()));
             // `zp` holds the solution packed, bit for bit; past its size it is untouched.

@@ -156,8 +156,9 @@ use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuaternion, Vector3};
 
 use super::dense::{
-    Block, backward_solve, cholesky_in_place, downdate_sym, forward_solve, gemm_acc, mirror_upper,
-    solve_lower_t_right, transpose_into, zero_block, zero_rows,
+    Block, GemmOperands, Lhs, SolveOperands, backward_solve, cholesky_in_place, downdate_sym,
+    forward_solve, gemm_acc, mirror_upper, solve_lower_t_right, transpose_into, zero_block,
+    zero_rows,
 };
 use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
@@ -877,22 +878,21 @@ impl Msckf {
         let c = d - 15;
         let Work { pic, pack, .. } = &mut self.work;
         pic.as_mut_slice().fill(0.0);
-        gemm_acc(
-            15,
-            c,
-            15,
-            1.0,
-            self.phi.as_slice(),
-            Block { offset: 0, ld: 15 },
-            self.p.as_slice(),
-            Block {
+        gemm_acc(GemmOperands {
+            m: 15,
+            n: c,
+            k: 15,
+            alpha: 1.0,
+            a: Lhs::Block(self.phi.as_slice(), Block { offset: 0, ld: 15 }),
+            b: self.p.as_slice(),
+            bb: Block {
                 offset: 15 * d,
                 ld: d,
             },
-            pic.as_mut_slice(),
-            Block { offset: 0, ld: 15 },
+            c: pic.as_mut_slice(),
+            cb: Block { offset: 0, ld: 15 },
             pack,
-        );
+        });
         // Rows 0..15 of columns 15.. (contiguous 15-element pieces), and their mirror image.
         let p = self.p.as_mut_slice();
         for (j, src) in pic.as_slice().chunks_exact(15).enumerate() {
@@ -1393,25 +1393,27 @@ impl Msckf {
         for k in 1..=m {
             if k == m || ws.slots[k] != ws.slots[k - 1] + 1 {
                 let gr = gt.nrows();
-                gemm_acc(
-                    d,
-                    3,
-                    6 * (k - k0),
-                    1.0,
-                    self.p.as_slice(),
-                    Block {
-                        offset: (15 + 6 * ws.slots[k0]) * d,
-                        ld: d,
-                    },
-                    gt.as_slice(),
-                    Block {
+                gemm_acc(GemmOperands {
+                    m: d,
+                    n: 3,
+                    k: 6 * (k - k0),
+                    alpha: 1.0,
+                    a: Lhs::Block(
+                        self.p.as_slice(),
+                        Block {
+                            offset: (15 + 6 * ws.slots[k0]) * d,
+                            ld: d,
+                        },
+                    ),
+                    b: gt.as_slice(),
+                    bb: Block {
                         offset: 6 * k0,
                         ld: gr,
                     },
-                    brow.as_mut_slice(),
-                    Block { offset: 0, ld: d },
-                    &mut ws.pack,
-                );
+                    c: brow.as_mut_slice(),
+                    cb: Block { offset: 0, ld: d },
+                    pack: &mut ws.pack,
+                });
                 k0 = k;
             }
         }
@@ -1621,22 +1623,24 @@ impl Msckf {
         zero_block(&mut ws.y, (0, c0), (d, r - c0));
         for blk in ws.blocks.iter().filter(|b| !b.factored) {
             let yblk = at(&ws.y, 0, blk.r0);
-            gemm_acc(
-                d,
-                blk.r1 - blk.r0,
-                blk.b - blk.a,
-                1.0,
-                self.p.as_slice(),
-                Block {
-                    offset: blk.a * pd,
-                    ld: pd,
-                },
-                ws.ht.as_slice(),
-                at(&ws.ht, blk.a, blk.r0),
-                ws.y.as_mut_slice(),
-                yblk,
-                &mut ws.pack,
-            );
+            gemm_acc(GemmOperands {
+                m: d,
+                n: blk.r1 - blk.r0,
+                k: blk.b - blk.a,
+                alpha: 1.0,
+                a: Lhs::Block(
+                    self.p.as_slice(),
+                    Block {
+                        offset: blk.a * pd,
+                        ld: pd,
+                    },
+                ),
+                b: ws.ht.as_slice(),
+                bb: at(&ws.ht, blk.a, blk.r0),
+                c: ws.y.as_mut_slice(),
+                cb: yblk,
+                pack: &mut ws.pack,
+            });
         }
         // The features' Y columns from their factors.
         factored_y(ws, self.p.as_slice(), pd, d);
@@ -1648,19 +1652,18 @@ impl Msckf {
         for blk in &ws.blocks {
             for i0 in (blk.r0..blk.r1).step_by(8) {
                 let sblk = at(&ws.s, i0, i0);
-                gemm_acc(
-                    (blk.r1 - i0).min(8),
-                    r - i0,
-                    blk.b - blk.a,
-                    1.0,
-                    ws.hb.as_slice(),
-                    at(&ws.hb, i0, blk.a),
-                    ws.y.as_slice(),
-                    at(&ws.y, blk.a, i0),
-                    ws.s.as_mut_slice(),
-                    sblk,
-                    &mut ws.pack,
-                );
+                gemm_acc(GemmOperands {
+                    m: (blk.r1 - i0).min(8),
+                    n: r - i0,
+                    k: blk.b - blk.a,
+                    alpha: 1.0,
+                    a: Lhs::Block(ws.hb.as_slice(), at(&ws.hb, i0, blk.a)),
+                    b: ws.y.as_slice(),
+                    bb: at(&ws.y, blk.a, i0),
+                    c: ws.s.as_mut_slice(),
+                    cb: sblk,
+                    pack: &mut ws.pack,
+                });
             }
         }
         mirror_upper(ws.s.as_mut_slice(), sr, r);
@@ -1689,16 +1692,16 @@ impl Msckf {
         let (sb, lb) = (at(&ws.s, 0, 0), at(&ws.lit, 0, 0));
         transpose_into(r, r, ws.s.as_slice(), sb, ws.lit.as_mut_slice(), lb);
         let (yr, lr) = (ws.y.nrows(), ws.lit.nrows());
-        solve_lower_t_right(
-            d,
-            r,
-            ws.y.as_mut_slice(),
-            yr,
-            ws.lit.as_slice(),
-            lr,
-            &mut ws.zp,
-            &mut ws.pack,
-        );
+        solve_lower_t_right(SolveOperands {
+            m: d,
+            n: r,
+            z: ws.y.as_mut_slice(),
+            zld: yr,
+            lt: ws.lit.as_slice(),
+            ltld: lr,
+            zp: &mut ws.zp,
+            pack: &mut ws.pack,
+        });
         ws.v.rows_mut(0, r).copy_from(&ws.rb.rows(0, r));
         forward_solve(&ws.s, r, &mut ws.v.as_mut_slice()[..r]);
         self.dx
