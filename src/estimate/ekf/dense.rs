@@ -878,27 +878,126 @@ fn cholesky_avx2(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
     // The column update as a closure defined here, so it is compiled with this function's
     // features and inlined (the function item `subtract_previous_columns` passed as a value
     // went through a `Fn::call` shim compiled without AVX2, and was not inlined).
-    cholesky_by_columns(a, n, tol, psd, |l, c, r, j| {
-        subtract_previous_columns(l, c, r, j)
+    cholesky_by_columns(a, n, tol, psd, 1, |l, right, r, j, _, n| {
+        subtract_previous_columns(l, &mut right[j..n], r, j)
     })
 }
 
-/// [`cholesky_in_place`] compiled for AVX-512F (eight lanes; the same operations as the other
-/// builds, no fused multiply-add: bit-identical).
+/// [`cholesky_in_place`] compiled for AVX-512F: by blocks of four columns, each block's
+/// update by the finished columns in 16 × 4 register tiles ([`subtract_left_avx512`]); the
+/// same operations on every element, in the same order, as the other builds (no fused
+/// multiply-add): bit-identical.
 #[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
 #[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
 #[target_feature(enable = "avx512f")]
 fn cholesky_avx512(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
     // As in `cholesky_avx2`: the update as a closure, compiled with this build's features.
-    cholesky_by_columns(a, n, tol, psd, |l, c, r, j| {
-        subtract_previous_columns(l, c, r, j)
+    cholesky_by_columns(a, n, tol, psd, 4, |left, right, rows, j0, w, n| {
+        if w == 4 {
+            // SAFETY: the CPU supports AVX-512F (this function's feature).
+            unsafe { subtract_left_avx512::<4>(left, right, rows, j0, j0, n) }
+        } else {
+            for q in 0..w {
+                // SAFETY: as above.
+                unsafe {
+                    subtract_left_avx512::<1>(left, &mut right[q * rows..], rows, j0, j0 + q, n)
+                }
+            }
+        }
     })
+}
+
+/// Rows `jc..n` of the `W` columns `jc..jc + W` (`cols`, column `jc + q` at `cols[q · rows..]`)
+/// −= `L[jc + q, k] · L[i, k]` for every finished column `k < kend` (`left`), in the order of
+/// `k`, each a separate multiply and subtraction, skipped (a masked subtraction: the element's
+/// bits kept) where `L[jc + q, k]` is zero — for each element exactly what the one-column loop
+/// does for those `k`. Tiles of 16 rows × `W` columns stay in registers over all `k`; a
+/// last, shorter tile is loaded and stored by masks.
+///
+/// # Safety
+/// The CPU supports AVX-512F.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn subtract_left_avx512<const W: usize>(
+    left: &[f64],
+    cols: &mut [f64],
+    rows: usize,
+    kend: usize,
+    jc: usize,
+    n: usize,
+) {
+    use core::arch::x86_64::*;
+    let mut i0 = jc;
+    while i0 < n {
+        let mr = (n - i0).min(16);
+        let (m0, m1) = (
+            ((1u32 << mr.min(8)) - 1) as u8,
+            ((1u32 << mr.saturating_sub(8)) - 1) as u8,
+        );
+        let two = mr > 8;
+        let mut a0 = [_mm512_setzero_pd(); W];
+        let mut a1 = [_mm512_setzero_pd(); W];
+        for q in 0..W {
+            let c = &cols[q * rows + i0..q * rows + i0 + mr];
+            // SAFETY: `c` holds `mr` elements (bounds-checked just above); lanes `t < mr` only
+            // are read (masks).
+            unsafe {
+                a0[q] = _mm512_maskz_loadu_pd(m0, c.as_ptr());
+                if two {
+                    a1[q] = _mm512_maskz_loadu_pd(m1, c[8..].as_ptr());
+                }
+            }
+        }
+        for k in 0..kend {
+            let col = &left[k * rows..(k + 1) * rows];
+            let x = &col[i0..i0 + mr];
+            let l: &[f64; W] = col[jc..jc + W].try_into().expect("W rows");
+            // SAFETY: `x` holds `mr` elements (bounds-checked just above); lanes `t < mr`
+            // only are read (masks).
+            let (x0, x1) = unsafe {
+                (
+                    _mm512_maskz_loadu_pd(m0, x.as_ptr()),
+                    if two {
+                        _mm512_maskz_loadu_pd(m1, x[8..].as_ptr())
+                    } else {
+                        _mm512_setzero_pd()
+                    },
+                )
+            };
+            for q in 0..W {
+                let lq = _mm512_set1_pd(l[q]);
+                // Every lane where `L[jc + q, k] ≠ 0` (NaN included: unordered, as `!= 0.0`),
+                // none where it is zero, ±0 (the one-column loop's skip).
+                let keep = _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(lq, _mm512_setzero_pd());
+                a0[q] = _mm512_mask_sub_pd(a0[q], keep, a0[q], _mm512_mul_pd(lq, x0));
+                if two {
+                    a1[q] = _mm512_mask_sub_pd(a1[q], keep, a1[q], _mm512_mul_pd(lq, x1));
+                }
+            }
+        }
+        for q in 0..W {
+            let c = &mut cols[q * rows + i0..q * rows + i0 + mr];
+            // SAFETY: `c` holds `mr` elements (bounds-checked just above); lanes `t < mr` only
+            // are written (masks).
+            unsafe {
+                _mm512_mask_storeu_pd(c.as_mut_ptr(), m0, a0[q]);
+                if two {
+                    _mm512_mask_storeu_pd(c[8..].as_mut_ptr(), m1, a1[q]);
+                }
+            }
+        }
+        i0 += 16;
+    }
 }
 
 /// [`cholesky_in_place`] for any CPU.
 #[inline(always)]
 pub(crate) fn cholesky_plain(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
-    cholesky_by_columns(a, n, tol, psd, subtract_previous_columns)
+    cholesky_by_columns(a, n, tol, psd, 1, |l, right, r, j, _, n| {
+        subtract_previous_columns(l, &mut right[j..n], r, j)
+    })
 }
 
 /// Column `j` (rows `j..n`, `cj`) −= `L[j, k]` · column `k` for `k < j` in order (`left`: the
@@ -943,16 +1042,23 @@ fn subtract_previous_columns(left: &[f64], cj: &mut [f64], rows: usize, j: usize
     }
 }
 
-/// The left-looking factorisation of [`cholesky_in_place`] with the update of column `j` by
-/// the columns before it given as `subtract(left, column j's rows j..n, rows, j)`: the pivot
-/// floor, the semi-definite case and the scaling are here once.
+/// The left-looking factorisation of [`cholesky_in_place`], by blocks of `width` columns
+/// `j0..j0 + w` (`w = min(width, n − j0)`): `block(left, right, rows, j0, w, n)` first
+/// subtracts from the block's rows `j0..n` the finished columns `k < j0` (`left`; `right`
+/// holds the block's columns from its start), then each column `j` of the block in turn −=
+/// `L[j, k] ·` column `k` for the block's columns `k = j0..j` (skipped where `L[j, k]` is
+/// zero) and gets its pivot, floor and scaling here (once for every build). With `width = 1`
+/// it is the column-by-column factorisation. Every element `(i, j)`, `i ≥ j`, gets the
+/// subtractions of `k = 0..j` in order, whatever the width, if `block` keeps that order: the
+/// same factor. On failure (`false`) the contents are unspecified.
 #[inline(always)]
 fn cholesky_by_columns(
     a: &mut DMatrix<f64>,
     n: usize,
     tol: f64,
     psd: bool,
-    subtract: impl Fn(&[f64], &mut [f64], usize, usize),
+    width: usize,
+    block: impl Fn(&[f64], &mut [f64], usize, usize, usize, usize),
 ) -> bool {
     let mut max_diag = 0.0f64;
     for j in 0..n {
@@ -964,28 +1070,43 @@ fn cholesky_by_columns(
     let floor = tol * max_diag;
     let rows = a.nrows();
     let data = a.as_mut_slice();
-    for j in 0..n {
-        for i in 0..j {
-            data[j * rows + i] = 0.0;
-        }
-        let (left, right) = data.split_at_mut(j * rows);
-        subtract(left, &mut right[j..n], rows, j);
-        let d = data[j * rows + j];
-        if d.is_nan() || d <= floor {
-            if !psd || d.is_nan() {
-                return false;
+    let mut j0 = 0;
+    while j0 < n {
+        let w = width.min(n - j0);
+        let (left, right) = data.split_at_mut(j0 * rows);
+        block(left, right, rows, j0, w, n);
+        for j in j0..j0 + w {
+            for i in 0..j {
+                data[j * rows + i] = 0.0;
             }
-            for x in &mut data[j * rows + j..j * rows + n] {
-                *x = 0.0;
+            let (left, right) = data.split_at_mut(j * rows);
+            let cj = &mut right[j..n];
+            for k in j0..j {
+                let ljk = left[k * rows + j];
+                if ljk != 0.0 {
+                    for (x, y) in cj.iter_mut().zip(&left[k * rows + j..k * rows + n]) {
+                        *x -= ljk * y;
+                    }
+                }
             }
-            continue;
+            let d = data[j * rows + j];
+            if d.is_nan() || d <= floor {
+                if !psd || d.is_nan() {
+                    return false;
+                }
+                for x in &mut data[j * rows + j..j * rows + n] {
+                    *x = 0.0;
+                }
+                continue;
+            }
+            let s = libm::sqrt(d);
+            let inv = 1.0 / s;
+            data[j * rows + j] = s;
+            for x in &mut data[j * rows + j + 1..j * rows + n] {
+                *x *= inv;
+            }
         }
-        let s = libm::sqrt(d);
-        let inv = 1.0 / s;
-        data[j * rows + j] = s;
-        for x in &mut data[j * rows + j + 1..j * rows + n] {
-            *x *= inv;
-        }
+        j0 += w;
     }
     true
 }
@@ -1522,8 +1643,8 @@ mod tests {
     /// The column-by-column factorisation before the four-column update (one `L[j, k]` at a
     /// time), on the same skeleton (pivots, semi-definite case, scaling).
     fn cholesky_one_column_at_a_time(a: &mut DMatrix<f64>, n: usize, tol: f64, psd: bool) -> bool {
-        cholesky_by_columns(a, n, tol, psd, |left, cj, rows, j| {
-            let n = j + cj.len();
+        cholesky_by_columns(a, n, tol, psd, 1, |left, right, rows, j, _, n| {
+            let cj = &mut right[j..n];
             for k in 0..j {
                 let ljk = left[k * rows + j];
                 if ljk == 0.0 {
@@ -1550,6 +1671,13 @@ mod tests {
             (80, 80, 0),
             (12, 9, 1),
             (41, 38, 0),
+            // Across the AVX-512 build's 16-row tiles and 4-column blocks, and the batch's
+            // sizes.
+            (16, 16, 0),
+            (17, 17, 1),
+            (33, 33, 0),
+            (66, 60, 2),
+            (140, 140, 1),
         ] {
             let g = DMatrix::from_fn(n, rank, |_, _| rng.unit() - 0.5);
             let mut a = DMatrix::from_element(n + pad, n + pad, 3.0);
@@ -1578,7 +1706,7 @@ mod tests {
     #[test]
     fn both_cholesky_builds_agree_bit_for_bit() {
         let mut rng = crate::rng::SeededRng::new(5);
-        for n in [1usize, 3, 8, 17, 80] {
+        for n in [1usize, 3, 8, 17, 33, 80] {
             let g = DMatrix::from_fn(n, n + 2, |_, _| rng.unit() - 0.5);
             let mut a = &g * g.transpose();
             for i in 0..n {
