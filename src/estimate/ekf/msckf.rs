@@ -1846,32 +1846,34 @@ feature_builds!(
     factored_y_avx2 = "avx2",
 );
 
-/// [`factored_y`] for any CPU.
+/// [`factored_y`] for any CPU. Each `G` element's sum and each `w = G v` element's sum is
+/// formed in a register over its terms in order (the rows in one pass, by chunks of 32 and 8
+/// for `w`): the same operations, in the same order, as term by term over whole columns.
 #[inline(always)]
 fn factored_y_plain(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
+    const L: usize = 8;
     let (gr, yr) = (ws.gx.nrows(), ws.y.nrows());
     let gx = ws.gx.as_mut_slice();
     let ys = ws.y.as_mut_slice();
     for ff in &ws.factored {
         let n = 2 * ff.m;
+        // Columns 2k and 2k + 1 of G: `Σ_b J_k[a, b] P[i, o + b]`, in the order of b.
         for k in 0..ff.m {
             let o = 15 + 6 * ws.fslots[ff.j0 + k];
             let jk = &ws.fj[ff.j0 + k];
-            for a in 0..2 {
-                let g = &mut gx[(2 * k + a) * gr..(2 * k + a) * gr + d];
-                for b in 0..6 {
-                    let jab = jk[(a, b)];
-                    let pc = &p[(o + b) * pd..(o + b) * pd + d];
-                    if b == 0 {
-                        for (x, y) in g.iter_mut().zip(pc) {
-                            *x = jab * y;
-                        }
-                    } else {
-                        for (x, y) in g.iter_mut().zip(pc) {
-                            *x += jab * y;
-                        }
-                    }
+            let (j0, j1): ([f64; 6], [f64; 6]) = (
+                core::array::from_fn(|b| jk[(0, b)]),
+                core::array::from_fn(|b| jk[(1, b)]),
+            );
+            let pc: [&[f64]; 6] = core::array::from_fn(|b| &p[(o + b) * pd..(o + b) * pd + d]);
+            let (g0, g1) = gx[2 * k * gr..(2 * k + 2) * gr].split_at_mut(gr);
+            for (i, (x0, x1)) in g0[..d].iter_mut().zip(&mut g1[..d]).enumerate() {
+                let (mut s0, mut s1) = (j0[0] * pc[0][i], j1[0] * pc[0][i]);
+                for b in 1..6 {
+                    s0 += j0[b] * pc[b][i];
+                    s1 += j1[b] * pc[b][i];
                 }
+                (*x0, *x1) = (s0, s1);
             }
         }
         for (q, &scale) in ff.scale.iter().enumerate() {
@@ -1882,17 +1884,19 @@ fn factored_y_plain(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
             // w = G v, G ← G − scale · w vᵀ (columns q..: v is zero above row q).
             let (gq, wv) = gx.split_at_mut(n * gr);
             let w = &mut wv[..d];
-            for (t, &vt) in v.iter().enumerate().skip(q) {
-                let col = &gq[t * gr..t * gr + d];
-                if t == q {
-                    for (x, y) in w.iter_mut().zip(col) {
-                        *x = vt * y;
-                    }
-                } else {
-                    for (x, y) in w.iter_mut().zip(col) {
-                        *x += vt * y;
-                    }
-                }
+            // Four chunks of 8 rows at a time (four independent sums in flight), then 8, then
+            // single rows.
+            let mut i0 = 0;
+            while i0 + 4 * L <= d {
+                gv_rows::<{ 4 * L }>(gq, gr, v, q, i0, w);
+                i0 += 4 * L;
+            }
+            while i0 + L <= d {
+                gv_rows::<L>(gq, gr, v, q, i0, w);
+                i0 += L;
+            }
+            for i in i0..d {
+                gv_rows::<1>(gq, gr, v, q, i, w);
             }
             for (t, &vt) in v.iter().enumerate().skip(q) {
                 let f = scale * vt;
@@ -1906,6 +1910,24 @@ fn factored_y_plain(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
             ys[(ff.r0 + i) * yr..(ff.r0 + i) * yr + d].copy_from_slice(src);
         }
     }
+}
+
+/// Rows `i0..i0 + C` of `w = G v` over the columns `t ≥ q` of `G` (`g`, leading dimension
+/// `gr`): `v_q G[i, q] + v_{q+1} G[i, q + 1] + …`, summed in the order of `t` in registers.
+#[inline(always)]
+fn gv_rows<const C: usize>(g: &[f64], gr: usize, v: &[f64], q: usize, i0: usize, w: &mut [f64]) {
+    let col =
+        |t: usize| -> &[f64; C] { g[t * gr + i0..t * gr + i0 + C].try_into().expect("C rows") };
+    let mut acc = [0.0f64; C];
+    for (a, &y) in acc.iter_mut().zip(col(q)) {
+        *a = v[q] * y;
+    }
+    for (t, &vt) in v.iter().enumerate().skip(q + 1) {
+        for (a, &y) in acc.iter_mut().zip(col(t)) {
+            *a += vt * y;
+        }
+    }
+    w[i0..i0 + C].copy_from_slice(&acc);
 }
 
 /// A world point seen by observation `o` from the nominal pose `(R, p)` (`r_t = Rᵀ`): the
@@ -2474,6 +2496,68 @@ mod tests {
     /// whose `Y = P H₀ᵀ` comes from the factors `Q⊥ᵀ (H_x P)`: the result is the textbook
     /// Kalman update with the dense rows `H₀` the batch holds and the `P` after the
     /// initialisation. One feature's clones wrap around the window (two blocks).
+    /// The previous [`factored_y`]: term by term over whole columns (the bits the other builds
+    /// must reproduce).
+    fn factored_y_by_columns(ws: &mut Work, p: &[f64], pd: usize, d: usize) {
+        let (gr, yr) = (ws.gx.nrows(), ws.y.nrows());
+        let gx = ws.gx.as_mut_slice();
+        let ys = ws.y.as_mut_slice();
+        for ff in &ws.factored {
+            let n = 2 * ff.m;
+            for k in 0..ff.m {
+                let o = 15 + 6 * ws.fslots[ff.j0 + k];
+                let jk = &ws.fj[ff.j0 + k];
+                for a in 0..2 {
+                    let g = &mut gx[(2 * k + a) * gr..(2 * k + a) * gr + d];
+                    for b in 0..6 {
+                        let jab = jk[(a, b)];
+                        let pc = &p[(o + b) * pd..(o + b) * pd + d];
+                        if b == 0 {
+                            for (x, y) in g.iter_mut().zip(pc) {
+                                *x = jab * y;
+                            }
+                        } else {
+                            for (x, y) in g.iter_mut().zip(pc) {
+                                *x += jab * y;
+                            }
+                        }
+                    }
+                }
+            }
+            for (q, &scale) in ff.scale.iter().enumerate() {
+                if scale == 0.0 {
+                    continue;
+                }
+                let v = &ws.fv[ff.v0 + q * n..ff.v0 + (q + 1) * n];
+                // w = G v, G ← G − scale · w vᵀ (columns q..: v is zero above row q).
+                let (gq, wv) = gx.split_at_mut(n * gr);
+                let w = &mut wv[..d];
+                for (t, &vt) in v.iter().enumerate().skip(q) {
+                    let col = &gq[t * gr..t * gr + d];
+                    if t == q {
+                        for (x, y) in w.iter_mut().zip(col) {
+                            *x = vt * y;
+                        }
+                    } else {
+                        for (x, y) in w.iter_mut().zip(col) {
+                            *x += vt * y;
+                        }
+                    }
+                }
+                for (t, &vt) in v.iter().enumerate().skip(q) {
+                    let f = scale * vt;
+                    for (x, y) in gq[t * gr..t * gr + d].iter_mut().zip(w.iter()) {
+                        *x -= f * y;
+                    }
+                }
+            }
+            for i in 0..n - 3 {
+                let src = &gx[(3 + i) * gr..(3 + i) * gr + d];
+                ys[(ff.r0 + i) * yr..(ff.r0 + i) * yr + d].copy_from_slice(src);
+            }
+        }
+    }
+
     #[test]
     fn the_factored_feature_rows_give_the_kalman_update() {
         let params = MsckfParams {
@@ -2538,11 +2622,21 @@ mod tests {
         assert_eq!(ws.blocks.len(), 3);
         let r = ws.rows;
         assert_eq!(r, 9 + 3);
-        // Both builds of the factored product agree bit for bit.
+        // Both builds of the factored product agree bit for bit, and with the previous,
+        // column-by-column one.
         let mut w2 = ws.clone();
+        let mut w0 = ws.clone();
         factored_y(&mut ws, f.p.as_slice(), d, d);
         factored_y_plain(&mut w2, f.p.as_slice(), d, d);
+        factored_y_by_columns(&mut w0, f.p.as_slice(), d, d);
         assert_eq!(ws.y.view((0, 0), (d, r)), w2.y.view((0, 0), (d, r)));
+        let bits = |w: &Work| -> alloc::vec::Vec<u64> {
+            w.y.view((0, 0), (d, r))
+                .iter()
+                .map(|x| x.to_bits())
+                .collect()
+        };
+        assert_eq!(bits(&ws), bits(&w0));
         // The dispatched build is the AVX-512 one where the CPU has it: AVX2 as well.
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if std::is_x86_feature_detected!("avx2") {
