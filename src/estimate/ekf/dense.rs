@@ -691,13 +691,42 @@ pub(crate) struct SolveOperands<'a> {
 
 feature_builds!(
     solve_lower_t_right_plain(s: SolveOperands<'_>);
-    #[cfg(evstream_avx512)] solve_lower_t_right_avx512 = "avx512f",
     solve_lower_t_right_avx2 = "avx2",
 );
 
 /// [`solve_lower_t_right`] for any CPU.
 #[inline(always)]
 fn solve_lower_t_right_plain(s: SolveOperands) {
+    let (m, n, zld, lt, ltld) = (s.m, s.n, s.zld, s.lt, s.ltld);
+    solve_by_panels(s, |right, zp, j0, w| {
+        solve_panel_plain(right, zp, (m, n, zld, lt, ltld), j0, w)
+    });
+}
+
+/// [`solve_lower_t_right`] compiled for AVX-512F, each full panel's triangle in registers
+/// ([`solve_panel_avx512`]; the same operations in the same order as the plain panel:
+/// bit-identical).
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+fn solve_lower_t_right_avx512(s: SolveOperands) {
+    let (m, n, zld, lt, ltld) = (s.m, s.n, s.zld, s.lt, s.ltld);
+    solve_by_panels(s, |right, zp, j0, w| {
+        if w == 8 {
+            // SAFETY: the CPU supports AVX-512F (this function's feature).
+            unsafe { solve_panel_avx512(right, zp, (m, n, zld, lt, ltld), j0) }
+        } else {
+            solve_panel_plain(right, zp, (m, n, zld, lt, ltld), j0, w)
+        }
+    });
+}
+
+/// The solve of [`solve_lower_t_right`] by panels of 8 columns, left to right: the panel's
+/// product with the solved columns (`gemm_acc`, reading them packed from `zp`), then
+/// `panel(right, zp, j0, w)`: the panel's own triangle, solved in place in `right` (the
+/// columns from `j0` on) and packed into `zp`.
+#[inline(always)]
+fn solve_by_panels(s: SolveOperands, panel: impl Fn(&mut [f64], &mut [f64], usize, usize)) {
     let SolveOperands {
         m,
         n,
@@ -727,39 +756,108 @@ fn solve_lower_t_right_plain(s: SolveOperands) {
             cb: Block { offset: 0, ld: zld },
             pack: &mut *pack,
         });
-        for q in 0..w {
-            let (done, rest) = right.split_at_mut(q * zld);
-            let xq = &mut rest[..m];
-            // L[j0 + q, j0 + t] = Lᵀ[j0 + t, j0 + q].
-            let col = &lt[(j0 + q) * ltld..];
-            for t in 0..q {
-                let l = col[j0 + t];
-                for (x, y) in xq.iter_mut().zip(&done[t * zld..t * zld + m]) {
-                    *x -= l * y;
-                }
-            }
-            let inv = 1.0 / col[j0 + q];
-            for x in xq.iter_mut() {
-                *x *= inv;
+        panel(right, zp, j0, w);
+    }
+}
+
+/// One panel of [`solve_by_panels`] (columns `j0..j0 + w` of `X`, `right` from column `j0`;
+/// `(m, n, zld, lt, ltld)` as in [`SolveOperands`]): column by column, `x_q −= L[j0 + q,
+/// j0 + t] x_t` for `t < q` in order, then `x_q ·= 1 / L[j0 + q, j0 + q]`; then the columns
+/// packed: `zp[8np + 8l + t] = X[8p + t, l]`, zero rows below `m`.
+#[inline(always)]
+fn solve_panel_plain(
+    right: &mut [f64],
+    zp: &mut [f64],
+    (m, n, zld, lt, ltld): (usize, usize, usize, &[f64], usize),
+    j0: usize,
+    w: usize,
+) {
+    for q in 0..w {
+        let (done, rest) = right.split_at_mut(q * zld);
+        let xq = &mut rest[..m];
+        // L[j0 + q, j0 + t] = Lᵀ[j0 + t, j0 + q].
+        let col = &lt[(j0 + q) * ltld..];
+        for t in 0..q {
+            let l = col[j0 + t];
+            for (x, y) in xq.iter_mut().zip(&done[t * zld..t * zld + m]) {
+                *x -= l * y;
             }
         }
-        // The panel's columns, packed: `zp[8np + 8l + t] = X[8p + t, l]`.
-        for (p, dst) in zp[..8 * n * m.div_ceil(8)]
-            .chunks_exact_mut(8 * n)
-            .enumerate()
-        {
-            let i0 = 8 * p;
-            let mr = (m - i0).min(8);
-            for l in j0..j0 + w {
-                let src = &right[(l - j0) * zld + i0..];
-                let d8 = &mut dst[8 * l..8 * l + 8];
-                if mr == 8 {
-                    d8.copy_from_slice(&src[..8]);
-                } else {
-                    for (t, x) in d8.iter_mut().enumerate() {
-                        *x = if t < mr { src[t] } else { 0.0 };
-                    }
+        let inv = 1.0 / col[j0 + q];
+        for x in xq.iter_mut() {
+            *x *= inv;
+        }
+    }
+    for (p, dst) in zp[..8 * n * m.div_ceil(8)]
+        .chunks_exact_mut(8 * n)
+        .enumerate()
+    {
+        let i0 = 8 * p;
+        let mr = (m - i0).min(8);
+        for l in j0..j0 + w {
+            let src = &right[(l - j0) * zld + i0..];
+            let d8 = &mut dst[8 * l..8 * l + 8];
+            if mr == 8 {
+                d8.copy_from_slice(&src[..8]);
+            } else {
+                for (t, x) in d8.iter_mut().enumerate() {
+                    *x = if t < mr { src[t] } else { 0.0 };
                 }
+            }
+        }
+    }
+}
+
+/// [`solve_panel_plain`] for a full panel (`w = 8`) with AVX-512F: by 8-row pieces, the
+/// piece's eight columns loaded by mask into registers, the triangle and the scaling done
+/// there (the same separate multiplies and subtractions, in the same order), then stored
+/// back by mask and into `zp` (the piece of column `l` is exactly its 8 packed elements;
+/// rows below `m` zero).
+///
+/// # Safety
+/// The CPU supports AVX-512F.
+#[cfg(all(feature = "std", target_arch = "x86_64", evstream_avx512))]
+#[allow(clippy::incompatible_msrv)] // Rust ≥ 1.89 only: `evstream_avx512` (build.rs).
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn solve_panel_avx512(
+    right: &mut [f64],
+    zp: &mut [f64],
+    (m, n, zld, lt, ltld): (usize, usize, usize, &[f64], usize),
+    j0: usize,
+) {
+    use core::arch::x86_64::*;
+    // L[j0 + q, j0 + t] = Lᵀ[j0 + t, j0 + q], and the eight reciprocal pivots.
+    let l = |q: usize, t: usize| lt[(j0 + q) * ltld + j0 + t];
+    let inv: [f64; 8] = core::array::from_fn(|q| 1.0 / l(q, q));
+    for (p, dst) in zp[..8 * n * m.div_ceil(8)]
+        .chunks_exact_mut(8 * n)
+        .enumerate()
+    {
+        let i0 = 8 * p;
+        let mr = (m - i0).min(8);
+        let mask = ((1u32 << mr) - 1) as u8;
+        let mut x = [_mm512_setzero_pd(); 8];
+        for q in 0..8 {
+            let c = &right[q * zld + i0..q * zld + i0 + mr];
+            // SAFETY: `c` is `mr` elements long (bounds-checked just above); only its lanes
+            // `t < mr` are read (mask).
+            let mut v = unsafe { _mm512_maskz_loadu_pd(mask, c.as_ptr()) };
+            for (t, &xt) in x.iter().enumerate().take(q) {
+                v = _mm512_sub_pd(v, _mm512_mul_pd(_mm512_set1_pd(l(q, t)), xt));
+            }
+            x[q] = _mm512_mul_pd(v, _mm512_set1_pd(inv[q]));
+        }
+        for (q, &xq) in x.iter().enumerate() {
+            let c = &mut right[q * zld + i0..q * zld + i0 + mr];
+            let d8: &mut [f64; 8] = (&mut dst[8 * (j0 + q)..8 * (j0 + q) + 8])
+                .try_into()
+                .expect("8 elements");
+            // SAFETY: `c` is `mr` elements long and `d8` 8 (bounds-checked just above); only
+            // the lanes `t < mr` of `c` are written (mask), all 8 of `d8` (zero from `mr`).
+            unsafe {
+                _mm512_mask_storeu_pd(c.as_mut_ptr(), mask, xq);
+                _mm512_storeu_pd(d8.as_mut_ptr(), _mm512_maskz_mov_pd(mask, xq));
             }
         }
     }
