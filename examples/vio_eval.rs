@@ -182,12 +182,16 @@ fn run(
     let cpu0 = common::thread_cpu_ns();
     match kind {
         Kind::Pf(n) => {
-            let params = PfParams {
+            let mut params = PfParams {
                 particles: n,
                 seed,
                 slam,
                 ..PfParams::default()
             };
+            // Tuning only: the particles' bias random walks (`PfParams::sigma_gyro_bias`,
+            // `sigma_accel_bias`), which the SLAM roughening (VIO_SLAM_ROUGHEN) leaves on.
+            env_set("VIO_PF_SBG", &mut params.sigma_gyro_bias);
+            env_set("VIO_PF_SBA", &mut params.sigma_accel_bias);
             let s = pf_stage(params, vio, cam, init, t0).unwrap();
             let stats;
             (started, updates, stats) = run_stage(s, flight, known_map, &inputs, &mut out, |f| {
