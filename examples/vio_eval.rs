@@ -483,6 +483,10 @@ fn main() {
     if std::env::var("VIO_SLAM_NOWEIGH").is_ok() {
         slam.weigh_mature = false;
     }
+    // VIO_SLAM_WEIGH: weigh the particles with their converged landmarks (`weigh_mature`).
+    if std::env::var("VIO_SLAM_WEIGH").is_ok() {
+        slam.weigh_mature = true;
+    }
     if std::env::var("VIO_SLAM_NOMARGINAL").is_ok() {
         slam.marginal_weight = false;
     }
