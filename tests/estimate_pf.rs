@@ -275,11 +275,99 @@ fn the_msckf_pose_step_tracks_the_static_scene() {
     static_scene(8, 0.02, true);
 }
 
+/// The covariance the PF reports on the shared MSCKF path: not weighed (the default), the
+/// Gaussian part's pose covariance exactly (the particles' roughening spread is not
+/// uncertainty of the estimate); weighed, the mixture's, that plus the particles' weighted
+/// spread about the mean.
+#[test]
+fn the_msckf_pose_step_reports_the_gaussian_or_the_mixture_covariance() {
+    use evstream::estimate::vio::VioFilter;
+    for weigh_mature in [false, true] {
+        let (pf, _, _) = static_scene_filter(8, true, weigh_mature);
+        let (mean, cov) = pf.estimate();
+        let gaussian = pf.particle_maps().unwrap().msckf().unwrap().estimate().1;
+        if !weigh_mature {
+            assert_eq!(cov, gaussian);
+            continue;
+        }
+        let mut spread = nalgebra::Matrix6::<f64>::zeros();
+        for (x, w) in pf.particles().iter().zip(pf.weights()) {
+            let dp = x.p - mean.p;
+            let d = mean.q.inverse() * x.q;
+            let sign = if d.w < 0.0 { -2.0 } else { 2.0 };
+            let dth = nalgebra::Vector3::new(d.i, d.j, d.k) * sign;
+            let d = nalgebra::Vector6::new(dp.x, dp.y, dp.z, dth.x, dth.y, dth.z);
+            spread += d * d.transpose() * *w;
+        }
+        assert!(spread.trace() > 0.0, "the weighed particles differ");
+        let diff = (cov - gaussian - spread).abs().max();
+        assert!(diff <= 1e-9 * spread.abs().max(), "{diff} {spread}");
+    }
+}
+
 fn static_scene(particles: usize, pose_tol: f64, msckf: bool) {
+    use evstream::estimate::pf::slam::CHUNK;
+    use evstream::estimate::vio::VioFilter;
+    let (pf, points, truth) = static_scene_filter(particles, msckf, false);
+    let (est, _) = pf.estimate();
+    let err = (est.p - truth).norm();
+    eprintln!("N={particles} pose error {err}");
+    assert!(err < pose_tol, "N={particles}: {:?} vs {truth:?}", est.p);
+    if msckf {
+        let ms = pf.particle_maps().unwrap().msckf().unwrap();
+        assert!(ms.stats().features > 20, "{:?}", ms.stats());
+        return;
+    }
+    let maps = pf.particle_maps().unwrap();
+    let w = pf.weights();
+    let best = (0..w.len()).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap();
+    let mut converged = 0;
+    let mut close = 0;
+    for (i, x) in points.iter().enumerate() {
+        let l = maps.store.get(best, i);
+        if l.valid && l.relative_sigma() < 0.05 {
+            converged += 1;
+            if (l.world() - x).norm() < 0.1 {
+                close += 1;
+            }
+        }
+    }
+    eprintln!("N={particles}: {close} of {converged} within 10 cm");
+    assert!(converged >= 20, "{converged} converged");
+    assert!(
+        close * 10 >= converged * 8,
+        "{close} of {converged} within 10 cm"
+    );
+    // Copy-on-write: after resampling the particles share most chunks.
+    let total = w.len() * maps.store.slots() / CHUNK;
+    eprintln!(
+        "N={particles}: {} of {total} chunks",
+        maps.store.chunks_in_use()
+    );
+    if particles > 1 {
+        assert!(pf.stats().resamples > 0);
+        assert!(
+            maps.store.chunks_in_use() * 2 < total,
+            "{} of {total}",
+            maps.store.chunks_in_use()
+        );
+    }
+}
+
+/// The static scene's filter after 2 s: `(filter, points, true final position)`.
+fn static_scene_filter(
+    particles: usize,
+    msckf: bool,
+    weigh_mature: bool,
+) -> (
+    evstream::estimate::pf::ParticleFilter,
+    Vec<nalgebra::Vector3<f64>>,
+    nalgebra::Vector3<f64>,
+) {
     use evstream::estimate::camera::PinholeCamera;
     use evstream::estimate::imu::{NavState, gravity_world};
     use evstream::estimate::pf::ParticleFilter;
-    use evstream::estimate::pf::slam::{CHUNK, SlamParams};
+    use evstream::estimate::pf::slam::SlamParams;
     use evstream::estimate::vio::{LandmarkSlot, MatchedObservation, VioFilter};
     use nalgebra::{Matrix3, UnitQuaternion, Vector3};
     let cam = PinholeCamera::DVS240;
@@ -325,6 +413,7 @@ fn static_scene(particles: usize, pose_tol: f64, msckf: bool) {
             particles,
             slam: SlamParams {
                 msckf,
+                weigh_mature,
                 ..SlamParams::default()
             },
             ..PfParams::default()
@@ -365,48 +454,5 @@ fn static_scene(particles: usize, pose_tol: f64, msckf: bool) {
         }
         pf.update(&obs, 0.01);
     }
-    let truth = pos(2.0);
-    let (est, _) = pf.estimate();
-    let err = (est.p - truth).norm();
-    eprintln!("N={particles} pose error {err}");
-    assert!(err < pose_tol, "N={particles}: {:?} vs {truth:?}", est.p);
-    if msckf {
-        let ms = pf.particle_maps().unwrap().msckf().unwrap();
-        assert!(ms.stats().features > 20, "{:?}", ms.stats());
-        return;
-    }
-    let maps = pf.particle_maps().unwrap();
-    let w = pf.weights();
-    let best = (0..w.len()).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap();
-    let mut converged = 0;
-    let mut close = 0;
-    for (i, x) in points.iter().enumerate() {
-        let l = maps.store.get(best, i);
-        if l.valid && l.relative_sigma() < 0.05 {
-            converged += 1;
-            if (l.world() - x).norm() < 0.1 {
-                close += 1;
-            }
-        }
-    }
-    eprintln!("N={particles}: {close} of {converged} within 10 cm");
-    assert!(converged >= 20, "{converged} converged");
-    assert!(
-        close * 10 >= converged * 8,
-        "{close} of {converged} within 10 cm"
-    );
-    // Copy-on-write: after resampling the particles share most chunks.
-    let total = w.len() * maps.store.slots() / CHUNK;
-    eprintln!(
-        "N={particles}: {} of {total} chunks",
-        maps.store.chunks_in_use()
-    );
-    if particles > 1 {
-        assert!(pf.stats().resamples > 0);
-        assert!(
-            maps.store.chunks_in_use() * 2 < total,
-            "{} of {total}",
-            maps.store.chunks_in_use()
-        );
-    }
+    (pf, points, pos(2.0))
 }

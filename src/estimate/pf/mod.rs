@@ -663,10 +663,18 @@ impl VioFilter for ParticleFilter {
 
     fn estimate(&self) -> (NavState, Matrix6<f64>) {
         // With the shared MSCKF part (Rao-Blackwellised SLAM, `pf::slam`) each particle is a
-        // Gaussian: the mixture's covariance is the particles' spread plus the Gaussian part's
-        // pose covariance.
+        // Gaussian around its offset from the Gaussian part's nominal state. Weighed
+        // (`weigh_mature`), the particles are the posterior's mixture, whose covariance is
+        // their spread plus the Gaussian part's pose covariance. Not weighed (the default),
+        // their offsets are roughening draws that no measurement selects or corrects: the
+        // spread is injected noise, not posterior uncertainty, and grows without bound, so the
+        // covariance of the estimate is the Gaussian part's, which the measurements do correct
+        // (see the `pf::slam` module docs, "The reported covariance").
         match self.maps.as_ref().and_then(|m| m.msckf()) {
-            Some(ms) if self.slam_started => (self.mean, self.cov + ms.estimate().1),
+            Some(ms) if self.slam_started && self.params.slam.weigh_mature => {
+                (self.mean, self.cov + ms.estimate().1)
+            }
+            Some(ms) if self.slam_started => (self.mean, ms.estimate().1),
             _ => (self.mean, self.cov),
         }
     }

@@ -65,8 +65,8 @@
 //! order (the geometry differs between particles by the roughening only, millimetres), so
 //! every particle gets the same correction `Δx = K r₀` and the covariance is updated once,
 //! `P ← P − K S Kᵀ` — the particles are offsets from the Gaussian part's nominal state, and
-//! the filter is the mixture `Σᵢ wᵢ 𝒩(xᵢ, P)` (its reported pose covariance is the particles'
-//! spread plus `P`'s pose block). A per-particle MSCKF (clones, triangulation and a
+//! the filter is the mixture `Σᵢ wᵢ 𝒩(xᵢ, P)` (its reported pose covariance: see "The reported
+//! covariance" below). A per-particle MSCKF (clones, triangulation and a
 //! `(15 + 6W)`-dimensional covariance per particle) would cost `N` times the baseline for a
 //! difference the linearisation does not resolve.
 //!
@@ -87,6 +87,27 @@
 //! flights, the filter's accuracy is the MSCKF's. Weighing by the MSCKF residuals per
 //! particle (offsets `eᵢ`, `r₀ − H₀ eᵢ`) on top of the shared correction would count the same
 //! constraint twice, and in place of it would sample what the linear update computes exactly.
+//!
+//! # The reported covariance
+//!
+//! Weighed (`weigh_mature`), the particles are the components of the posterior mixture
+//! `Σᵢ wᵢ 𝒩(xᵢ, P)`, and the filter reports its covariance: their spread plus `P`'s pose
+//! block. Not weighed (the default), their offsets are roughening draws that no measurement
+//! selects or corrects (every particle gets the same correction), so the spread is injected
+//! noise rather than uncertainty of the estimate, and it grows without bound: a velocity walk
+//! integrates into position. Reported as part of the covariance, it made the pose NEES about
+//! 0.09 where 3 is consistent. It also reached the shared map, which refines its landmarks
+//! with the reported pose covariance (`LandmarkMap::refine_uncertain`, called by the VIO
+//! stage): with the spread in it the shared part took about 14 % more tracks as multi-state
+//! features (seed 1001: 1 445 against 1 276 without it), more work per update for no
+//! accuracy. The covariance is then
+//! `P`'s pose block alone. Tuning flights 1001–1010, 30 s (`vio_eval --tuning --only
+//! 16,32,64,128`), position RMSE mean ± sd and mean NEES, mixture covariance → `P`'s:
+//! N = 16 6.97 ± 2.55 cm, 0.12 → 6.91 ± 2.22 cm, 1.89; N = 32 6.91 ± 2.66, 0.11 → 6.99 ±
+//! 2.31, 1.96; N = 64 6.63 ± 2.38, 0.09 → 6.72 ± 2.05, 1.89; N = 128 6.50 ± 2.43, 0.08 →
+//! 6.39 ± 1.92, 1.71: the same accuracy within the flights' spread, and a consistent
+//! covariance. (With the roughening and the particles' bias random walks off, the particles
+//! stay identical and the mixture's covariance is `P`'s: N = 64 6.51 ± 1.74 cm, NEES 1.76.)
 //!
 //! This path allocates nothing per update (the MSCKF's workspace and feature pool are sized
 //! at construction), as the FastSLAM 2.0 path (`msckf = false`).
