@@ -100,9 +100,9 @@
 //! with the reported pose covariance (`LandmarkMap::refine_uncertain`, called by the VIO
 //! stage): with the spread in it the shared part took about 14 % more tracks as multi-state
 //! features (seed 1001: 1 445 against 1 276 without it), more work per update for no
-//! accuracy. The covariance is then
-//! `P`'s pose block alone. Tuning flights 1001–1010, 30 s (`vio_eval --tuning --only
-//! 16,32,64,128`), position RMSE mean ± sd and mean NEES, mixture covariance → `P`'s:
+//! accuracy. The covariance is then `P`'s pose block alone. Tuning flights 1001–1010, 30 s
+//! (`vio_eval --tuning --only 16,32,64,128`), position RMSE mean ± sd and mean NEES, mixture
+//! covariance → `P`'s:
 //! N = 16 6.97 ± 2.55 cm, 0.12 → 6.91 ± 2.22 cm, 1.89; N = 32 6.91 ± 2.66, 0.11 → 6.99 ±
 //! 2.31, 1.96; N = 64 6.63 ± 2.38, 0.09 → 6.72 ± 2.05, 1.89; N = 128 6.50 ± 2.43, 0.08 →
 //! 6.39 ± 1.92, 1.71: the same accuracy within the flights' spread, and a consistent
