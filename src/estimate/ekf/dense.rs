@@ -884,6 +884,35 @@ pub(crate) fn zero_block(
     }
 }
 
+/// Writes the `nr × nc` block `src` (column-major, leading dimension `nr`, `nc = src.len() /
+/// nr`) into the symmetric matrix `p` (column-major, leading dimension `ld`) at `(r0, c0)`,
+/// and its transpose at `(c0, r0)`: a row block of a covariance and its mirror image. Panics
+/// if a block runs past `p`.
+pub(crate) fn set_rows_and_mirror(
+    p: &mut [f64],
+    ld: usize,
+    (r0, c0): (usize, usize),
+    nr: usize,
+    src: &[f64],
+) {
+    let nc = src.len() / nr;
+    for (j, col) in src.chunks_exact(nr).enumerate() {
+        let o = r0 + (c0 + j) * ld;
+        p[o..o + nr].copy_from_slice(col);
+    }
+    transpose_into(
+        nr,
+        nc,
+        src,
+        Block { offset: 0, ld: nr },
+        p,
+        Block {
+            offset: c0 + r0 * ld,
+            ld,
+        },
+    );
+}
+
 /// `B = Aᵀ` for the `rows × cols` block `A` of `a` (at `ab`) into the `cols × rows` block `B`
 /// of `b` (at `bb`): `B[j, i] = A[i, j]` (nalgebra's `tr_copy_from` on views goes element by
 /// element through a strided iterator, one cache line of `A` per element). Panics if a block
@@ -1580,6 +1609,31 @@ mod tests {
                 }
             }
             assert_eq!(b, want, "{rows}×{cols}");
+        }
+    }
+
+    #[test]
+    fn set_rows_and_mirror_writes_the_block_and_its_transpose_only() {
+        // Rows 2..4 of a 7 × 7 matrix over columns 1..6 (`(r0, c0) = (2, 1)`, a block left of
+        // and past the diagonal), and rows 0..3 over columns 3..7 (`(0, 3)`).
+        for ((r0, c0), nr, nc) in [((2, 1), 2, 5), ((0, 3), 3, 4), ((4, 0), 3, 7)] {
+            let n = 7;
+            let p0: Vec<f64> = (0..n * n).map(|k| -(k as f64) - 1.0).collect();
+            let src: Vec<f64> = (0..nr * nc).map(|k| k as f64 + 0.5).collect();
+            let mut p = p0.clone();
+            set_rows_and_mirror(&mut p, n, (r0, c0), nr, &src);
+            let mut want = p0.clone();
+            for j in 0..nc {
+                for i in 0..nr {
+                    want[(r0 + i) + (c0 + j) * n] = src[i + j * nr];
+                }
+            }
+            for j in 0..nc {
+                for i in 0..nr {
+                    want[(c0 + j) + (r0 + i) * n] = src[i + j * nr];
+                }
+            }
+            assert_eq!(p, want, "{r0} {c0} {nr}×{nc}");
         }
     }
 

@@ -157,8 +157,8 @@ use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Matrix6, SMatrix, UnitQuate
 
 use super::dense::{
     Block, GemmOperands, Lhs, SolveOperands, backward_solve, cholesky_in_place, downdate_sym,
-    forward_solve, gemm_acc, mirror_upper, solve_lower_t_right, transpose_into, zero_block,
-    zero_rows,
+    forward_solve, gemm_acc, mirror_upper, set_rows_and_mirror, solve_lower_t_right,
+    transpose_into, zero_block, zero_rows,
 };
 use super::{EkfParams, add_imu_noise, error_transition};
 use crate::estimate::camera::PinholeCamera;
@@ -843,21 +843,7 @@ impl Msckf {
                     .copy_from(&self.p.view((ra, rb), (3, 3)));
             }
         }
-        let p = self.p.as_mut_slice();
-        for (j, src) in rows.as_slice().chunks_exact(6).enumerate() {
-            p[o + j * d..o + j * d + 6].copy_from_slice(src);
-        }
-        transpose_into(
-            6,
-            d,
-            rows.as_slice(),
-            Block { offset: 0, ld: 6 },
-            p,
-            Block {
-                offset: o * d,
-                ld: d,
-            },
-        );
+        set_rows_and_mirror(self.p.as_mut_slice(), d, (o, 0), 6, rows.as_slice());
         self.clones[slot] = CloneSlot {
             r: self.x.q.to_rotation_matrix().into_inner(),
             p: self.x.p,
@@ -893,19 +879,8 @@ impl Msckf {
             cb: Block { offset: 0, ld: 15 },
             pack,
         });
-        // Rows 0..15 of columns 15.. (contiguous 15-element pieces), and their mirror image.
-        let p = self.p.as_mut_slice();
-        for (j, src) in pic.as_slice().chunks_exact(15).enumerate() {
-            p[(15 + j) * d..(15 + j) * d + 15].copy_from_slice(src);
-        }
-        transpose_into(
-            15,
-            c,
-            pic.as_slice(),
-            Block { offset: 0, ld: 15 },
-            p,
-            Block { offset: 15, ld: d },
-        );
+        // Rows 0..15 of columns 15.., and their mirror image.
+        set_rows_and_mirror(self.p.as_mut_slice(), d, (0, 15), 15, pic.as_slice());
         self.phi = M15::identity();
     }
 
